@@ -1,0 +1,13 @@
+"""fipwc: robust control versus reinforcement learning on a flexible inverted pendulum on a cart.
+
+Importing the package registers the Gymnasium environment ``fipwc/FIPWC-v0``.
+Heavy dependencies (torch, stable-baselines3) are imported lazily by the modules that need them.
+"""
+
+from gymnasium.envs.registration import register, registry
+
+__version__ = "0.1.0"
+ENV_ID = "fipwc/FIPWC-v0"
+
+if ENV_ID not in registry:
+    register(id=ENV_ID, entry_point="fipwc_cli.env:FIPWCEnv", max_episode_steps=None)

@@ -1,0 +1,144 @@
+"""Gymnasium environment ``fipwc/FIPWC-v0``: a thin wrapper over :mod:`fipwc_cli.model`,
+:mod:`fipwc_cli.disturbances` and :mod:`fipwc_cli.transition` (no second copy of the physics)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from fipwc_cli.disturbances import OUDisturbance, Uncertainty, run_rng
+from fipwc_cli.model.params import UNCERTAIN, PlantParams, SimParams
+from fipwc_cli.transition import RewardSpec, transition
+
+
+class FIPWCEnv(gym.Env):
+    """
+    ## Description
+    A flexible inverted pendulum on a cart (FIPWC): a beam with a tip mass, its
+    flexibility modelled by a spring at the beam midpoint (k2) and one at the tip
+    (k1), on a cart with friction. Stiffness and damping (k1, k2, b1, b2, b3) are
+    drawn anew every episode from a folded normal, and three Ornstein-Uhlenbeck
+    processes push the cart velocity and the two angular rates. The goal is to
+    keep the pendulum upright and the cart near the origin for 10 s.
+
+    ## Action Space
+    ``Box(-1, 1, (1,), float32)``: the normalised cart force. The applied force is
+    ``F = clip(a, -1, 1) · F_max`` newtons, positive towards +z.
+
+    ## Observation Space
+    ``Box(-1e9, 1e9, (6,), float32)``, the full state:
+
+    | Num | Observation                      | Unit  |
+    |-----|----------------------------------|-------|
+    | 0   | cart position z                  | m     |
+    | 1   | cart velocity ż                  | m/s   |
+    | 2   | beam-midpoint angle φ (from up)  | rad   |
+    | 3   | beam-midpoint rate φ̇             | rad/s |
+    | 4   | tip angle θ (from up)            | rad   |
+    | 5   | tip rate θ̇                       | rad/s |
+
+    Angles are positive when the pendulum leans towards +z.
+
+    ## Rewards
+    ``r = -dt (Σ wᵢ xᵢ² + 0.1 F²)`` with w = [0.1, 0.5, 1, 1, 1.2, 1], on the
+    state after the disturbance is added. A step whose state leaves ±1e9 or is
+    non-finite scores −1e7 and ends the episode (the paper's rule).
+
+    ## Starting State
+    x = 0 and the OU states at y0 (0). The plant parameters are drawn at reset.
+
+    ## Episode End
+    Terminated on divergence (above). Truncated after ``duration / dt`` steps
+    (1000 by default).
+
+    ## Arguments
+    ``gymnasium.make("fipwc/FIPWC-v0", plant=PlantParams(), disturbance=OUDisturbance(),
+    uncertainty=Uncertainty(), sim=SimParams(), reward=RewardSpec(), render_mode=None)``
+
+    ``reset(seed=s, options={"run": i})`` replays run ``i`` of a Monte Carlo study
+    with seed ``s`` exactly (same plant, same disturbances). Without ``"run"`` the
+    env draws from ``self.np_random`` as usual.
+
+    ``info`` carries ``params`` (the sampled k1..b3), ``disturbance`` (the OU
+    sample added this step, [m/s, rad/s, rad/s]), ``force`` (applied, N) and
+    ``saturated``.
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+
+    def __init__(self, plant: PlantParams | None = None, disturbance: OUDisturbance | None = None,
+                 uncertainty: Uncertainty | None = None, sim: SimParams | None = None,
+                 reward: RewardSpec | None = None, render_mode: str | None = None) -> None:
+        self.nominal = plant or PlantParams()
+        self.disturbance = disturbance or OUDisturbance()
+        self.uncertainty = uncertainty or Uncertainty()
+        self.sim = sim or SimParams()
+        self.reward_spec = reward or RewardSpec()
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        b = np.float32(self.reward_spec.bound)
+        self.observation_space = spaces.Box(-b, b, shape=(6,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self._x = np.zeros((1, 6))
+        self._y = np.zeros((1, 3))
+        self._rng: np.random.Generator | None = None
+        self.params = self.nominal
+        self._t = 0
+
+    def _obs(self) -> np.ndarray:
+        b = self.reward_spec.bound
+        return np.nan_to_num(np.clip(self._x[0], -b, b), nan=b).astype(np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = options or {}
+        if "run" in options:
+            if seed is None:
+                raise ValueError("reset(options={'run': i}) needs the study seed: reset(seed=s, ...)")
+            self._rng = run_rng(seed, int(options["run"]))
+        else:
+            self._rng = self.np_random
+        self.params = self.uncertainty.apply(self.nominal, self._rng.standard_normal(len(UNCERTAIN)))
+        self._x = np.zeros((1, 6))
+        self._y = self.disturbance.initial(1)
+        self._t = 0
+        return self._obs(), {"params": self._param_info()}
+
+    def _param_info(self) -> dict[str, float]:
+        return {n: float(getattr(self.params, n)) for n in UNCERTAIN}
+
+    def step(self, action):
+        if self._rng is None:
+            raise RuntimeError("call reset() before step()")
+        a = float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
+        if not math.isfinite(a):
+            raise ValueError(f"action must be finite, got {a!r}")
+        F = min(max(a, -1.0), 1.0) * self.sim.F_max
+        self._y = self.disturbance.step(self._y, self._rng.standard_normal((1, 3)), self.sim.dt)
+        self._x, r, div = transition(self._x, F, self.params, self._y, self.sim.dt, self.reward_spec)
+        self._t += 1
+        terminated = bool(div[0])
+        truncated = not terminated and self._t >= self.sim.steps
+        info = {"params": self._param_info(), "disturbance": self._y[0].copy(), "force": F,
+                "saturated": abs(a) >= 1.0}
+        return self._obs(), float(r[0]), terminated, truncated, info
+
+    @property
+    def state(self) -> np.ndarray:
+        """The current full-precision state (6,)."""
+        return self._x[0].copy()
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        from fipwc_cli.render import draw_frame
+
+        return draw_frame(self._x[0], self.nominal)
