@@ -48,19 +48,19 @@ Z, ZD, PHI, PHID, TH, THD = range(6)
 RATE_INDICES = (ZD, PHID, THD)  # ż, φ̇, θ̇: where the OU disturbances enter
 
 
+def mass_entries(x: np.ndarray, p: PlantParams) -> tuple[np.ndarray | float, ...]:
+    """The six distinct entries ``(M_zz, M_zφ, M_zθ, M_φφ, M_φθ, M_θθ)`` of the symmetric M(q)."""
+    phi, th = x[:, PHI], x[:, TH]
+    mbt = p.m_b + p.m_t
+    return (p.total_mass, mbt * p.l * np.cos(phi), p.m_t * p.L * np.cos(th),
+            mbt * p.l**2, p.m_t * p.L * p.l * np.cos(th - phi), p.m_t * p.L**2)
+
+
 def mass_matrix(x: np.ndarray, p: PlantParams) -> np.ndarray:
     """M(q) of ``M q̈ = Q``, shape (N, 3, 3) for x of shape (N, 6) [kg, kg·m, kg·m²]."""
     x = np.atleast_2d(x)
-    phi, th = x[:, PHI], x[:, TH]
-    mbt = p.m_b + p.m_t
-    m = np.empty((x.shape[0], 3, 3))
-    m[:, 0, 0] = p.total_mass
-    m[:, 0, 1] = m[:, 1, 0] = mbt * p.l * np.cos(phi)
-    m[:, 0, 2] = m[:, 2, 0] = p.m_t * p.L * np.cos(th)
-    m[:, 1, 1] = mbt * p.l**2
-    m[:, 1, 2] = m[:, 2, 1] = p.m_t * p.L * p.l * np.cos(th - phi)
-    m[:, 2, 2] = p.m_t * p.L**2
-    return m
+    a, b, c, d, e, f = (np.broadcast_to(v, (x.shape[0],)) for v in mass_entries(x, p))
+    return np.stack([np.stack([a, b, c], -1), np.stack([b, d, e], -1), np.stack([c, e, f], -1)], -2)
 
 
 def generalized_forces(x: np.ndarray, F: np.ndarray | float, p: PlantParams) -> np.ndarray:
@@ -90,16 +90,18 @@ def k_sin2(k: np.ndarray | float, r: float, angle: np.ndarray) -> np.ndarray:
     return 0.5 * k * r**2 * np.sin(2.0 * angle)
 
 
-def solve3_sym(m: np.ndarray, b: np.ndarray) -> np.ndarray:
+def solve3_sym(m: tuple | np.ndarray, b: np.ndarray) -> np.ndarray:
     """Solve the batched symmetric 3×3 systems ``m @ y = b`` in closed form.
 
-    Uses the adjugate: ``y = adj(m) b / det(m)``; m has shape (N, 3, 3), b (N, 3).
+    ``m`` is either an (N, 3, 3) array or the six entries of :func:`mass_entries`;
+    b has shape (N, 3). Uses the adjugate: ``y = adj(m) b / det(m)``.
     Faster than ``np.linalg.solve`` for tiny systems because it has no LAPACK
     call per run, and exact enough since M is well conditioned (it is a
     positive-definite kinetic-energy matrix).
     """
-    a, bb, c = m[:, 0, 0], m[:, 0, 1], m[:, 0, 2]
-    d, e, f = m[:, 1, 1], m[:, 1, 2], m[:, 2, 2]
+    if isinstance(m, np.ndarray):
+        m = (m[:, 0, 0], m[:, 0, 1], m[:, 0, 2], m[:, 1, 1], m[:, 1, 2], m[:, 2, 2])
+    a, bb, c, d, e, f = m
     # cofactors of the symmetric matrix [[a b c] [b d e] [c e f]]
     A = d * f - e * e
     B = c * e - bb * f
@@ -124,7 +126,7 @@ def xdot(x: np.ndarray, F: np.ndarray | float, p: PlantParams) -> np.ndarray:
     """
     single = np.ndim(x) == 1
     x2 = np.atleast_2d(np.asarray(x, dtype=float))
-    qdd = solve3_sym(mass_matrix(x2, p), generalized_forces(x2, F, p))
+    qdd = solve3_sym(mass_entries(x2, p), generalized_forces(x2, F, p))
     out = np.empty_like(x2)
     out[:, Z], out[:, PHI], out[:, TH] = x2[:, ZD], x2[:, PHID], x2[:, THD]
     out[:, ZD], out[:, PHID], out[:, THD] = qdd[:, 0], qdd[:, 1], qdd[:, 2]

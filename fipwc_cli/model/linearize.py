@@ -22,30 +22,38 @@ _VEL = [1, 3, 5]  # ż, φ̇, θ̇
 
 
 def linear_matrices(p: PlantParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Return (M₀, D, K), each 3×3, for a single (unbatched) plant."""
+    """Return (M₀ (3, 3), D (..., 3, 3), K (..., 3, 3)); ``...`` is () or the batch (N,)."""
     l, L, mt = p.l, p.L, p.m_t
     mbt = p.m_b + mt
     m_phi = mbt if p.tip_phi_gravity else p.m_b
-    b1, b2, b3 = (p.nominal_of(n) for n in ("b1", "b2", "b3"))
-    k1, k2 = p.nominal_of("k1"), p.nominal_of("k2")
+    b1, b2, b3, k1, k2 = np.broadcast_arrays(*(np.asarray(getattr(p, n), dtype=float)
+                                              for n in ("b1", "b2", "b3", "k1", "k2")))
     M0 = np.array([[p.total_mass, mbt * l, mt * L],
                    [mbt * l, mbt * l**2, mt * L * l],
                    [mt * L, mt * L * l, mt * L**2]])
-    D = np.array([[b1 + b2 + b3, (b1 + b2) * l, b1 * L],
-                  [(b1 + b2) * l, (b1 + b2) * l**2, b1 * L * l],
-                  [b1 * L, b1 * L * l, b1 * L**2]])
-    K = np.diag([0.0, k2 * l**2 - m_phi * p.g * l, k1 * L**2 - mt * p.g * L])
+    b12 = b1 + b2
+    D = np.stack([np.stack([b12 + b3, b12 * l, b1 * L], -1),
+                  np.stack([b12 * l, b12 * l**2, b1 * L * l], -1),
+                  np.stack([b1 * L, b1 * L * l, b1 * L**2], -1)], -2)
+    zero = np.zeros_like(k1)
+    K = np.stack([np.stack([zero, zero, zero], -1),
+                  np.stack([zero, k2 * l**2 - m_phi * p.g * l, zero], -1),
+                  np.stack([zero, zero, k1 * L**2 - mt * p.g * L], -1)], -2)
     return M0, D, K
 
 
 def linearize(p: PlantParams) -> tuple[np.ndarray, np.ndarray]:
-    """Continuous-time ``(A, B)`` of ``ẋ = A x + B F`` about x = 0; A is 6×6, B is 6×1."""
+    """Continuous-time ``(A, B)`` of ``ẋ = A x + B F`` about x = 0.
+
+    A is 6×6 (or (N, 6, 6) for batched params), B is 6×1 (it does not depend on
+    the uncertain parameters).
+    """
     M0, D, K = linear_matrices(p)
     Minv = np.linalg.inv(M0)
-    A = np.zeros((6, 6))
-    A[_POS, _VEL] = 1.0
-    A[np.ix_(_VEL, _POS)] = -Minv @ K
-    A[np.ix_(_VEL, _VEL)] = -Minv @ D
+    A = np.zeros((*D.shape[:-2], 6, 6))
+    A[..., _POS, _VEL] = 1.0
+    A[..., 3 * [_VEL[0]] + 3 * [_VEL[1]] + 3 * [_VEL[2]], 3 * _POS] = (-Minv @ K).reshape(*D.shape[:-2], 9)
+    A[..., 3 * [_VEL[0]] + 3 * [_VEL[1]] + 3 * [_VEL[2]], 3 * _VEL] = (-Minv @ D).reshape(*D.shape[:-2], 9)
     B = np.zeros((6, 1))
     B[_VEL, 0] = Minv @ np.array([1.0, 0.0, 0.0])
     return A, B
@@ -57,9 +65,5 @@ def open_loop_stable(p: PlantParams, tol: float = 1e-9) -> np.ndarray:
     The cart position is a pure integrator (eigenvalue 0), which is counted as
     stable (marginal). Works on batched params (returns shape (N,)) or a single plant.
     """
-    n = p.batch_size
-    if n is None:
-        return np.asarray(np.max(np.linalg.eigvals(linearize(p)[0]).real) <= tol)
-    # One small eigen-problem per run: vectorised by stacking the A matrices.
-    As = np.stack([linearize(p.run(i))[0] for i in range(n)])
-    return np.max(np.linalg.eigvals(As).real, axis=1) <= tol
+    A, _ = linearize(p)
+    return np.max(np.linalg.eigvals(A).real, axis=-1) <= tol

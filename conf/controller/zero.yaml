@@ -1,0 +1,2 @@
+# F = 0: the open-loop plant, a reference row.
+name: zero

@@ -1,0 +1,7 @@
+runs: 10000         # Monte Carlo runs per study (the paper: 10,000)
+chunk_size: 1000    # runs per Parquet part file; results do not depend on it
+resume: false       # skip chunks already written
+studies_dir: outputs/studies  # studies are stored by config hash under here
+record: false       # keep full trajectories (memory heavy)
+bootstrap: 2000     # bootstrap resamples for the 95% CI of the mean
+progress: true

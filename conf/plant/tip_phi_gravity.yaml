@@ -1,0 +1,3 @@
+defaults:
+  - paper
+tip_phi_gravity: true

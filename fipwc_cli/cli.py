@@ -1,0 +1,142 @@
+"""The ``fipwc`` command line: Typer options become Hydra overrides, Hydra runs the job.
+
+``fipwc mc --runs 10000 --controller pd`` is ``mc.runs=10000 controller=pd``; any
+positional argument is passed to Hydra as an override (``sim.F_max=10``,
+``disturbance=no_zdot``), and ``-m`` sweeps through Hydra's launcher. Before
+Hydra creates any output folder, the config is composed and checked here, so bad
+input gives a one-line error, exit code 2 and no files.
+
+This module imports only the standard library and Typer at start-up: ``fipwc
+--help`` stays fast and never imports torch.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import typer
+
+CONF_DIR = Path(os.environ.get("FIPWC_CONF_DIR", Path(__file__).resolve().parent.parent / "conf"))
+
+
+def _groups_help() -> str:
+    try:
+        groups = sorted(p.name for p in CONF_DIR.iterdir() if p.is_dir())
+        parts = [f"{g}: {', '.join(sorted(f.stem for f in (CONF_DIR / g).glob('*.yaml')))}" for g in groups]
+    except OSError:
+        return ""
+    return "Config groups (pick with GROUP=OPTION, e.g. disturbance=no_zdot):  " + ";  ".join(parts)
+
+
+app = typer.Typer(
+    add_completion=False, no_args_is_help=True, rich_markup_mode=None,
+    help="fipwc: robust control versus reinforcement learning on a flexible inverted pendulum on a cart.\n\n"
+         "Every command takes Hydra overrides as arguments (key=value, group=option); "
+         "-m/--multirun sweeps comma-separated values.\n\n" + _groups_help(),
+)
+
+OVERRIDES = typer.Argument(None, help="Hydra overrides, e.g. controller=lqr disturbance=no_zdot sim.F_max=10",
+                           show_default=False)
+MULTIRUN = typer.Option(False, "-m", "--multirun", help="Sweep comma-separated overrides with Hydra's launcher.")
+
+
+def fail(msg: str) -> None:
+    typer.echo(f"Error: {msg}", err=True)
+    raise typer.Exit(2)
+
+
+def _positive(name: str, v: int | None) -> None:
+    if v is not None and v <= 0:
+        fail(f"{name} must be a positive integer, got {v}; pass e.g. --{name.replace('_', '-')} 1000")
+
+
+def launch(command: str, overrides: list[str], multirun: bool) -> None:
+    """Check the config, then run ``command`` under Hydra (a real run: output dir, .hydra/, launchers)."""
+    from fipwc_cli.validate import validate_overrides
+
+    try:
+        validate_overrides(command, overrides, multirun)
+    except Exception as e:  # noqa: BLE001 - any composition/validation failure is the user's input
+        if os.environ.get("HYDRA_FULL_ERROR") == "1":
+            raise
+        fail(str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__)
+    import hydra
+
+    from fipwc_cli.config import register_configs
+    from fipwc_cli.tasks import hydra_task
+
+    register_configs()
+    argv = [f"fipwc-{command}", *overrides, f"hydra.job.name={command}"]
+    if multirun:
+        argv.append("--multirun")
+    old = sys.argv
+    sys.argv = argv
+    try:
+        hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")(hydra_task)()
+    finally:
+        sys.argv = old
+
+
+def _ov(pairs: dict[str, object]) -> list[str]:
+    out = []
+    for k, v in pairs.items():
+        if v is None:
+            continue
+        if isinstance(v, bool):
+            v = str(v).lower()
+        out.append(f"{k}={v}")
+    return out
+
+
+@app.command()
+def mc(
+    overrides: list[str] | None = OVERRIDES,
+    runs: int | None = typer.Option(None, "--runs", "-n", help="Monte Carlo runs (mc.runs)."),
+    controller: str | None = typer.Option(None, "--controller", "-c", help="zero | pd | lqr | policy."),
+    seed: int | None = typer.Option(None, "--seed", help="Study seed (seed)."),
+    chunk_size: int | None = typer.Option(None, "--chunk-size", help="Runs per Parquet part (mc.chunk_size)."),
+    resume: bool = typer.Option(False, "--resume", help="Skip chunks already written (mc.resume=true)."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
+    multirun: bool = MULTIRUN,
+) -> None:
+    """Run a Monte Carlo study of one controller: Parquet results, summary.json and summary.md.
+
+    Example: fipwc mc --runs 10000 --controller pd disturbance=no_zdot
+    """
+    _positive("runs", runs)
+    _positive("chunk_size", chunk_size)
+    ovs = [*(overrides or []), *_ov({"mc.runs": runs, "controller": controller, "seed": seed,
+                                     "mc.chunk_size": chunk_size, "mc.resume": resume or None,
+                                     "mc.progress": None if progress else False})]
+    launch("mc", ovs, multirun)
+
+
+@app.command()
+def simulate(
+    overrides: list[str] | None = OVERRIDES,
+    controller: str | None = typer.Option(None, "--controller", "-c", help="zero | pd | lqr | policy."),
+    seed: int | None = typer.Option(None, "--seed", help="Study seed."),
+    run: int | None = typer.Option(None, "--run", help="Run index i: replays run i of study (seed, i)."),
+    gif: bool = typer.Option(False, "--gif", help="Also write an animated GIF."),
+    multirun: bool = MULTIRUN,
+) -> None:
+    """Simulate one episode: trajectory Parquet plus angle, force, motion and disturbance figures.
+
+    Example: fipwc simulate --controller lqr --run 3 disturbance=no_zdot
+    """
+    if run is not None and run < 0:
+        fail(f"run must be a non-negative integer, got {run}; pass e.g. --run 0")
+    ovs = [*(overrides or []), *_ov({"controller": controller, "seed": seed, "simulate.run": run,
+                                     "simulate.gif": gif or None})]
+    launch("simulate", ovs, multirun)
+
+
+def main() -> None:
+    """Console-script entry point."""
+    app()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,202 @@
+"""Structured-config schemas (registered with Hydra's ConfigStore) and builders that turn a
+resolved config into the model's frozen dataclasses.
+
+The schemas make unknown keys and wrong types fail at compose time; the builders
+re-validate values (NaN, signs) through the dataclasses' own checks and raise
+:class:`ConfigError` with a one-line message that names the key and the fix.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING, DictConfig, OmegaConf
+
+
+class ConfigError(ValueError):
+    """A bad config value; the message is one line naming the key and the fix."""
+
+
+@dataclass
+class PlantConf:
+    m_t: float = 0.019  # kg, tip mass
+    m_b: float = 0.0215  # kg, beam mass
+    m_c: float = 0.18  # kg, cart mass
+    L: float = 0.32  # m, pendulum length (l = L/2)
+    k1: float = 2.0  # N/m, tip spring
+    k2: float = 8.0  # N/m, midpoint spring
+    b1: float = 0.001  # N·s/m, tip damping
+    b2: float = 0.001  # N·s/m, midpoint damping
+    b3: float = 12.0  # N·s/m, cart friction
+    g: float = 9.81  # m/s²
+    tip_phi_gravity: bool = False
+
+
+@dataclass
+class OUChannelConf:
+    enabled: bool = True
+    kappa: float = 10.0  # 1/s
+    mu: float = 0.0
+    sigma: float = 1.0
+    y0: float = 0.0
+    units: str = "rad/s"  # "m/s", "rad/s" or "deg/s" (deg/s is converted to rad/s)
+
+
+@dataclass
+class DisturbanceConf:
+    name: str = "paper"
+    sigma_is: str = "diffusion"
+    discretization: str = "exact"
+    zdot: OUChannelConf = field(default_factory=lambda: OUChannelConf(kappa=0.01, sigma=0.1, units="m/s"))
+    phidot: OUChannelConf = field(default_factory=lambda: OUChannelConf(kappa=10.0, sigma=1.0, units="deg/s"))
+    thetadot: OUChannelConf = field(default_factory=lambda: OUChannelConf(kappa=10.0, sigma=1.0,
+                                                                           units="deg/s"))
+
+
+@dataclass
+class UncertaintyConf:
+    name: str = "paper"
+    enabled: bool = True
+    spread: str = "std"
+    scale: float = 0.5
+
+
+@dataclass
+class RewardConf:
+    weights: list[float] = field(default_factory=lambda: [0.1, 0.5, 1.0, 1.0, 1.2, 1.0])
+    force_weight: float = 0.1
+    bound: float = 1e9
+    diverged_reward: float = -1e7
+
+
+@dataclass
+class SimConf:
+    dt: float = 0.01  # s
+    duration: float = 10.0  # s
+    F_max: float = 20.0  # N
+    reward: RewardConf = field(default_factory=RewardConf)
+
+
+@dataclass
+class MCConf:
+    runs: int = 10000
+    chunk_size: int = 1000
+    resume: bool = False
+    studies_dir: str = "outputs/studies"
+    record: bool = False  # keep full trajectories (memory: runs x steps x 6 x 8 bytes)
+    bootstrap: int = 2000  # resamples for the CI of the mean
+    progress: bool = True
+
+
+@dataclass
+class SimulateConf:
+    run: int = 0  # which run of the study (seed, run) to replay
+    gif: bool = False
+    gif_stride: int = 5  # steps per GIF frame
+
+
+@dataclass
+class Config:
+    seed: int = 0
+    plant: PlantConf = field(default_factory=PlantConf)
+    disturbance: DisturbanceConf = field(default_factory=DisturbanceConf)
+    uncertainty: UncertaintyConf = field(default_factory=UncertaintyConf)
+    sim: SimConf = field(default_factory=SimConf)
+    controller: Any = MISSING  # validated by fipwc_cli.controllers.build (one schema per kind)
+    mc: MCConf = field(default_factory=MCConf)
+    simulate: SimulateConf = field(default_factory=SimulateConf)
+    agent: Any = None
+    train: Any = None
+    compare: Any = None
+
+
+def register_configs() -> None:
+    """Register the schemas; conf/config.yaml lists ``base_config`` first in its defaults."""
+    cs = ConfigStore.instance()
+    cs.store(name="base_config", node=Config)
+
+
+# ---------------------------------------------------------------------------------------------
+# builders: DictConfig -> model dataclasses
+# ---------------------------------------------------------------------------------------------
+
+def _wrap(prefix: str, fn, *args, **kwargs):
+    try:
+        return fn(*args, **kwargs)
+    except (ValueError, TypeError) as e:
+        msg = str(e)
+        raise ConfigError(msg if prefix in msg else f"{prefix}: {msg}") from None
+
+
+def build_plant(cfg: DictConfig):
+    from fipwc_cli.model.params import PlantParams
+
+    d = OmegaConf.to_container(cfg.plant, resolve=True)
+    try:
+        return PlantParams(**d)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+
+
+def build_sim(cfg: DictConfig):
+    from fipwc_cli.model.params import SimParams
+
+    s = cfg.sim
+    return _wrap("sim", SimParams, dt=float(s.dt), duration=float(s.duration), F_max=float(s.F_max))
+
+
+def build_reward(cfg: DictConfig):
+    from fipwc_cli.transition import RewardSpec
+
+    r = cfg.sim.reward
+    return _wrap("sim.reward", RewardSpec, weights=tuple(float(w) for w in r.weights),
+                 force_weight=float(r.force_weight), bound=float(r.bound),
+                 diverged_reward=float(r.diverged_reward))
+
+
+_UNIT_SCALE = {"m/s": 1.0, "rad/s": 1.0, "deg/s": math.pi / 180.0}
+
+
+def build_disturbance(cfg: DictConfig):
+    from fipwc_cli.disturbances import OUChannel, OUDisturbance
+
+    d = cfg.disturbance
+    chans = {}
+    for name in ("zdot", "phidot", "thetadot"):
+        c = d[name]
+        if c.units not in _UNIT_SCALE:
+            raise ConfigError(f"disturbance.{name}.units must be one of {sorted(_UNIT_SCALE)}, got {c.units!r}")
+        k = _UNIT_SCALE[c.units]
+        chans[name] = _wrap(f"disturbance.{name}", OUChannel, kappa=float(c.kappa), sigma=float(c.sigma) * k,
+                            mu=float(c.mu) * k, y0=float(c.y0) * k, enabled=bool(c.enabled))
+    return _wrap("disturbance", OUDisturbance, sigma_is=d.sigma_is, discretization=d.discretization, **chans)
+
+
+def build_uncertainty(cfg: DictConfig):
+    from fipwc_cli.disturbances import Uncertainty
+
+    u = cfg.uncertainty
+    return _wrap("uncertainty", Uncertainty, enabled=bool(u.enabled), spread=u.spread, scale=float(u.scale))
+
+
+def check_mc(cfg: DictConfig) -> None:
+    m = cfg.mc
+    if m.runs <= 0:
+        raise ConfigError(f"runs must be a positive integer, got {m.runs}; pass e.g. --runs 1000")
+    if m.chunk_size <= 0:
+        raise ConfigError(f"mc.chunk_size must be a positive integer, got {m.chunk_size}")
+    if cfg.seed < 0:
+        raise ConfigError(f"seed must be a non-negative integer, got {cfg.seed}; pass e.g. --seed 0")
+    if m.bootstrap < 0:
+        raise ConfigError(f"mc.bootstrap must be >= 0, got {m.bootstrap}")
+
+
+def scenario_name(cfg: DictConfig) -> str:
+    """A short scenario label: the disturbance preset, plus the uncertainty preset if not the paper's."""
+    name = str(cfg.disturbance.name)
+    if str(cfg.uncertainty.name) != "paper":
+        name += f"+unc_{cfg.uncertainty.name}"
+    return name

@@ -1,0 +1,70 @@
+"""Controllers: ``zero``, ``pd``, ``lqr`` and ``policy`` (a trained SB3 actor), built from config.
+
+Each kind accepts only its own keys (listed in ``KEYS``); anything else is an error
+naming the key, so a typo never silently falls back to a default.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from fipwc_cli.controllers.base import Controller, PredictorAdapter, saturate
+from fipwc_cli.controllers.linear import LinearFeedback, PDGains, lqr, pd, zero
+
+KEYS: dict[str, set[str]] = {
+    "zero": {"name"},
+    "pd": {"name", "gains"},
+    "lqr": {"name", "Q", "R", "discrete", "design"},
+    "policy": {"name", "path", "device"},
+}
+
+__all__ = ["KEYS", "Controller", "LinearFeedback", "PDGains", "PredictorAdapter", "build", "saturate"]
+
+
+class ControllerError(ValueError):
+    """A bad controller config; one line naming the value and the fix."""
+
+
+def build(conf: dict[str, Any], plant, sim, reward) -> Controller:
+    """Build the controller described by ``conf`` (a plain dict of the ``controller`` node).
+
+    ``plant`` is the nominal :class:`PlantParams` (LQR designs on it), ``sim`` the
+    :class:`SimParams` (dt, F_max), ``reward`` the :class:`RewardSpec` (LQR's default Q, R).
+    """
+    name = conf.get("name")
+    if name not in KEYS:
+        raise ControllerError(f"unknown controller {name!r}; choose one of {sorted(KEYS)} "
+                              f"(e.g. --controller pd or controller=lqr)")
+    extra = set(conf) - KEYS[name]
+    if extra:
+        raise ControllerError(f"unknown key(s) {sorted(extra)} for controller {name!r}; "
+                              f"allowed: {sorted(KEYS[name] - {'name'})}")
+    if name == "zero":
+        return zero()
+    if name == "pd":
+        gains = dict(conf.get("gains") or {})
+        bad = set(gains) - set(PDGains.__dataclass_fields__)
+        if bad:
+            raise ControllerError(f"unknown PD gain(s) {sorted(bad)}; allowed: "
+                                  f"{sorted(PDGains.__dataclass_fields__)}")
+        try:
+            return pd(PDGains(**{k: float(v) for k, v in gains.items()}))
+        except (TypeError, ValueError) as e:
+            raise ControllerError(str(e)) from None
+    if name == "lqr":
+        Qd = conf.get("Q")
+        Q = np.diag(np.asarray(reward.weights if Qd is None else Qd, dtype=float))
+        R = float(reward.force_weight if conf.get("R") is None else conf["R"])
+        if Q.shape != (6, 6) or not np.all(np.isfinite(Q)) or np.any(np.diag(Q) < 0):
+            raise ControllerError(f"controller.Q must be 6 non-negative finite numbers, got {Qd!r}")
+        if not (np.isfinite(R) and R > 0):
+            raise ControllerError(f"controller.R must be a positive number, got {conf.get('R')!r}")
+        design = conf.get("design", "nominal")
+        if design != "nominal":
+            raise ControllerError(f"controller.design must be 'nominal', got {design!r}")
+        return lqr(plant, sim.dt, Q, R, bool(conf.get("discrete", True)))
+    from fipwc_cli.controllers.policy import load_policy_controller
+
+    return load_policy_controller(conf.get("path"), sim=sim, reward=reward, device=conf.get("device") or "cpu")

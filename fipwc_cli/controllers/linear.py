@@ -1,0 +1,90 @@
+"""Linear state-feedback laws: zero force, PD and LQR, all as ``u = −K x``.
+
+Sign convention (as python-control's ``lqr``): ``u = −K x`` with
+``x = [z, ż, φ, φ̇, θ, θ̇]`` and ``u`` the cart force [N], positive towards +z.
+The PD law is written with gains ``G = −K`` so that its positive gains push the
+cart *towards* the lean: ``F = kp_φ φ + kd_φ φ̇ + kp_θ θ + kd_θ θ̇ + kp_z z + kd_z ż``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from fipwc_cli.model.linearize import linearize
+from fipwc_cli.model.params import PlantParams
+
+
+class LinearFeedback:
+    """``u = −K x`` for a gain row K (6,) [N per state unit]."""
+
+    def __init__(self, K: np.ndarray, name: str) -> None:
+        K = np.asarray(K, dtype=float).reshape(6)
+        if not np.all(np.isfinite(K)):
+            raise ValueError(f"controller gains must be finite, got {K.tolist()}")
+        self.K = K
+        self.name = name
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        return -(x @ self.K)
+
+    def __repr__(self) -> str:
+        return f"LinearFeedback({self.name}, K={np.array2string(self.K, precision=4)})"
+
+
+def zero() -> LinearFeedback:
+    """F = 0: the open-loop plant (a reference row)."""
+    return LinearFeedback(np.zeros(6), "zero")
+
+
+@dataclass(frozen=True)
+class PDGains:
+    """PD gains, ``F = kp_φ φ + kd_φ φ̇ + kp_θ θ + kd_θ θ̇ + kp_z z + kd_z ż`` [N/rad, N·s/rad, N/m, N·s/m]."""
+
+    kp_phi: float = 0.0
+    kd_phi: float = 0.0
+    kp_theta: float = 0.0
+    kd_theta: float = 0.0
+    kp_z: float = 0.0
+    kd_z: float = 0.0
+
+    def __post_init__(self) -> None:
+        for k, v in self.__dict__.items():
+            if not (isinstance(v, int | float) and math.isfinite(v)):
+                raise ValueError(f"controller.gains.{k} must be a finite number, got {v!r}")
+
+    def as_K(self) -> np.ndarray:
+        """K of ``u = −K x`` in state order."""
+        return -np.array([self.kp_z, self.kd_z, self.kp_phi, self.kd_phi, self.kp_theta, self.kd_theta])
+
+
+def pd(gains: PDGains) -> LinearFeedback:
+    return LinearFeedback(gains.as_K(), "pd")
+
+
+def lqr_gain(plant: PlantParams, dt: float, Q: np.ndarray, R: float, discrete: bool = True
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """LQR gain for the linearisation of ``plant`` about x = 0.
+
+    Discrete (default): minimises ``Σ_k x_kᵀ Q x_k + R u_k²`` on the zero-order-hold
+    discretisation at ``dt`` (python-control ``c2d(..., 'zoh')`` + ``dlqr``), which
+    matches the reward's per-step sum with the force held over the step.
+    Continuous: ``∫ xᵀQx + R u² dt`` via ``lqr``. Returns ``(K, S, E)`` with
+    ``u = −K x`` (K of shape (6,)), S the Riccati solution, E the closed-loop poles.
+    """
+    import control
+
+    A, B = linearize(plant)
+    if discrete:
+        sysd = control.c2d(control.ss(A, B, np.eye(6), np.zeros((6, 1))), dt, method="zoh")
+        K, S, E = control.dlqr(sysd.A, sysd.B, Q, R)
+    else:
+        K, S, E = control.lqr(A, B, Q, R)
+    return np.asarray(K).reshape(6), np.asarray(S), np.asarray(E)
+
+
+def lqr(plant: PlantParams, dt: float, Q: np.ndarray, R: float, discrete: bool = True) -> LinearFeedback:
+    K, _, _ = lqr_gain(plant, dt, Q, R, discrete)
+    return LinearFeedback(K, "lqr")

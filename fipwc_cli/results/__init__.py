@@ -1,0 +1,1 @@
+"""Results: the Parquet schema, the chunked atomic writer, and summary statistics."""

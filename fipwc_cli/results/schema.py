@@ -1,0 +1,38 @@
+"""The per-run results schema (one Parquet row per Monte Carlo run).
+
+| column            | type    | unit  | meaning                                                     |
+|-------------------|---------|-------|-------------------------------------------------------------|
+| study             | string  |       | study id (controller, scenario and config hash)             |
+| controller        | string  |       | controller name (zero, pd, lqr, policy)                     |
+| scenario          | string  |       | disturbance preset (+ uncertainty preset if not the paper's) |
+| run               | int64   |       | run index i within the study                                 |
+| seed              | int64   |       | study seed s; run i draws from the stream (s, i)              |
+| k1, k2            | float64 | N/m   | sampled spring stiffnesses                                   |
+| b1, b2, b3        | float64 | N·s/m | sampled damping coefficients                                 |
+| open_loop_stable  | bool    |       | linearisation of this run's plant has no unstable pole       |
+| reward            | float64 |       | episode reward Σ r_k (the paper's eq. 12 and divergence rule) |
+| steps             | int64   |       | steps simulated (= 1000 unless diverged)                     |
+| diverged          | bool    |       | a state left ±1e9 or went non-finite                         |
+| max_abs_phi_deg   | float64 | deg   | max |φ| before any divergence                               |
+| max_abs_theta_deg | float64 | deg   | max |θ| before any divergence                               |
+| max_abs_z         | float64 | m     | max |z| before any divergence                               |
+| rms_force         | float64 | N     | RMS of the applied (saturated) force                         |
+| max_abs_force     | float64 | N     | max |F| applied                                             |
+| saturated_frac    | float64 |       | share of steps where the requested force hit F_max           |
+"""
+
+from __future__ import annotations
+
+import pyarrow as pa
+
+SCHEMA = pa.schema([
+    ("study", pa.string()), ("controller", pa.string()), ("scenario", pa.string()),
+    ("run", pa.int64()), ("seed", pa.int64()),
+    ("k1", pa.float64()), ("k2", pa.float64()), ("b1", pa.float64()), ("b2", pa.float64()),
+    ("b3", pa.float64()), ("open_loop_stable", pa.bool_()),
+    ("reward", pa.float64()), ("steps", pa.int64()), ("diverged", pa.bool_()),
+    ("max_abs_phi_deg", pa.float64()), ("max_abs_theta_deg", pa.float64()), ("max_abs_z", pa.float64()),
+    ("rms_force", pa.float64()), ("max_abs_force", pa.float64()), ("saturated_frac", pa.float64()),
+])
+
+COLUMNS = SCHEMA.names

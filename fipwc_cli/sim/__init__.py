@@ -1,0 +1,1 @@
+"""Simulation engines: the batch Monte Carlo rollout and the single-episode trajectory."""

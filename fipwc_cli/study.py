@@ -1,0 +1,174 @@
+"""Monte Carlo studies: config → scenario + controller → chunked Parquet parts → summary.
+
+A study is identified by a hash of everything that can change its numbers
+(seed, runs, plant, disturbance, uncertainty, sim, controller, and the policy
+file's content for ``controller=policy``). Its folder is
+``<mc.studies_dir>/<controller>-<scenario>-<hash12>``, so re-running the same
+config finds the same folder: ``--resume`` continues it, and ``compare`` reuses it.
+Chunk size, worker count and resumption never change a number (common random
+numbers keyed by (seed, run)).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import signal
+import sys
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from omegaconf import DictConfig, OmegaConf
+
+from fipwc_cli import config as C
+from fipwc_cli.controllers import build as build_controller
+from fipwc_cli.model.linearize import open_loop_stable
+from fipwc_cli.results import store
+from fipwc_cli.results.summary import study_summary, summary_markdown
+from fipwc_cli.sim.batch import BatchResult, Scenario, rollout
+
+IDENTITY_KEYS = ("seed", "plant", "disturbance", "uncertainty", "sim", "controller")
+
+
+class StudyInterrupted(RuntimeError):
+    """Raised after the current chunk when the user pressed Ctrl-C; the message is the resume hint."""
+
+
+def scenario_from_cfg(cfg: DictConfig) -> Scenario:
+    return Scenario(plant=C.build_plant(cfg), disturbance=C.build_disturbance(cfg),
+                    uncertainty=C.build_uncertainty(cfg), sim=C.build_sim(cfg), reward=C.build_reward(cfg))
+
+
+def controller_from_cfg(cfg: DictConfig, sc: Scenario):
+    conf = OmegaConf.to_container(cfg.controller, resolve=True)
+    return build_controller(conf, sc.plant, sc.sim, sc.reward)
+
+
+def _file_digest(path: str) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def identity(cfg: DictConfig) -> dict:
+    """The part of the config that determines a study's numbers (plus the policy file digest)."""
+    ident = {k: OmegaConf.to_container(cfg[k], resolve=True) if OmegaConf.is_config(cfg[k]) else cfg[k]
+             for k in IDENTITY_KEYS}
+    ident["runs"] = int(cfg.mc.runs)
+    path = ident["controller"].get("path")
+    if path and Path(path).is_file():
+        ident["controller"] = {**ident["controller"], "path": str(Path(path).name),
+                               "sha256": _file_digest(path)}
+    # Presentation-only names do not change numbers.
+    ident["disturbance"].pop("name", None)
+    ident["uncertainty"].pop("name", None)
+    return ident
+
+
+def identity_hash(ident: dict) -> str:
+    return hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()[:12]
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    study: str
+    controller: str
+    scenario: str
+    seed: int
+    runs: int
+    directory: Path
+
+
+def spec_from_cfg(cfg: DictConfig) -> StudySpec:
+    C.check_mc(cfg)
+    ident = identity(cfg)
+    ctrl = str(cfg.controller.name)
+    scen = C.scenario_name(cfg)
+    sid = f"{ctrl}-{scen}-{identity_hash(ident)}"
+    return StudySpec(study=sid, controller=ctrl, scenario=scen, seed=int(cfg.seed), runs=int(cfg.mc.runs),
+                     directory=Path(cfg.mc.studies_dir) / sid)
+
+
+def batch_frame(res: BatchResult, spec: StudySpec, sc: Scenario) -> pd.DataFrame:
+    """One results row per run (schema in :mod:`fipwc_cli.results.schema`)."""
+    plants = sc.plant.replace(**res.params)
+    df = pd.DataFrame({
+        "study": spec.study, "controller": spec.controller, "scenario": spec.scenario,
+        "run": res.runs, "seed": spec.seed, **res.params,
+        "open_loop_stable": open_loop_stable(plants),
+        "reward": res.reward, "steps": res.steps, "diverged": res.diverged,
+        "max_abs_phi_deg": res.max_abs_phi_deg, "max_abs_theta_deg": res.max_abs_theta_deg,
+        "max_abs_z": res.max_abs_z, "rms_force": res.rms_force, "max_abs_force": res.max_abs_force,
+        "saturated_frac": res.saturated_frac,
+    })
+    store.finite_check(df)
+    return df
+
+
+@contextmanager
+def _sigint_after_chunk():
+    """Turn the first Ctrl-C into a flag checked between chunks; a second one aborts at once."""
+    state = {"hit": False}
+    if not hasattr(signal, "SIGINT") or signal.getsignal(signal.SIGINT) is None:
+        yield state
+        return
+
+    def handler(signum, frame):
+        if state["hit"]:
+            raise KeyboardInterrupt
+        state["hit"] = True
+        print("\nInterrupted: finishing the current chunk (Ctrl-C again to abort now)...", file=sys.stderr)
+
+    try:
+        old = signal.signal(signal.SIGINT, handler)
+    except ValueError:  # not the main thread (e.g. a launcher's worker thread)
+        yield state
+        return
+    try:
+        yield state
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+def run_study(cfg: DictConfig, resume_hint: str = "rerun the same command with --resume") -> Path:
+    """Run (or continue, with ``mc.resume``) the study ``cfg`` describes; returns its folder."""
+    from fipwc_cli.progress import progress_bar
+
+    spec = spec_from_cfg(cfg)
+    sc = scenario_from_cfg(cfg)
+    ctrl = controller_from_cfg(cfg, sc)
+    d = spec.directory
+    if not cfg.mc.resume and d.exists():
+        # A fresh run replaces an earlier study of the same identity.
+        for f in [*d.glob("parts/*.parquet"), d / "results.parquet", d / "summary.json", d / "summary.md"]:
+            f.unlink(missing_ok=True)
+    d.mkdir(parents=True, exist_ok=True)
+    store.clean_temporaries(d)
+    store.write_text(d / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
+    store.write_json(d / "identity.json", identity(cfg))
+    chunk = int(cfg.mc.chunk_size)
+    n_chunks = -(-spec.runs // chunk)
+    todo = [c for c in range(n_chunks) if not (cfg.mc.resume and store.part_path(d, c).exists())]
+    steps = sc.sim.steps
+    with progress_bar(f"{spec.controller} / {spec.scenario}", total=spec.runs * steps,
+                      enabled=bool(cfg.mc.progress)) as advance, _sigint_after_chunk() as sig:
+        advance((n_chunks - len(todo)) * chunk * steps if todo else spec.runs * steps)
+        for c in todo:
+            runs = np.arange(c * chunk, min((c + 1) * chunk, spec.runs))
+            res = rollout(ctrl, sc, spec.seed, runs, on_step=lambda k, n=len(runs): advance(n))
+            store.write_table(store.part_path(d, c), batch_frame(res, spec, sc))
+            if sig["hit"] and c != todo[-1]:
+                raise StudyInterrupted(f"study {spec.study} stopped after chunk {c + 1}/{n_chunks}; "
+                                       f"to continue, {resume_hint}")
+    frames = [store.read_part(store.part_path(d, c)) for c in range(n_chunks)]
+    df = pd.concat(frames, ignore_index=True)
+    store.write_table(d / "results.parquet", df)
+    summ = study_summary(df, int(cfg.mc.bootstrap))
+    store.write_json(d / "summary.json", summ)
+    store.write_text(d / "summary.md", summary_markdown(summ))
+    return d

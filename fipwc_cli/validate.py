@@ -1,0 +1,77 @@
+"""Up-front checks of a command's config, before Hydra creates any output folder.
+
+Every combination of a multirun sweep is composed and checked, so a typo in
+the fifth value of a sweep fails before the first job starts.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+from omegaconf import DictConfig
+
+MAX_SWEEP_CHECKS = 256
+
+
+def expand(overrides: list[str], multirun: bool) -> list[list[str]]:
+    """The override lists of each job (one list when not a multirun). ``hydra.*`` keys are dropped."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    parsed = OverridesParser.create().parse_overrides(overrides)
+    lists = []
+    for o in parsed:
+        key = o.get_key_element()
+        if key.split("/")[0].split(".")[0].lstrip("+~") == "hydra":
+            continue
+        if multirun and o.is_sweep_override():
+            lists.append([f"{key}={v}" for v in o.sweep_string_iterator()])
+        else:
+            lists.append([o.input_line])
+    combos = [list(c) for c in itertools.product(*lists)]
+    return combos[:MAX_SWEEP_CHECKS]
+
+
+def compose(overrides: list[str]) -> DictConfig:
+    """Compose the config for one job with Hydra's compose API (no output folder, no logging)."""
+    from hydra import compose as hcompose
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from fipwc_cli.cli import CONF_DIR
+    from fipwc_cli.config import register_configs
+
+    register_configs()
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return hcompose(config_name="config", overrides=overrides)
+
+
+def check_config(command: str, cfg: DictConfig) -> None:
+    """Domain checks that the schemas cannot express (signs, NaN, controller keys, files)."""
+    from fipwc_cli import config as C
+
+    sc_parts = (C.build_plant(cfg), C.build_disturbance(cfg), C.build_uncertainty(cfg), C.build_sim(cfg),
+                C.build_reward(cfg))
+    if command in ("mc", "evaluate"):
+        C.check_mc(cfg)
+    if command == "simulate" and cfg.simulate.run < 0:
+        raise C.ConfigError(f"simulate.run must be a non-negative integer, got {cfg.simulate.run}")
+    if command in ("mc", "evaluate", "simulate"):
+        from omegaconf import OmegaConf
+
+        from fipwc_cli.controllers import build
+
+        build(OmegaConf.to_container(cfg.controller, resolve=True), sc_parts[0], sc_parts[3], sc_parts[4])
+    if command == "train":
+        from fipwc_cli.train.presets import check_train_config
+
+        check_train_config(cfg)
+    if command == "compare":
+        from fipwc_cli.report.compare import check_compare_config
+
+        check_compare_config(cfg)
+
+
+def validate_overrides(command: str, overrides: list[str], multirun: bool) -> None:
+    for ovs in expand(overrides, multirun):
+        check_config(command, compose(ovs))
