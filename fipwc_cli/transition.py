@@ -20,6 +20,7 @@ import numpy as np
 from fipwc_cli.model.dynamics import RATE_INDICES
 from fipwc_cli.model.integrators import rk4_step
 from fipwc_cli.model.params import PlantParams
+from fipwc_cli.numerics import rowdot
 
 
 @dataclass(frozen=True)
@@ -54,7 +55,7 @@ class RewardSpec:
         """Reward of each run for post-disturbance state x (N, 6) and applied force F [N]."""
         div = self.diverged(x)
         with np.errstate(over="ignore", invalid="ignore"):
-            cost = np.square(x) @ np.asarray(self.weights) + self.force_weight * np.square(F)
+            cost = rowdot(np.square(x), self.weights) + self.force_weight * np.square(F)
         return np.where(div, self.diverged_reward, -dt * cost)
 
 

@@ -63,7 +63,7 @@ def assert_close_rows(actual: np.ndarray, expected: np.ndarray, rtol: float = RT
 
 
 def reference(case, p):
-    d, (Mf, Qf, Ef), _, X, Fs = case
+    _, (Mf, Qf, Ef), _, X, Fs = case
     pv = param_vector(p)
     M = np.array([np.array(Mf(x, pv), dtype=float) for x in X])
     Q = np.array([np.array(Qf(x, f, pv), dtype=float).reshape(3) for x, f in zip(X, Fs, strict=True)])

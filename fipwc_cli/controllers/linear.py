@@ -15,6 +15,7 @@ import numpy as np
 
 from fipwc_cli.model.linearize import linearize
 from fipwc_cli.model.params import PlantParams
+from fipwc_cli.numerics import rowdot
 
 
 class LinearFeedback:
@@ -28,7 +29,7 @@ class LinearFeedback:
         self.name = name
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        return -(x @ self.K)
+        return -rowdot(x, self.K)
 
     def __repr__(self) -> str:
         return f"LinearFeedback({self.name}, K={np.array2string(self.K, precision=4)})"

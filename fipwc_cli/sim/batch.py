@@ -20,6 +20,7 @@ import numpy as np
 from fipwc_cli.controllers.base import Controller, saturate
 from fipwc_cli.disturbances import OUDisturbance, Uncertainty, draw_runs
 from fipwc_cli.model.params import UNCERTAIN, PlantParams, SimParams
+from fipwc_cli.numerics import RAD2DEG
 from fipwc_cli.transition import RewardSpec, transition
 
 
@@ -111,7 +112,7 @@ def rollout(controller: Controller, sc: Scenario, seed: int, runs: np.ndarray, r
     return BatchResult(
         runs=runs, params={nm: np.asarray(getattr(p, nm), dtype=float) for nm in UNCERTAIN},
         reward=total, steps=nsteps, diverged=~alive,
-        max_abs_phi_deg=np.degrees(max_abs[:, 2]), max_abs_theta_deg=np.degrees(max_abs[:, 4]),
+        max_abs_phi_deg=max_abs[:, 2] * RAD2DEG, max_abs_theta_deg=max_abs[:, 4] * RAD2DEG,
         max_abs_z=max_abs[:, 0], rms_force=np.sqrt(sumF2 / np.maximum(nsteps, 1)),
         max_abs_force=maxF, saturated_frac=nsat / np.maximum(nsteps, 1),
         trajectory=traj if record else None,

@@ -1,0 +1,1 @@
+"""Figures and tables, built from Parquet files only (this package never simulates)."""

@@ -1,0 +1,36 @@
+"""``fipwc simulate``: one episode to a trajectory Parquet plus the paper-style figures."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+from fipwc_cli.report import figures
+from fipwc_cli.results.store import atomic_write, write_text
+from fipwc_cli.sim.episode import episode
+from fipwc_cli.study import controller_from_cfg, scenario_from_cfg
+
+
+def simulate(cfg: DictConfig, out: Path) -> Path:
+    """Replay run ``simulate.run`` of study ``seed``; writes into ``out`` and returns it."""
+    sc = scenario_from_cfg(cfg)
+    ctrl = controller_from_cfg(cfg, sc)
+    run, seed = int(cfg.simulate.run), int(cfg.seed)
+    traj, res = episode(ctrl, sc, seed, run)
+    out.mkdir(parents=True, exist_ok=True)
+    write_text(out / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
+    atomic_write(out / "trajectory.parquet", lambda p: traj.to_parquet(p, index=False))
+    label = f"{ctrl.name}, {cfg.disturbance.name}, seed {seed} run {run}: reward {res.reward[0]:,.2f}"
+    if res.diverged[0]:
+        label += " (diverged)"
+    figures.angles(traj, label, out / "angles.png")
+    figures.force(traj, label, out / "force.png", F_max=sc.sim.F_max)
+    figures.motion(traj, sc.plant, label, out / "motion.png")
+    figures.disturbances(traj, f"OU disturbances, seed {seed} run {run}", out / "disturbances.png")
+    if cfg.simulate.gif:
+        figures.gif(traj, sc.plant, out / "episode.gif", stride=int(cfg.simulate.gif_stride), dt=sc.sim.dt)
+    params = ", ".join(f"{k}={v[0]:.4g}" for k, v in res.params.items())
+    write_text(out / "episode.md", f"# {label}\n\nSampled parameters: {params}\n\nsteps: {res.steps[0]}, "
+                                   f"diverged: {bool(res.diverged[0])}\n")
+    return out
