@@ -24,17 +24,19 @@ CONF_DIR = Path(os.environ.get("FIPWC_CONF_DIR", Path(__file__).resolve().parent
 def _groups_help() -> str:
     try:
         groups = sorted(p.name for p in CONF_DIR.iterdir() if p.is_dir())
-        parts = [f"{g}: {', '.join(sorted(f.stem for f in (CONF_DIR / g).glob('*.yaml')))}" for g in groups]
+        parts = [f"  {g}: {', '.join(sorted(f.stem for f in (CONF_DIR / g).glob('*.yaml')))}" for g in groups]
     except OSError:
         return ""
-    return "Config groups (pick with GROUP=OPTION, e.g. disturbance=no_zdot):  " + ";  ".join(parts)
+    # "\b" stops click from re-wrapping the list into one paragraph.
+    return "\b\nConfig groups (pick with GROUP=OPTION, e.g. disturbance=no_zdot):\n" + "\n".join(parts)
 
 
 app = typer.Typer(
     add_completion=False, no_args_is_help=True, rich_markup_mode=None,
     help="fipwc: robust control versus reinforcement learning on a flexible inverted pendulum on a cart.\n\n"
          "Every command takes Hydra overrides as arguments (key=value, group=option); "
-         "-m/--multirun sweeps comma-separated values.\n\n" + _groups_help(),
+         "-m/--multirun sweeps comma-separated values; `fipwc CMD --help` lists a command's options.\n\n"
+         + _groups_help(),
 )
 
 OVERRIDES = typer.Argument(None, help="Hydra overrides, e.g. controller=lqr disturbance=no_zdot sim.F_max=10",
@@ -58,7 +60,7 @@ def launch(command: str, overrides: list[str], multirun: bool) -> None:
 
     try:
         validate_overrides(command, overrides, multirun)
-    except Exception as e:  # noqa: BLE001 - any composition/validation failure is the user's input
+    except Exception as e:
         if os.environ.get("HYDRA_FULL_ERROR") == "1":
             raise
         fail(str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__)
@@ -133,9 +135,45 @@ def simulate(
     launch("simulate", ovs, multirun)
 
 
-def main() -> None:
-    """Console-script entry point."""
-    app()
+def _raw_value(e, argv: list[str]) -> str | None:
+    """The command-line text the user gave for the option a click error is about."""
+    opts = getattr(getattr(e, "param", None), "opts", None) or []
+    for i, a in enumerate(argv):
+        for o in opts:
+            if a == o and i + 1 < len(argv):
+                return argv[i + 1]
+            if a.startswith(o + "="):
+                return a[len(o) + 1:]
+    return None
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console-script entry point: click's usage errors become one line and exit code 2."""
+    from typer.exceptions import Abort, Exit, TyperException
+
+    argv = sys.argv[1:] if argv is None else argv
+    if not argv:
+        argv = ["--help"]
+    try:
+        rv = app(args=argv, prog_name="fipwc", standalone_mode=False)
+        # Without standalone mode an Exit(code) inside a command comes back as the return value.
+        if isinstance(rv, int) and rv:
+            sys.exit(rv)
+    except Exit as e:
+        sys.exit(e.exit_code)
+    except TyperException as e:
+        msg = " ".join(e.format_message().split())
+        raw = _raw_value(e, argv)
+        if raw is not None and repr(raw) not in msg:
+            msg += f" (got {raw!r})"
+        known = {c.name or c.callback.__name__ for c in app.registered_commands}
+        cmd = next((a for a in argv if not a.startswith("-")), "")
+        where = f"fipwc {cmd} --help" if cmd in known else "fipwc --help"
+        typer.echo(f"Error: {msg.rstrip('.')}; see `{where}`", err=True)
+        sys.exit(2)
+    except Abort:
+        typer.echo("Aborted.", err=True)
+        sys.exit(130)
 
 
 if __name__ == "__main__":

@@ -12,12 +12,12 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
 
-from fipwc_cli.model.params import PlantParams  # noqa: E402
-from fipwc_cli.render import geometry  # noqa: E402
+from fipwc_cli.model.params import PlantParams
+from fipwc_cli.render import geometry
 
 PAPER_SIZE = (6.4, 3.6)  # inches: readable at a journal column's width
 

@@ -1,0 +1,109 @@
+"""Study storage: schema, atomic parts, resume bit-identity, chunk invariance, summaries."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+
+from fipwc_cli.results import store
+from fipwc_cli.results.schema import COLUMNS
+from fipwc_cli.results.summary import bootstrap_mean_ci, reward_stats
+from fipwc_cli.study import run_study, spec_from_cfg
+from fipwc_cli.validate import compose
+
+
+def cfg_for(tmp_path, *extra):
+    return compose([f"mc.studies_dir={tmp_path / 'studies'}", "mc.runs=25", "mc.chunk_size=10",
+                    "sim.duration=0.3", "mc.progress=false", "mc.bootstrap=200", *extra])
+
+
+def test_study_writes_schema_summary_and_config(tmp_path):
+    d = run_study(cfg_for(tmp_path))
+    df = store.read_results(d)
+    assert list(df.columns) == COLUMNS
+    assert len(df) == 25 and df["run"].tolist() == list(range(25))
+    assert sorted(p.name for p in (d / "parts").iterdir()) == [f"part-0000{i}.parquet" for i in range(3)]
+    assert (d / "config.yaml").read_text().count("controller:") == 1
+    s = json.loads((d / "summary.json").read_text())
+    assert s["reward"]["mean"] == pytest.approx(df["reward"].mean())
+    assert s["reward"]["median"] == pytest.approx(df["reward"].median())
+    assert s["reward"]["diverged"] == int(df["diverged"].sum())
+    assert "| median |" in (d / "summary.md").read_text()
+    assert not list(d.rglob("*.tmp-*"))
+
+
+def test_resume_is_bit_identical_and_chunk_size_does_not_matter(tmp_path):
+    ref = store.read_results(run_study(cfg_for(tmp_path)))
+    d = spec_from_cfg(cfg_for(tmp_path)).directory
+    # lose one finished chunk and the combined file, as a killed run would, then resume
+    store.part_path(d, 1).unlink()
+    (d / "results.parquet").unlink()
+    (d / "parts" / "part-00002.parquet.tmp-999").write_bytes(b"half a file")
+    before = store.part_path(d, 0).stat().st_mtime_ns
+    resumed = store.read_results(run_study(cfg_for(tmp_path, "mc.resume=true")))
+    assert store.part_path(d, 0).stat().st_mtime_ns == before  # finished chunk was skipped
+    pd.testing.assert_frame_equal(ref, resumed, check_exact=True)
+    assert not list(d.rglob("*.tmp-*"))
+    other = store.read_results(run_study(cfg_for(tmp_path / "b", "mc.chunk_size=7")))
+    pd.testing.assert_frame_equal(ref, other, check_exact=True)
+
+
+def test_study_identity_ignores_presentation_but_not_physics(tmp_path):
+    a = spec_from_cfg(cfg_for(tmp_path))
+    b = spec_from_cfg(cfg_for(tmp_path, "mc.chunk_size=3", "mc.progress=true"))
+    c = spec_from_cfg(cfg_for(tmp_path, "sim.F_max=10"))
+    d = spec_from_cfg(cfg_for(tmp_path, "controller=lqr"))
+    assert a.study == b.study
+    assert len({a.study, c.study, d.study}) == 3
+    assert d.study.startswith("lqr-paper-")
+
+
+def test_corrupt_part_is_reported_in_one_line(tmp_path):
+    f = tmp_path / "x.parquet"
+    f.write_bytes(b"PAR1 not really")
+    with pytest.raises(store.StudyError) as e:
+        store.read_part(f)
+    assert "corrupt Parquet file" in str(e.value) and "\n" not in str(e.value)
+
+
+def test_non_finite_values_never_reach_a_file(tmp_path):
+    df = pd.DataFrame({"reward": [1.0, np.inf]})
+    with pytest.raises(store.StudyError, match="non-finite"):
+        store.finite_check(df)
+
+
+def test_atomic_write_leaves_nothing_on_failure(tmp_path):
+    target = tmp_path / "a.parquet"
+
+    def boom(p):
+        p.write_bytes(b"partial")
+        raise OSError("disk full")
+
+    with pytest.raises(OSError):
+        store.atomic_write(target, boom)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_reward_stats_against_numpy():
+    r = np.random.default_rng(0).normal(-100, 30, size=500)
+    s = reward_stats(r, np.zeros(500, bool), resamples=500)
+    assert s["mean"] == pytest.approx(r.mean())
+    assert s["std"] == pytest.approx(r.std(ddof=1))
+    assert s["p05"] == pytest.approx(np.percentile(r, 5))
+    assert s["ci95_low"] < s["mean"] < s["ci95_high"]
+    # the CI's width is close to 2·1.96·σ/√n for a normal sample
+    assert s["ci95_high"] - s["ci95_low"] == pytest.approx(2 * 1.96 * 30 / np.sqrt(500), rel=0.2)
+
+
+def test_bootstrap_is_seeded():
+    r = np.random.default_rng(1).exponential(size=100)
+    assert bootstrap_mean_ci(r, 300, seed=3) == bootstrap_mean_ci(r, 300, seed=3)
+
+
+def test_parquet_types_match_schema(tmp_path):
+    d = run_study(cfg_for(tmp_path))
+    schema = pq.read_schema(d / "results.parquet")
+    assert str(schema.field("run").type) == "int64"
+    assert str(schema.field("diverged").type) == "bool"
