@@ -8,6 +8,9 @@ defaults:
   - sim: paper
   - controller: pd
   - mc: default
+  - agent: ddpg
+  - train: default
+  - compare: default
   - _self_
 
 seed: 0  # study seed: run i of the study draws its plant and gusts from (seed, i)

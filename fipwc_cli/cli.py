@@ -135,6 +135,105 @@ def simulate(
     launch("simulate", ovs, multirun)
 
 
+@app.command()
+def train(
+    overrides: list[str] | None = OVERRIDES,
+    agent: str | None = typer.Option(None, "--agent", "-a", help="ddpg | ddpg_paper | td3 | sac (agent=...)."),
+    steps: int | None = typer.Option(None, "--steps", help="Training steps (agent.total_timesteps)."),
+    seed: int | None = typer.Option(None, "--seed", help="Training seed (seed)."),
+    device: str | None = typer.Option(None, "--device", help="cpu | cuda | auto (train.device)."),
+    n_envs: int | None = typer.Option(None, "--n-envs", help="Envs stepped together (train.n_envs)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue from the last checkpoint."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
+    multirun: bool = MULTIRUN,
+) -> None:
+    """Train an agent (stable-baselines3) on fipwc/FIPWC-v0, with evaluation, checkpoints and logs.
+
+    Example: fipwc train agent=ddpg seed=1
+    """
+    _positive("steps", steps)
+    _positive("n_envs", n_envs)
+    ovs = [*(overrides or []), *_ov({"agent": agent, "agent.total_timesteps": steps, "seed": seed,
+                                     "train.device": device, "train.n_envs": n_envs,
+                                     "train.resume": resume or None, "train.progress": None if progress else False})]
+    launch("train", ovs, multirun)
+
+
+@app.command()
+def evaluate(
+    model_path: str = typer.Argument(..., help="A trained SB3 model (.zip), its run folder, or shipped:NAME."),
+    overrides: list[str] | None = OVERRIDES,
+    runs: int | None = typer.Option(None, "--runs", "-n", help="Monte Carlo runs (mc.runs)."),
+    seed: int | None = typer.Option(None, "--seed", help="Study seed (seed)."),
+    label: str | None = typer.Option(None, "--label", help="Name of the policy in results (controller.label)."),
+    chunk_size: int | None = typer.Option(None, "--chunk-size", help="Runs per Parquet part (mc.chunk_size)."),
+    resume: bool = typer.Option(False, "--resume", help="Skip chunks already written (mc.resume=true)."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
+    multirun: bool = MULTIRUN,
+) -> None:
+    """Run the Monte Carlo study of a trained policy (same options and outputs as `fipwc mc`).
+
+    Example: fipwc evaluate outputs/models/ddpg-seed0/model.zip --runs 10000 disturbance=no_zdot
+    """
+    _positive("runs", runs)
+    _positive("chunk_size", chunk_size)
+    if label is None:
+        label = _policy_label(model_path)
+    ovs = ["controller=policy", f"controller.path={_quote(model_path)}", f"controller.label={label}",
+           *(overrides or []),
+           *_ov({"mc.runs": runs, "seed": seed, "mc.chunk_size": chunk_size, "mc.resume": resume or None,
+                 "mc.progress": None if progress else False})]
+    launch("evaluate", ovs, multirun)
+
+
+@app.command()
+def compare(
+    overrides: list[str] | None = OVERRIDES,
+    runs: int | None = typer.Option(None, "--runs", "-n", help="Monte Carlo runs per study (mc.runs)."),
+    seed: int | None = typer.Option(None, "--seed", help="Study seed shared by every study (seed)."),
+    controllers: str | None = typer.Option(None, "--controllers",
+                                           help="Comma list: presets or LABEL@PATH (compare.controllers)."),
+    scenarios: str | None = typer.Option(None, "--scenarios", help="Comma list of disturbance presets."),
+    from_dir: str | None = typer.Option(None, "--from", help="Re-render from Parquet studies, no simulation."),
+    allow_mixed: bool = typer.Option(False, "--allow-mixed", help="Allow studies with different configs."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
+    multirun: bool = MULTIRUN,
+) -> None:
+    """Reproduce the paper's Table 1 and figures: PD and DRL, with and without d_ż, plus zero and LQR rows.
+
+    Example: fipwc compare --runs 1000          (fipwc compare --from outputs/compare/... re-renders)
+    """
+    _positive("runs", runs)
+    ovs = [*(overrides or []),
+           *_ov({"mc.runs": runs, "seed": seed,
+                 "compare.controllers": f"[{controllers}]" if controllers else None,
+                 "compare.scenarios": f"[{scenarios}]" if scenarios else None,
+                 "compare.from_dir": _quote(from_dir) if from_dir else None,
+                 "compare.allow_mixed": allow_mixed or None, "mc.progress": None if progress else False})]
+    launch("compare", ovs, multirun)
+
+
+def _quote(v: str) -> str:
+    """Quote a path for a Hydra override (paths may hold '=', ',' or spaces)."""
+    return "'" + v.replace("\\", "\\\\").replace("'", "\\'") + "'"
+
+
+def _policy_label(model_path: str) -> str:
+    """``ddpg`` for outputs/models/ddpg-seed0/model.zip and shipped:ddpg; else ``policy``."""
+    if model_path.startswith("shipped:"):
+        return model_path.split(":", 1)[1] or "policy"
+    p = Path(model_path)
+    folder = p if p.is_dir() else p.parent
+    cfg = folder / "config.yaml"
+    if cfg.is_file():
+        import re
+
+        m = re.search(r"^agent:\n(?:  .*\n)*?  name: (\S+)", cfg.read_text(), re.M)
+        if m:
+            return m.group(1)
+    return "policy"
+
+
 def _raw_value(e, argv: list[str]) -> str | None:
     """The command-line text the user gave for the option a click error is about."""
     opts = getattr(getattr(e, "param", None), "opts", None) or []

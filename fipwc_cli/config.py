@@ -99,6 +99,72 @@ class SimulateConf:
 
 
 @dataclass
+class NoiseConf:
+    kind: str = "annealed_ou"  # annealed_ou | gaussian | none (SAC explores by its own entropy)
+    sigma: float = 0.3  # initial scale ε₀, in normalised action units
+    sigma_min: float = 0.0  # ε at the end of the anneal
+    anneal_fraction: float = 1.0  # anneal over this share of total_timesteps
+    theta: float = 0.15  # OU mean reversion [1/s]
+    dt: float = 0.01  # OU time step [s]
+
+
+@dataclass
+class AidsConf:
+    obs_scale: list[float] | None = None  # divide observations by these inside the policy
+    obs_clip: float = 10.0  # clamp scaled observations to ±obs_clip
+    reward_scale: float = 1.0
+    reward_clip: float | None = None  # floor on each scaled training reward
+    terminate_angle_deg: float | None = None  # end training episodes when |φ| or |θ| exceeds this
+    terminate_penalty: float = 0.0  # reward of that final step
+
+
+@dataclass
+class AgentConf:
+    name: str = "ddpg"
+    algo: str = "ddpg"  # ddpg | td3 | sac
+    total_timesteps: int = 100_000
+    actor_layers: list[int] = field(default_factory=lambda: [64, 64])
+    critic_layers: list[int] = field(default_factory=lambda: [64, 64])
+    activation: str = "relu"  # relu | tanh | elu
+    learning_rate: float = 1e-3
+    gamma: float = 0.99
+    batch_size: int = 256
+    buffer_size: int = 200_000
+    learning_starts: int = 1000
+    train_freq: int = 1
+    gradient_steps: int = 1
+    tau: float = 0.005
+    noise: NoiseConf = field(default_factory=NoiseConf)
+    aids: AidsConf = field(default_factory=AidsConf)
+    extra: dict[str, Any] = field(default_factory=dict)  # algorithm-specific SB3 kwargs (e.g. ent_coef)
+
+
+@dataclass
+class TrainConf:
+    out_dir: str = "outputs/models"  # the model goes to <out_dir>/<agent.name>-seed<seed>
+    device: str = "cpu"  # cpu | cuda | auto
+    n_envs: int = 1  # parallel envs in a DummyVecEnv
+    eval_freq: int = 10_000  # env steps between evaluations
+    eval_runs: int = 200  # MC runs per evaluation (batch engine, paper scenario)
+    eval_seed: int = 10_000  # evaluation study seed, disjoint from training and from `fipwc mc`'s
+    checkpoint_freq: int = 20_000  # env steps between checkpoints
+    resume: bool = False
+    progress: bool = True
+    tensorboard: bool = True
+    torch_threads: int = 1  # 0: leave torch's default
+
+
+@dataclass
+class CompareConf:
+    # controller presets (conf/controller/*.yaml) or LABEL@PATH for any trained SB3 policy
+    controllers: list[str] = field(default_factory=lambda: ["pd", "ddpg", "zero", "lqr"])
+    scenarios: list[str] = field(default_factory=lambda: ["no_zdot", "paper"])  # disturbance presets
+    from_dir: str | None = None  # re-render from Parquet studies only (a report or any folder of studies)
+    allow_mixed: bool = False  # allow studies whose configs differ beyond controller and scenario
+    figures: bool = True
+
+
+@dataclass
 class Config:
     seed: int = 0
     plant: PlantConf = field(default_factory=PlantConf)
@@ -108,9 +174,9 @@ class Config:
     controller: Any = MISSING  # validated by fipwc_cli.controllers.build (one schema per kind)
     mc: MCConf = field(default_factory=MCConf)
     simulate: SimulateConf = field(default_factory=SimulateConf)
-    agent: Any = None
-    train: Any = None
-    compare: Any = None
+    agent: AgentConf = field(default_factory=AgentConf)
+    train: TrainConf = field(default_factory=TrainConf)
+    compare: CompareConf = field(default_factory=CompareConf)
 
 
 def register_configs() -> None:
@@ -195,8 +261,30 @@ def check_mc(cfg: DictConfig) -> None:
 
 
 def scenario_name(cfg: DictConfig) -> str:
-    """A short scenario label: the disturbance preset, plus the uncertainty preset if not the paper's."""
-    name = str(cfg.disturbance.name)
-    if str(cfg.uncertainty.name) != "paper":
-        name += f"+unc_{cfg.uncertainty.name}"
-    return name
+    """A short scenario label: the disturbance preset, plus every interpretation that is not the default.
+
+    E.g. ``paper``, ``no_zdot``, ``paper+stationary_std+spread_variance``. Studies that differ only in
+    these choices can sit in one table, each row naming its reading of the paper.
+    """
+    d, u = cfg.disturbance, cfg.uncertainty
+    parts = [str(d.name)]
+    if d.sigma_is != "diffusion":
+        parts.append(str(d.sigma_is))
+    if d.discretization != "exact":
+        parts.append(str(d.discretization))
+    if str(u.name) not in ("paper", "variance", "none"):
+        parts.append(f"unc_{u.name}")
+    if not u.enabled:
+        parts.append("unc_off")
+    else:
+        if u.spread != "std":
+            parts.append(f"spread_{u.spread}")
+        if float(u.scale) != 0.5:
+            parts.append(f"scale_{float(u.scale):g}")
+    if cfg.plant.tip_phi_gravity:
+        parts.append("tip_phi_gravity")
+    return "+".join(parts)
+
+
+LABEL_KEYS = ("disturbance", "uncertainty")
+"""Config nodes whose differences are spelled out by :func:`scenario_name` (besides the controller)."""

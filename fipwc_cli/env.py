@@ -12,7 +12,7 @@ from gymnasium import spaces
 
 from fipwc_cli.disturbances import OUDisturbance, Uncertainty, run_rng
 from fipwc_cli.model.params import UNCERTAIN, PlantParams, SimParams
-from fipwc_cli.transition import RewardSpec, transition
+from fipwc_cli.transition import RewardSpec, observe, transition
 
 
 class FIPWCEnv(gym.Env):
@@ -94,8 +94,7 @@ class FIPWCEnv(gym.Env):
         self._t = 0
 
     def _obs(self) -> np.ndarray:
-        b = self.reward_spec.bound
-        return np.nan_to_num(np.clip(self._x[0], -b, b), nan=b).astype(np.float32)
+        return observe(self._x[0], self.reward_spec.bound)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)

@@ -87,7 +87,7 @@ class StudySpec:
 def spec_from_cfg(cfg: DictConfig) -> StudySpec:
     C.check_mc(cfg)
     ident = identity(cfg)
-    ctrl = str(cfg.controller.name)
+    ctrl = str(cfg.controller.get("label") or cfg.controller.name)
     scen = C.scenario_name(cfg)
     sid = f"{ctrl}-{scen}-{identity_hash(ident)}"
     return StudySpec(study=sid, controller=ctrl, scenario=scen, seed=int(cfg.seed), runs=int(cfg.mc.runs),

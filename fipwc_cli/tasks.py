@@ -24,7 +24,11 @@ def run_command(cfg: DictConfig, command: str) -> object:
     if command == "mc" or command == "evaluate":
         from fipwc_cli.study import run_study
 
-        d = run_study(cfg, resume_hint=f"rerun the same command with --resume (study folder {cfg.mc.studies_dir})")
+        d = run_study(cfg, resume_hint="rerun the same command with --resume")
+        from fipwc_cli.results.store import atomic_write
+
+        # A pointer from the Hydra job folder to its study, so `compare --from` can gather a multirun.
+        atomic_write(output_dir() / "study_dir.txt", lambda p: p.write_text(str(d.resolve()) + "\n"))
         _print_summary(d)
         return d
     if command == "simulate":

@@ -59,6 +59,15 @@ class RewardSpec:
         return np.where(div, self.diverged_reward, -dt * cost)
 
 
+def observe(x: np.ndarray, bound: float) -> np.ndarray:
+    """What an agent sees: the state clipped to ±bound, NaN mapped to +bound, as float32.
+
+    Used by the Gymnasium env and by the policy controller, so a trained actor
+    sees exactly the same observations in training and in the batch MC engine.
+    """
+    return np.nan_to_num(np.clip(x, -bound, bound), nan=bound).astype(np.float32)
+
+
 def transition(x: np.ndarray, F: np.ndarray | float, p: PlantParams, y: np.ndarray, dt: float,
                spec: RewardSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Advance (N, 6) states by one step; returns ``(x_next, reward (N,), diverged (N,))``.

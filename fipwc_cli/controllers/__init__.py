@@ -14,10 +14,10 @@ from fipwc_cli.controllers.base import Controller, PredictorAdapter, saturate
 from fipwc_cli.controllers.linear import LinearFeedback, PDGains, lqr, pd, zero
 
 KEYS: dict[str, set[str]] = {
-    "zero": {"name"},
-    "pd": {"name", "gains"},
-    "lqr": {"name", "Q", "R", "discrete", "design"},
-    "policy": {"name", "path", "device"},
+    "zero": {"name", "label"},
+    "pd": {"name", "label", "gains"},
+    "lqr": {"name", "label", "Q", "R", "discrete", "design"},
+    "policy": {"name", "label", "path", "device"},
 }
 
 __all__ = ["KEYS", "Controller", "LinearFeedback", "PDGains", "PredictorAdapter", "build", "saturate"]
@@ -41,6 +41,13 @@ def build(conf: dict[str, Any], plant, sim, reward) -> Controller:
     if extra:
         raise ControllerError(f"unknown key(s) {sorted(extra)} for controller {name!r}; "
                               f"allowed: {sorted(KEYS[name] - {'name'})}")
+    label = conf.get("label") or name
+    ctrl = _build(name, conf, plant, sim, reward)
+    ctrl.name = str(label)
+    return ctrl
+
+
+def _build(name: str, conf: dict[str, Any], plant, sim, reward) -> Controller:
     if name == "zero":
         return zero()
     if name == "pd":

@@ -101,3 +101,67 @@ def gif(traj: pd.DataFrame, plant: PlantParams, path: Path, stride: int = 5, dt:
     frames[0].save(tmp, save_all=True, append_images=frames[1:], duration=int(1000 * dt * stride), loop=0)
     tmp.replace(path)
     return path
+
+
+def learning_curve(run_dir: Path, path: Path) -> Path:
+    """Evaluation reward (batch MC on fixed seeds, paper reward) and training episode reward vs steps."""
+    import glob
+
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(PAPER_SIZE[0] * 1.6, PAPER_SIZE[1]))
+    ev = run_dir / "evaluations.csv"
+    if ev.exists():
+        e = pd.read_csv(ev)
+        a1.plot(e["timesteps"], e["mean"], "-o", ms=3, label="mean")
+        a1.plot(e["timesteps"], e["median"], "-s", ms=3, label="median")
+        a1.set_yscale("symlog", linthresh=10)
+        a1.legend()
+    a1.set(xlabel="training steps", ylabel="episode reward (paper's)", title="evaluation on fixed seeds")
+    frames = [pd.read_csv(f, skiprows=1) for f in sorted(glob.glob(str(run_dir / "monitor-*.csv")))]
+    frames = [f for f in frames if len(f)]
+    if frames:
+        m = pd.concat(frames).sort_values("t")
+        steps = m["l"].cumsum()
+        a2.plot(steps, m["r"], lw=0.6, alpha=0.5, label="episode")
+        a2.plot(steps, m["r"].rolling(10, min_periods=1).mean(), lw=1.5, label="rolling mean (10)")
+        a2.set_yscale("symlog", linthresh=10)
+        a2.legend()
+    a2.set(xlabel="training steps", ylabel="episode reward (with training aids)", title="training episodes")
+    for a in (a1, a2):
+        a.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def reward_ecdf(results: pd.DataFrame, path: Path) -> Path:
+    """Empirical CDF of the episode reward per controller, one panel per scenario, on a symlog axis."""
+    scen = list(dict.fromkeys(results["scenario"]))
+    fig, axes = plt.subplots(1, len(scen), figsize=(PAPER_SIZE[0] * 0.85 * len(scen), PAPER_SIZE[1]),
+                             squeeze=False, sharey=True)
+    for ax, s in zip(axes[0], scen, strict=True):
+        g = results[results["scenario"] == s]
+        for c, gc in g.groupby("controller", sort=True):
+            r = np.sort(gc["reward"].to_numpy())
+            ax.step(r, np.arange(1, len(r) + 1) / len(r), where="post", label=f"{c} (div {int(gc['diverged'].sum())})")
+        ax.set_xscale("symlog", linthresh=1.0)
+        ax.set(xlabel="episode reward (symlog)", title=f"scenario: {s}")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left")
+    axes[0][0].set_ylabel("share of runs with reward ≤ x")
+    return _save(fig, path)
+
+
+def reward_vs_stiffness(results: pd.DataFrame, path: Path) -> Path:
+    """Reward against the sampled k1 and k2 (N/m) per controller, one row per scenario: which draws are hard."""
+    scen = list(dict.fromkeys(results["scenario"]))
+    fig, axes = plt.subplots(len(scen), 2, figsize=(PAPER_SIZE[0] * 1.6, PAPER_SIZE[1] * len(scen)),
+                             squeeze=False, sharey="row")
+    for row, s in zip(axes, scen, strict=True):
+        g = results[results["scenario"] == s]
+        for ax, k in zip(row, ("k1", "k2"), strict=True):
+            for c, gc in g.groupby("controller", sort=True):
+                ax.scatter(gc[k], gc["reward"], s=3, alpha=0.4, label=c)
+            ax.set_yscale("symlog", linthresh=1.0)
+            ax.set(xlabel=f"sampled {k} [N/m]", title=f"{s}: reward vs {k}")
+            ax.grid(alpha=0.3)
+        row[0].set_ylabel("episode reward (symlog)")
+        row[1].legend(fontsize=7, markerscale=3, loc="lower right")
+    return _save(fig, path)

@@ -1,0 +1,31 @@
+# Default DDPG preset: small networks so it trains on a 2-core CPU in well under 30 minutes.
+# The paper's own setup is agent=ddpg_paper. Choices the paper is silent on are marked (paper: silent).
+name: ddpg
+algo: ddpg
+total_timesteps: 150000       # 150 episodes of 1000 steps (paper: 100,000 steps)
+actor_layers: [64, 64]        # paper: 20 x 256; smaller trains far faster and is enough for 6 inputs
+critic_layers: [64, 64]       # paper: 20 x 512
+activation: relu              # (paper: silent)
+learning_rate: 1.0e-3         # paper: alpha = 0.001
+gamma: 0.99                   # paper
+batch_size: 256               # paper: 512
+buffer_size: 200000           # (paper: silent)
+learning_starts: 2000         # (paper: silent) random-policy warm-up steps
+train_freq: 1
+gradient_steps: 1
+tau: 0.005                    # target-network soft update (paper: silent)
+noise:
+  kind: annealed_ou           # keras-rl's OU process with linearly annealed scale
+  sigma: 0.3                  # keras-rl's usual 0.3 (paper: silent)
+  sigma_min: 0.02
+  anneal_fraction: 0.8
+  theta: 0.15
+  dt: 0.01
+aids:                         # training only; evaluation always uses the paper's reward
+  obs_scale: [1.0, 1.0, 0.2, 2.0, 0.2, 2.0]   # typical magnitudes of z, ż, φ, φ̇, θ, θ̇
+  obs_clip: 10.0
+  reward_scale: 1.0
+  reward_clip: 10.0           # no single step below -10 in training (a divergence is -1e7)
+  terminate_angle_deg: 90.0   # a fallen pendulum ends the training episode...
+  terminate_penalty: -10.0    # ...with this reward
+extra: {}

@@ -1,0 +1,131 @@
+"""A trained stable-baselines3 actor (DDPG, TD3 or SAC) as a batch controller.
+
+One batched forward pass per step serves every run of a chunk: the actor is
+called directly on a float32 tensor under ``torch.inference_mode()``, with no SB3
+per-sample overhead (no ``predict`` bookkeeping, no numpy ↔ torch round trips
+per run). Its output is the normalised action a ∈ [−1, 1]; the force is
+``a · F_max`` [N]. Observations are built by :func:`fipwc_cli.transition.observe`,
+as the env builds them.
+
+``path`` may be a file, or ``shipped:NAME`` for a policy that ships with the
+package (``shipped:ddpg`` is the default DDPG policy).
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from fipwc_cli.controllers import ControllerError
+from fipwc_cli.transition import observe
+
+SHIPPED_DIR = Path(__file__).resolve().parent.parent / "policies"
+POLICY_MODULES = {"stable_baselines3.td3.policies": "td3", "stable_baselines3.sac.policies": "sac"}
+
+
+class PolicyError(ControllerError):
+    """A missing, corrupt or unsuitable model file."""
+
+
+def resolve_path(path: str | None) -> Path:
+    if not path:
+        raise PolicyError("controller=policy needs a model file: pass controller.path=PATH "
+                          "(e.g. outputs/models/ddpg-seed0/model.zip) or use controller=ddpg for the shipped one")
+    if str(path).startswith("shipped:"):
+        name = str(path).split(":", 1)[1]
+        p = SHIPPED_DIR / name / "model.zip"
+        if not p.is_file():
+            avail = sorted(d.name for d in SHIPPED_DIR.iterdir() if (d / "model.zip").is_file()) \
+                if SHIPPED_DIR.is_dir() else []
+            raise PolicyError(f"no shipped policy {name!r}; available: {avail}")
+        return p
+    p = Path(path)
+    if not p.exists():
+        raise PolicyError(f"model file {str(path)!r} not found; train one with `fipwc train` "
+                          f"or pass controller.path=PATH to an SB3 .zip")
+    if p.is_dir():
+        if (p / "model.zip").is_file():
+            return p / "model.zip"
+        raise PolicyError(f"{str(path)!r} is a directory without model.zip; pass the .zip file")
+    return p
+
+
+def _inspect(p: Path) -> str:
+    """Check the file is an SB3 DDPG/TD3/SAC zip with a (6,) observation; returns 'td3' or 'sac'."""
+    try:
+        with zipfile.ZipFile(p) as z:
+            data = json.loads(z.read("data"))
+    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError, OSError, EOFError) as e:
+        raise PolicyError(f"{str(p)!r} is not a readable stable-baselines3 model ({type(e).__name__}); "
+                          f"it may be truncated — retrain or copy it again") from None
+    module = (data.get("policy_class") or {}).get("__module__", "")
+    kind = POLICY_MODULES.get(module)
+    if kind is None:
+        raise PolicyError(f"{str(p)!r} holds a {module or 'unknown'} policy; fipwc evaluates DDPG, TD3 or SAC "
+                          f"actors (stable_baselines3 td3/sac policies)")
+    return kind
+
+
+def load_sb3_model(path: str | Path, device: str = "cpu"):
+    """Load the SB3 model at ``path`` (DDPG and TD3 share TD3's policy class)."""
+    p = resolve_path(str(path))
+    kind = _inspect(p)
+    from stable_baselines3 import SAC, TD3
+
+    cls = TD3 if kind == "td3" else SAC
+    try:
+        model = cls.load(p, device=device)
+    except Exception as e:
+        raise PolicyError(f"could not load {str(p)!r} as a stable-baselines3 model "
+                          f"({type(e).__name__}: {str(e).splitlines()[0][:120]})") from None
+    return model, p
+
+
+class PolicyController:
+    """``u = a(obs) · F_max`` for a torch actor ``a`` (obs (N, 6) float32 → actions (N, 1) in [−1, 1])."""
+
+    def __init__(self, actor, F_max: float, bound: float, name: str = "policy", deterministic_kw: bool = False,
+                 source: str = "") -> None:
+        import torch
+
+        self.torch = torch
+        self.actor = actor.eval()
+        self.device = next(actor.parameters()).device
+        self.F_max = F_max
+        self.bound = bound
+        self.name = name
+        self.source = source
+        self._kw = {"deterministic": True} if deterministic_kw else {}
+
+    def actions(self, obs: np.ndarray) -> np.ndarray:
+        """Normalised actions (N,) for float32 observations (N, 6): one forward pass."""
+        with self.torch.inference_mode():
+            a = self.actor(self.torch.from_numpy(obs).to(self.device), **self._kw)
+        return np.clip(a.cpu().numpy()[:, 0].astype(np.float64), -1.0, 1.0)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        return self.actions(observe(x, self.bound)) * self.F_max
+
+    def __repr__(self) -> str:
+        return f"PolicyController({self.source})"
+
+
+def controller_from_model(model, F_max: float, bound: float, source: str = "") -> PolicyController:
+    """Wrap an in-memory SB3 model's actor (used for evaluation during training too)."""
+    from stable_baselines3 import SAC
+
+    if model.observation_space.shape != (6,):
+        raise PolicyError(f"{source or 'the model'} expects observations of shape {model.observation_space.shape}, "
+                          f"but FIPWC observations have shape (6,); it was trained on another environment")
+    if model.action_space.shape != (1,):
+        raise PolicyError(f"{source or 'the model'} has actions of shape {model.action_space.shape}, FIPWC needs (1,)")
+    return PolicyController(model.policy.actor, F_max, bound, deterministic_kw=isinstance(model, SAC),
+                            source=source)
+
+
+def load_policy_controller(path: str | None, sim, reward, device: str = "cpu") -> PolicyController:
+    model, p = load_sb3_model(path, device=device)
+    return controller_from_model(model, sim.F_max, reward.bound, source=str(p))

@@ -1,0 +1,160 @@
+"""``fipwc compare``: run (or reuse) the studies of controllers × scenarios, then render the report.
+
+Compute phase: for each (controller, scenario) compose the study's config, reuse
+its folder if an identical study already finished (same identity hash), else run
+it (resuming any finished chunks). Every study uses the same seed and runs, so
+comparisons are paired. The report folder receives a copy of each study's
+Parquet results and, for the run whose reward is closest to the study's mean
+(as the paper chose its figures), that run's trajectory.
+
+Render phase (:mod:`fipwc_cli.report.render`) reads only those Parquet files, so
+``fipwc compare --from DIR`` rebuilds the same tables without simulating.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+from fipwc_cli.config import ConfigError
+from fipwc_cli.results import store
+
+DROP_PREFIXES = ("controller", "disturbance", "compare", "hydra", "mc.resume", "+controller", "+disturbance")
+
+
+def controller_overrides(entry: str) -> list[str]:
+    """``pd`` → ``controller=pd``; ``td3@path/model.zip`` → a policy controller labelled td3."""
+    if "@" in entry:
+        label, path = entry.split("@", 1)
+        if not label or not path:
+            raise ConfigError(f"compare.controllers entry {entry!r} must be a preset name or LABEL@PATH")
+        return ["controller=policy", f"controller.path='{path}'", f"controller.label={label}"]
+    return [f"controller={entry}"]
+
+
+def check_compare_config(cfg: DictConfig) -> None:
+    c = cfg.compare
+    if c.from_dir is not None:
+        if not Path(c.from_dir).is_dir():
+            raise ConfigError(f"compare --from folder {c.from_dir!r} does not exist; pass a report folder "
+                              f"(outputs/compare/...) or a folder of studies")
+        return
+    if not c.controllers or not c.scenarios:
+        raise ConfigError("compare.controllers and compare.scenarios must each name at least one entry")
+    from fipwc_cli.validate import check_config, compose
+
+    for ovs in study_overrides(cfg, []):
+        check_config("mc", compose(ovs))
+
+
+def study_overrides(cfg: DictConfig, base: list[str]) -> list[list[str]]:
+    kept = [o for o in base if not o.lstrip("~").startswith(DROP_PREFIXES)]
+    return [[*kept, *controller_overrides(str(ctrl)), f"disturbance={scen}", "mc.resume=true"]
+            for scen in cfg.compare.scenarios for ctrl in cfg.compare.controllers]
+
+
+def _compose(ovs: list[str]) -> DictConfig:
+    """Compose inside a running Hydra app (its config loader) or standalone."""
+    from hydra.core.global_hydra import GlobalHydra
+
+    if GlobalHydra.instance().is_initialized():
+        from hydra import compose
+
+        return compose(config_name="config", overrides=ovs)
+    from fipwc_cli.validate import compose as standalone
+
+    return standalone(ovs)
+
+
+def _base_overrides() -> list[str]:
+    from hydra.core.hydra_config import HydraConfig
+
+    try:
+        return list(HydraConfig.get().overrides.task)
+    except ValueError:  # not under Hydra (tests call compare() directly)
+        return []
+
+
+def representative_run(df) -> int:
+    """The run whose reward is closest to the study's mean (ties: the lowest run index)."""
+    r = df["reward"].to_numpy()
+    return int(df["run"].to_numpy()[int(np.argmin(np.abs(r - r.mean())))])
+
+
+def compute(cfg: DictConfig, out: Path, base: list[str]) -> None:
+    from fipwc_cli.sim.episode import episode
+    from fipwc_cli.study import controller_from_cfg, run_study, scenario_from_cfg, spec_from_cfg
+
+    for ovs in study_overrides(cfg, base):
+        scfg = _compose(ovs)
+        OmegaConf.set_struct(scfg, False)
+        scfg.mc.progress = cfg.mc.progress
+        spec = spec_from_cfg(scfg)
+        if (spec.directory / "results.parquet").exists():
+            print(f"Reusing study {spec.study}", file=sys.stderr)
+            d = spec.directory
+        else:
+            d = run_study(scfg)
+        dest = out / "studies" / spec.study
+        dest.mkdir(parents=True, exist_ok=True)
+        for f in ("results.parquet", "config.yaml", "identity.json", "summary.json", "summary.md"):
+            shutil.copyfile(d / f, dest / f)
+        df = store.read_results(d)
+        run = representative_run(df)
+        sc = scenario_from_cfg(scfg)
+        traj, res = episode(controller_from_cfg(scfg, sc), sc, spec.seed, run)
+        tdir = out / "trajectories"
+        store.atomic_write(tdir / f"{spec.study}.parquet", lambda p, t=traj: t.to_parquet(p, index=False))
+        store.write_json(tdir / f"{spec.study}.json", {
+            "study": spec.study, "controller": spec.controller, "scenario": spec.scenario, "run": run,
+            "seed": spec.seed, "reward": float(res.reward[0]), "study_mean": float(df["reward"].mean()),
+            "F_max": sc.sim.F_max, "plant": OmegaConf.to_container(scfg.plant, resolve=True)})
+
+
+def compare(cfg: DictConfig, out: Path, base_overrides: list[str] | None = None) -> Path:
+    """Run the comparison into ``out`` (or re-render ``compare.from_dir`` into it); returns ``out``."""
+    from fipwc_cli.report.render import render
+
+    check_compare_config(cfg)
+    out.mkdir(parents=True, exist_ok=True)
+    store.write_text(out / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
+    if cfg.compare.from_dir is not None:
+        render(Path(cfg.compare.from_dir), out, allow_mixed=bool(cfg.compare.allow_mixed),
+               figures=bool(cfg.compare.figures), resamples=int(cfg.mc.bootstrap))
+    else:
+        compute(cfg, out, _base_overrides() if base_overrides is None else base_overrides)
+        render(out, out, allow_mixed=bool(cfg.compare.allow_mixed), figures=bool(cfg.compare.figures),
+               resamples=int(cfg.mc.bootstrap))
+    print(f"Report written to {out} (README.md links the tables and figures)")
+    return out
+
+
+def studies_in(src: Path) -> dict[str, Path]:
+    """Study folders under ``src``: ``src/studies/*``, any folder with results.parquet, and the
+    study folders named by ``study_dir.txt`` pointers (written by `fipwc mc` into its Hydra folder)."""
+    found: dict[str, Path] = {}
+    for f in sorted(src.rglob("results.parquet")):
+        found.setdefault(f.parent.name, f.parent)
+    for ptr in sorted(src.rglob("study_dir.txt")):
+        d = Path(ptr.read_text().strip())
+        if (d / "results.parquet").exists():
+            found.setdefault(d.name, d)
+        else:
+            raise store.StudyError(f"{ptr} points to {d}, which has no results.parquet; rerun that study "
+                                   f"(with --resume) or remove the pointer")
+    return found
+
+
+def load_identities(studies: dict[str, Path]) -> dict[str, dict]:
+    out = {}
+    for sid, d in studies.items():
+        f = d / "identity.json"
+        if not f.exists():
+            raise store.StudyError(f"study {d} has no identity.json, so its config is unknown; rerun it")
+        out[sid] = json.loads(f.read_text())
+    return out

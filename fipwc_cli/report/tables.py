@@ -1,0 +1,134 @@
+"""Table 1 and the paired comparisons, computed from results tables only.
+
+Rows follow the paper's order (PD no d_ż, DRL no d_ż, PD, DRL), then any extra
+rows. ``DRL`` is any policy controller (label other than zero/pd/lqr); the
+paper's figures appear beside the matching rows.
+"""
+
+from __future__ import annotations
+
+from itertools import combinations
+
+import numpy as np
+import pandas as pd
+
+from fipwc_cli.results.summary import bootstrap_mean_ci, reward_stats
+
+PAPER_TABLE1 = {  # (kind, scenario) -> (average, standard deviation), the paper's Table 1
+    ("pd", "no_zdot"): (-111.72, 183.52),
+    ("drl", "no_zdot"): (-63.83, 61.12),
+    ("pd", "paper"): (-79005.72, 132957.99),
+    ("drl", "paper"): (-212.35, 105.79),
+}
+PAPER_ORDER = [("pd", "no_zdot"), ("drl", "no_zdot"), ("pd", "paper"), ("drl", "paper")]
+CLASSICAL = ("zero", "pd", "lqr")
+SCENARIO_TEXT = {"paper": "", "no_zdot": " no d_ż", "none": " no disturbance"}
+
+
+def kind(controller: str) -> str:
+    return controller if controller in CLASSICAL else "drl"
+
+
+def base_scenario(scenario: str) -> str:
+    return scenario.split("+", 1)[0]
+
+
+def row_label(controller: str, scenario: str) -> str:
+    name = {"pd": "PD", "lqr": "LQR", "zero": "Zero force"}.get(controller, f"DRL ({controller})")
+    extra = scenario.split("+", 1)[1] if "+" in scenario else ""
+    return name + SCENARIO_TEXT.get(base_scenario(scenario), f" {base_scenario(scenario)}") + \
+        (f" [{extra}]" if extra else "")
+
+
+def _order_key(controller: str, scenario: str) -> tuple:
+    k = (kind(controller), base_scenario(scenario))
+    paper_pos = PAPER_ORDER.index(k) if k in PAPER_ORDER else len(PAPER_ORDER)
+    return (paper_pos, scenario, CLASSICAL.index(controller) if controller in CLASSICAL else -1, controller)
+
+
+def table1(results: pd.DataFrame, resamples: int = 2000) -> pd.DataFrame:
+    """One row per (controller, scenario) with our statistics and the paper's beside them."""
+    rows = []
+    for (ctrl, scen), g in results.groupby(["controller", "scenario"], sort=False):
+        s = reward_stats(g["reward"].to_numpy(), g["diverged"].to_numpy(), resamples)
+        paper = PAPER_TABLE1.get((kind(ctrl), base_scenario(scen)), (np.nan, np.nan))
+        rows.append({
+            "Control System": row_label(ctrl, scen), "controller": ctrl, "scenario": scen,
+            "Average": s["mean"], "Standard Deviation": s["std"],
+            "Paper Average": paper[0], "Paper Standard Deviation": paper[1],
+            "Median": s["median"], "P5": s["p05"], "P95": s["p95"], "Diverged": s["diverged"],
+            "CI95 low": s["ci95_low"], "CI95 high": s["ci95_high"], "Runs": s["runs"],
+        })
+    rows.sort(key=lambda r: _order_key(r["controller"], r["scenario"]))
+    return pd.DataFrame(rows)
+
+
+def paired(results: pd.DataFrame, resamples: int = 2000) -> pd.DataFrame:
+    """For each scenario and pair of controllers (A, B): mean of (reward_A − reward_B) over the same runs,
+    its 95% bootstrap CI, and the share of runs where A scores higher than B."""
+    rows = []
+    for scen, g in results.groupby("scenario", sort=False):
+        wide = g.pivot(index="run", columns="controller", values="reward")
+        ctrls = sorted(wide.columns, key=lambda c: _order_key(c, scen))
+        for a, b in combinations(ctrls, 2):
+            both = wide[[a, b]].dropna()
+            diff = (both[a] - both[b]).to_numpy()
+            if len(diff) == 0:
+                continue
+            lo, hi = bootstrap_mean_ci(diff, resamples)
+            rows.append({"scenario": scen, "A": a, "B": b, "runs": len(diff), "mean(A-B)": float(diff.mean()),
+                         "CI95 low": lo, "CI95 high": hi, "share A>B": float((diff > 0).mean()),
+                         "share A<B": float((diff < 0).mean())})
+    return pd.DataFrame(rows)
+
+
+def _fmt(v, digits: int = 2) -> str:
+    if isinstance(v, float | np.floating):
+        return "" if np.isnan(v) else f"{v:,.{digits}f}"
+    return str(v)
+
+
+TABLE1_SHOWN = ["Control System", "Average", "Standard Deviation", "Paper Average", "Paper Standard Deviation",
+                "Median", "P5", "P95", "Diverged", "95% CI of mean"]
+
+
+def table1_display(t: pd.DataFrame) -> pd.DataFrame:
+    """Formatted strings, as in the Markdown and terminal tables."""
+    out = pd.DataFrame({c: t[c].map(_fmt) for c in TABLE1_SHOWN[:-1]})
+    out["95% CI of mean"] = [f"[{_fmt(a)}, {_fmt(b)}]" for a, b in zip(t["CI95 low"], t["CI95 high"], strict=True)]
+    return out
+
+
+def markdown(df: pd.DataFrame) -> str:
+    cols = list(df.columns)
+    lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" if i == 0 else "---:" for i in range(len(cols))) + "|"]
+    lines += ["| " + " | ".join(str(v) for v in r) + " |" for r in df.itertuples(index=False)]
+    return "\n".join(lines) + "\n"
+
+
+def paired_display(p: pd.DataFrame) -> pd.DataFrame:
+    if p.empty:
+        return p
+    return pd.DataFrame({
+        "scenario": p["scenario"], "A": p["A"], "B": p["B"], "runs": p["runs"],
+        "mean(A-B)": p["mean(A-B)"].map(_fmt),
+        "95% CI": [f"[{_fmt(a)}, {_fmt(b)}]" for a, b in zip(p["CI95 low"], p["CI95 high"], strict=True)],
+        "share A>B": p["share A>B"].map(lambda v: f"{v:.3f}"), "share A<B": p["share A<B"].map(lambda v: f"{v:.3f}"),
+    })
+
+
+def latex(t: pd.DataFrame) -> str:
+    """A ``tabular`` close to the paper's Table 1, with our figures and theirs."""
+    def esc(s: str) -> str:
+        return s.replace("_", r"\_").replace(r"d\_ż", r"$d_{\dot{z}}$")
+
+    lines = [r"\begin{tabular}{|c|c|c|c|c|}", r"\hline",
+             r"\textbf{Control System} & \textbf{Average} & \textbf{Standard Deviation} & "
+             r"\textbf{Paper Average} & \textbf{Paper Std.} \\", r"\hline"]
+    for _, r in t.iterrows():
+        cells = [esc(r["Control System"])] + [_fmt(r[c]) for c in
+                                             ("Average", "Standard Deviation", "Paper Average",
+                                              "Paper Standard Deviation")]
+        lines += [" & ".join(cells) + r" \\", r"\hline"]
+    lines.append(r"\end{tabular}")
+    return "\n".join(lines) + "\n"

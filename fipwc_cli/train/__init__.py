@@ -1,0 +1,1 @@
+"""Training of stable-baselines3 agents (DDPG, TD3, SAC) on ``fipwc/FIPWC-v0``."""

@@ -1,0 +1,131 @@
+"""From the ``agent`` and ``train`` config to a stable-baselines3 model, with clear errors."""
+
+from __future__ import annotations
+
+import math
+
+from omegaconf import DictConfig
+
+from fipwc_cli.config import ConfigError
+
+ALGOS = ("ddpg", "td3", "sac")
+ACTIVATIONS = ("relu", "tanh", "elu")
+NOISES = ("annealed_ou", "gaussian", "none")
+DEVICES = ("cpu", "cuda", "auto")
+
+
+def check_train_config(cfg: DictConfig) -> None:
+    """Validate the agent and train nodes (one-line :class:`ConfigError` naming the key)."""
+    a, t = cfg.agent, cfg.train
+    if a.algo not in ALGOS:
+        raise ConfigError(f"unknown agent algorithm {a.algo!r}; choose agent=ddpg, ddpg_paper, td3 or sac")
+    if a.activation not in ACTIVATIONS:
+        raise ConfigError(f"agent.activation must be one of {list(ACTIVATIONS)}, got {a.activation!r}")
+    if a.noise.kind not in NOISES:
+        raise ConfigError(f"agent.noise.kind must be one of {list(NOISES)}, got {a.noise.kind!r}")
+    for key in ("total_timesteps", "batch_size", "buffer_size", "train_freq", "gradient_steps"):
+        if int(a[key]) <= 0:
+            raise ConfigError(f"agent.{key} must be a positive integer, got {a[key]}")
+    if int(a.learning_starts) < 0:
+        raise ConfigError(f"agent.learning_starts must be >= 0, got {a.learning_starts}")
+    for key in ("learning_rate", "tau"):
+        v = float(a[key])
+        if not (math.isfinite(v) and v > 0):
+            raise ConfigError(f"agent.{key} must be a positive number, got {a[key]}")
+    if not (0 < float(a.gamma) <= 1):
+        raise ConfigError(f"agent.gamma must be in (0, 1], got {a.gamma}")
+    for key in ("actor_layers", "critic_layers"):
+        if not a[key] or any(int(n) <= 0 for n in a[key]):
+            raise ConfigError(f"agent.{key} must be a non-empty list of positive sizes, got {list(a[key])}")
+    for key in ("sigma", "sigma_min", "theta", "dt"):
+        v = float(a.noise[key])
+        if not (math.isfinite(v) and v >= 0):
+            raise ConfigError(f"agent.noise.{key} must be a non-negative number, got {a.noise[key]}")
+    if a.aids.obs_scale is not None:
+        sc = list(a.aids.obs_scale)
+        if len(sc) != 6 or not all(math.isfinite(float(v)) and float(v) > 0 for v in sc):
+            raise ConfigError(f"agent.aids.obs_scale must be 6 positive numbers or null, got {sc}")
+    if t.device not in DEVICES:
+        raise ConfigError(f"train.device must be one of {list(DEVICES)}, got {t.device!r}")
+    for key in ("n_envs", "eval_freq", "eval_runs", "checkpoint_freq"):
+        if int(t[key]) <= 0:
+            raise ConfigError(f"train.{key} must be a positive integer, got {t[key]}")
+    if int(cfg.seed) < 0:
+        raise ConfigError(f"seed must be a non-negative integer, got {cfg.seed}")
+
+
+def algo_class(name: str):
+    from stable_baselines3 import DDPG, SAC, TD3
+
+    return {"ddpg": DDPG, "td3": TD3, "sac": SAC}[name]
+
+
+def resolve_device(name: str) -> str:
+    """``auto`` picks cuda when a GPU is visible, else cpu; ``cuda`` without a GPU is an error."""
+    import torch
+
+    if name == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ConfigError("train.device=cuda but no CUDA device is visible; use train.device=cpu or auto")
+    return name
+
+
+def action_noise(a: DictConfig, seed: int, n_envs: int):
+    from stable_baselines3.common.noise import VectorizedActionNoise
+
+    from fipwc_cli.train.noise import AnnealedOUActionNoise, GaussianActionNoise
+
+    n = a.noise
+    if n.kind == "none":
+        return None
+    # Each env's noise is annealed over its own share of the steps.
+    steps = max(1, int(float(n.anneal_fraction) * int(a.total_timesteps) / n_envs))
+
+    def make(i: int):
+        if n.kind == "gaussian":
+            return GaussianActionNoise(1, float(n.sigma), seed=seed * 1000 + i)
+        return AnnealedOUActionNoise(1, float(n.sigma), float(n.sigma_min), steps, theta=float(n.theta),
+                                     dt=float(n.dt), seed=seed * 1000 + i)
+
+    if n_envs == 1:
+        return make(0)
+    vec = VectorizedActionNoise(make(0), n_envs)
+    vec.noises = [make(i) for i in range(n_envs)]
+    return vec
+
+
+def policy_kwargs(a: DictConfig) -> dict:
+    import torch.nn as nn
+
+    from fipwc_cli.train.features import ScaledObs
+
+    act = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}[a.activation]
+    kw: dict = {"net_arch": {"pi": [int(x) for x in a.actor_layers], "qf": [int(x) for x in a.critic_layers]},
+                "activation_fn": act}
+    if a.aids.obs_scale is not None:
+        kw["features_extractor_class"] = ScaledObs
+        kw["features_extractor_kwargs"] = {"scale": [float(v) for v in a.aids.obs_scale],
+                                           "clip": float(a.aids.obs_clip)}
+    return kw
+
+
+def make_model(cfg: DictConfig, env, tensorboard_log: str | None):
+    """A fresh SB3 model for ``cfg.agent`` on ``env`` (a VecEnv), seeded by ``cfg.seed``."""
+    a = cfg.agent
+    cls = algo_class(a.algo)
+    extra = dict(a.extra or {})
+    kwargs = {
+        "learning_rate": float(a.learning_rate), "buffer_size": int(a.buffer_size),
+        "learning_starts": int(a.learning_starts), "batch_size": int(a.batch_size), "tau": float(a.tau),
+        "gamma": float(a.gamma), "train_freq": int(a.train_freq), "gradient_steps": int(a.gradient_steps),
+        "policy_kwargs": policy_kwargs(a), "seed": int(cfg.seed), "device": resolve_device(cfg.train.device),
+        "tensorboard_log": tensorboard_log, "verbose": 0,
+    }
+    noise = action_noise(a, int(cfg.seed), env.num_envs)
+    if noise is not None:
+        kwargs["action_noise"] = noise
+    try:
+        return cls("MlpPolicy", env, **kwargs, **extra)
+    except TypeError as e:
+        raise ConfigError(f"agent.extra has a key {a.algo.upper()} does not accept: {e}") from None

@@ -1,0 +1,231 @@
+"""``fipwc train``: a real SB3 training loop on ``fipwc/FIPWC-v0``.
+
+The run folder is ``<train.out_dir>/<agent.name>-seed<seed>`` and holds::
+
+    config.yaml           resolved config of the run
+    model.zip             final model;  best_model.zip: best periodic evaluation
+    checkpoints/          ckpt_<steps>_steps.zip + replay buffers (for --resume)
+    evaluations.csv       periodic evaluation on fixed seeds (batch MC engine, paper reward)
+    monitor-*.csv         training episodes (rewards as shaped by the training aids)
+    progress.csv, tb/     SB3 logs (CSV and TensorBoard)
+    learning_curve.png    evaluation and training curves
+    train_info.json       wall time, steps per second, versions
+
+Training episodes redraw the plant and the disturbances at every reset, as in
+the paper. Evaluation always uses the paper's reward and divergence rule.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+from fipwc_cli.results.store import atomic_write, write_json, write_text
+from fipwc_cli.train.presets import algo_class, check_train_config, make_model, resolve_device
+
+CKPT = re.compile(r"ckpt_(\d+)_steps\.zip$")
+
+
+def run_dir(cfg: DictConfig) -> Path:
+    return Path(cfg.train.out_dir) / f"{cfg.agent.name}-seed{int(cfg.seed)}"
+
+
+def make_env(cfg: DictConfig, d: Path, index: int):
+    from stable_baselines3.common.monitor import Monitor
+
+    from fipwc_cli.env import FIPWCEnv
+    from fipwc_cli.study import scenario_from_cfg
+    from fipwc_cli.train.wrappers import TrainingAids
+
+    sc = scenario_from_cfg(cfg)
+    aids = cfg.agent.aids
+
+    def _make():
+        env = FIPWCEnv(plant=sc.plant, disturbance=sc.disturbance, uncertainty=sc.uncertainty, sim=sc.sim,
+                       reward=sc.reward)
+        env = TrainingAids(env, reward_scale=float(aids.reward_scale),
+                           reward_clip=None if aids.reward_clip is None else float(aids.reward_clip),
+                           terminate_angle_deg=None if aids.terminate_angle_deg is None
+                           else float(aids.terminate_angle_deg),
+                           terminate_penalty=float(aids.terminate_penalty))
+        return Monitor(env, filename=str(d / f"monitor-{index}"))
+
+    return _make
+
+
+def make_vec_env(cfg: DictConfig, d: Path):
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    return DummyVecEnv([make_env(cfg, d, i) for i in range(int(cfg.train.n_envs))])
+
+
+class MCEvalCallback:
+    """Factory for an SB3 callback: evaluate the current actor with the batch MC engine on fixed seeds."""
+
+    @staticmethod
+    def create(cfg: DictConfig, d: Path):
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        from fipwc_cli.controllers.policy import controller_from_model
+        from fipwc_cli.sim.batch import rollout
+        from fipwc_cli.study import scenario_from_cfg
+
+        sc = scenario_from_cfg(cfg)
+        runs = np.arange(int(cfg.train.eval_runs))
+        seed = int(cfg.train.eval_seed)
+        freq = int(cfg.train.eval_freq)
+        csv = d / "evaluations.csv"
+
+        class _CB(BaseCallback):
+            def __init__(self) -> None:
+                super().__init__()
+                self.next_eval = freq
+                self.best = -np.inf
+                if csv.exists():
+                    import pandas as pd
+
+                    prev = pd.read_csv(csv)
+                    if len(prev):
+                        self.best = float(prev["mean"].max())
+
+            def _on_training_start(self) -> None:
+                self.next_eval = (self.num_timesteps // freq + 1) * freq
+
+            def _on_step(self) -> bool:
+                if self.num_timesteps >= self.next_eval:
+                    self.next_eval += freq
+                    self.evaluate()
+                return True
+
+            def evaluate(self) -> float:
+                ctrl = controller_from_model(self.model, sc.sim.F_max, sc.reward.bound)
+                res = rollout(ctrl, sc, seed, runs)
+                self.model.policy.set_training_mode(False)
+                mean, med = float(res.reward.mean()), float(np.median(res.reward))
+                self.logger.record("eval/mean_reward", mean)
+                self.logger.record("eval/median_reward", med)
+                self.logger.record("eval/diverged", int(res.diverged.sum()))
+                new = not csv.exists()
+                with csv.open("a") as f:
+                    if new:
+                        f.write("timesteps,mean,median,std,diverged\n")
+                    f.write(f"{self.num_timesteps},{mean:.6f},{med:.6f},{float(res.reward.std()):.6f},"
+                            f"{int(res.diverged.sum())}\n")
+                if mean > self.best:
+                    self.best = mean
+                    self.model.save(d / "best_model.tmp.zip")
+                    (d / "best_model.tmp.zip").replace(d / "best_model.zip")
+                return mean
+
+        return _CB()
+
+
+def latest_checkpoint(d: Path) -> tuple[Path, int] | None:
+    found = [(p, int(m.group(1))) for p in (d / "checkpoints").glob("ckpt_*_steps.zip")
+             if (m := CKPT.search(p.name))]
+    return max(found, key=lambda t: t[1]) if found else None
+
+
+def save_checkpoint(model, d: Path, steps: int) -> Path:
+    ck = d / "checkpoints"
+    ck.mkdir(parents=True, exist_ok=True)
+    # Buffer first, model last: a checkpoint is only "there" once its model zip exists.
+    model.save_replay_buffer(ck / f"ckpt_replay_buffer_{steps}_steps.pkl")
+    tmp = ck / f"ckpt_{steps}_steps.tmp.zip"
+    model.save(tmp)
+    final = ck / f"ckpt_{steps}_steps.zip"
+    tmp.replace(final)
+    return final
+
+
+def _restore_noise(model, steps: int, n_envs: int) -> None:
+    from fipwc_cli.train.noise import AnnealedOUActionNoise
+
+    noise = getattr(model, "action_noise", None)
+    for n in getattr(noise, "noises", [noise]):
+        if isinstance(n, AnnealedOUActionNoise):
+            n.calls = steps // n_envs
+
+
+def train(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
+    """Train ``cfg.agent`` and return the run folder (see module docstring)."""
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+    from stable_baselines3.common.logger import configure
+
+    check_train_config(cfg)
+    if int(cfg.train.torch_threads) > 0:
+        torch.set_num_threads(int(cfg.train.torch_threads))
+    d = run_dir(cfg)
+    total = int(cfg.agent.total_timesteps)
+    n_envs = int(cfg.train.n_envs)
+    ckpt = latest_checkpoint(d) if cfg.train.resume else None
+    if cfg.train.resume and ckpt is None:
+        print(f"No checkpoint in {d}/checkpoints; starting a fresh run.", file=sys.stderr)
+    if ckpt is None and d.exists():
+        shutil.rmtree(d)  # a fresh run replaces an earlier run of the same agent and seed
+    d.mkdir(parents=True, exist_ok=True)
+    write_text(d / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
+    env = make_vec_env(cfg, d)
+    tb = str(d / "tb") if cfg.train.tensorboard else None
+    if ckpt is None:
+        model = make_model(cfg, env, tb)
+        done = 0
+    else:
+        path, done = ckpt
+        model = algo_class(cfg.agent.algo).load(path, env=env, device=resolve_device(cfg.train.device),
+                                                tensorboard_log=tb)
+        buf = path.with_name(f"ckpt_replay_buffer_{done}_steps.pkl")
+        if buf.exists():
+            model.load_replay_buffer(buf)
+        _restore_noise(model, done, n_envs)
+        print(f"Resuming {d.name} from {done} steps.", file=sys.stderr)
+    model.set_logger(configure(str(d), ["csv", *(["tensorboard"] if tb else [])]))
+    evalcb = MCEvalCallback.create(cfg, d)
+    ckcb = CheckpointCallback(save_freq=max(1, int(cfg.train.checkpoint_freq) // n_envs),
+                              save_path=str(d / "checkpoints"), name_prefix="ckpt", save_replay_buffer=True)
+    t0 = time.perf_counter()
+    remaining = max(0, total - done)
+    try:
+        if remaining:
+            model.learn(total_timesteps=remaining, reset_num_timesteps=ckpt is None,
+                        callback=CallbackList([evalcb, ckcb]), progress_bar=bool(cfg.train.progress),
+                        tb_log_name="run")
+    except KeyboardInterrupt:
+        steps = int(model.num_timesteps)
+        save_checkpoint(model, d, steps)
+        from fipwc_cli.study import StudyInterrupted
+
+        raise StudyInterrupted(f"training interrupted at {steps} steps; checkpoint saved in {d / 'checkpoints'}; "
+                               f"to continue, rerun the same command with --resume") from None
+    wall = time.perf_counter() - t0
+    if remaining:
+        evalcb.evaluate()
+    model.save(d / "model.tmp.zip")
+    (d / "model.tmp.zip").replace(d / "model.zip")
+    if not (d / "best_model.zip").exists():
+        shutil.copyfile(d / "model.zip", d / "best_model.zip")
+    info = {"agent": cfg.agent.name, "algo": cfg.agent.algo, "seed": int(cfg.seed), "total_timesteps": total,
+            "resumed_from": done, "wall_seconds": round(wall, 2),
+            "steps_per_second": round(remaining / wall, 1) if remaining and wall > 0 else None,
+            "n_envs": n_envs, "device": str(model.device), "torch": torch.__version__,
+            "torch_threads": torch.get_num_threads()}
+    write_json(d / "train_info.json", info)
+    from fipwc_cli.report.figures import learning_curve
+
+    learning_curve(d, d / "learning_curve.png")
+    print(f"Model written to {d / 'model.zip'} (best evaluation: {d / 'best_model.zip'})")
+    if hydra_dir is not None:
+        atomic_write(hydra_dir / "model_dir.txt", lambda p: p.write_text(str(d.resolve()) + "\n"))
+    return d
+
+
+def load_info(d: Path) -> dict:
+    return json.loads((d / "train_info.json").read_text())

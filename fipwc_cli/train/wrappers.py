@@ -1,0 +1,35 @@
+"""Training-only aids (off in evaluation, which always uses the paper's reward and divergence rule).
+
+* ``reward_scale``: multiply each reward by a constant.
+* ``reward_clip``: floor each (scaled) reward, so a −1e7 divergence step does not
+  swamp the critic's targets.
+* ``terminate_angle_deg``: end the episode early when |φ| or |θ| exceeds it,
+  with reward ``terminate_penalty`` for that step (a fallen pendulum teaches little).
+"""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+
+
+class TrainingAids(gym.Wrapper):
+    def __init__(self, env: gym.Env, reward_scale: float = 1.0, reward_clip: float | None = None,
+                 terminate_angle_deg: float | None = None, terminate_penalty: float = 0.0) -> None:
+        super().__init__(env)
+        self.reward_scale = reward_scale
+        self.reward_clip = reward_clip
+        self.limit = None if terminate_angle_deg is None else math.radians(terminate_angle_deg)
+        self.terminate_penalty = terminate_penalty
+
+    def step(self, action):
+        obs, r, term, trunc, info = self.env.step(action)
+        r = r * self.reward_scale
+        if self.reward_clip is not None:
+            r = max(r, -self.reward_clip)
+        if self.limit is not None and not term and (abs(obs[2]) > self.limit or abs(obs[4]) > self.limit):
+            term, r = True, float(self.terminate_penalty)
+            info = {**info, "early_termination": True}
+        return obs, float(np.float64(r)), term, trunc, info

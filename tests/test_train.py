@@ -1,0 +1,164 @@
+"""Training pieces, the policy controller, and bad model files."""
+
+import numpy as np
+import pytest
+import torch
+
+from fipwc_cli.controllers.policy import PolicyError, controller_from_model, load_policy_controller
+from fipwc_cli.model.params import SimParams
+from fipwc_cli.train.features import ScaledObs
+from fipwc_cli.train.noise import AnnealedOUActionNoise
+from fipwc_cli.train.run import latest_checkpoint, load_info, train
+from fipwc_cli.transition import RewardSpec, observe
+from fipwc_cli.validate import compose
+
+TINY = ["agent.total_timesteps=300", "agent.learning_starts=100", "agent.actor_layers=[8]",
+        "agent.critic_layers=[8]", "agent.batch_size=32", "train.eval_freq=150", "train.eval_runs=4",
+        "train.checkpoint_freq=150", "sim.duration=1.0", "train.progress=false", "train.tensorboard=false"]
+
+
+def test_annealed_ou_noise_decays_linearly_and_is_seeded():
+    n = AnnealedOUActionNoise(1, sigma=0.3, sigma_min=0.05, anneal_steps=100, seed=1)
+    assert n.current_sigma() == pytest.approx(0.3)
+    for _ in range(50):
+        n()
+    assert n.current_sigma() == pytest.approx(0.175)
+    for _ in range(100):
+        n()
+    assert n.current_sigma() == pytest.approx(0.05)
+    a = AnnealedOUActionNoise(1, 0.3, 0.0, 10, seed=7)
+    b = AnnealedOUActionNoise(1, 0.3, 0.0, 10, seed=7)
+    np.testing.assert_array_equal([a() for _ in range(5)], [b() for _ in range(5)])
+
+
+def test_annealed_ou_noise_variance_follows_the_ou_recursion():
+    # with sigma constant, the stationary variance of n_{k+1} = n_k(1-θdt) + σ√dt ξ is σ²dt / (1-(1-θdt)²)
+    n = AnnealedOUActionNoise(1, sigma=0.3, sigma_min=0.3, anneal_steps=1, theta=5.0, dt=0.01, seed=0)
+    xs = np.array([n()[0] for _ in range(60000)])[2000:]
+    a = 1 - 5.0 * 0.01
+    assert xs.var() == pytest.approx(0.09 * 0.01 / (1 - a * a), rel=0.08)
+
+
+def test_scaled_obs_divides_and_clamps():
+    import gymnasium as gym
+
+    f = ScaledObs(gym.spaces.Box(-1e9, 1e9, (6,), np.float32), scale=[1, 2, 0.5, 1, 1, 1], clip=3.0)
+    out = f(torch.tensor([[1.0, 2.0, 0.25, 100.0, -100.0, 0.5]]))
+    np.testing.assert_allclose(out.numpy(), [[1.0, 1.0, 0.5, 3.0, -3.0, 0.5]])
+
+
+def test_training_aids_terminate_early_and_clip():
+    import gymnasium as gym
+
+    from fipwc_cli.env import FIPWCEnv
+    from fipwc_cli.train.wrappers import TrainingAids
+
+    env = TrainingAids(FIPWCEnv(sim=SimParams(duration=5.0)), reward_clip=0.5, terminate_angle_deg=1.0,
+                       terminate_penalty=-7.0)
+    env.reset(seed=0)
+    ended = False
+    for _ in range(500):
+        _, r, term, trunc, info = env.step(np.array([1.0], np.float32))  # full push: the pendulum tips
+        assert r >= -7.0
+        if term:
+            ended = True
+            assert r == -7.0 and info["early_termination"]
+            break
+    assert ended
+    assert isinstance(env, gym.Wrapper)
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("train")
+    cfg = compose([*TINY, f"train.out_dir={d}"])
+    return train(cfg), cfg
+
+
+def test_train_writes_model_logs_curve_and_config(tiny_run):
+    d, _ = tiny_run
+    for f in ("model.zip", "best_model.zip", "config.yaml", "evaluations.csv", "progress.csv",
+              "learning_curve.png", "train_info.json"):
+        assert (d / f).stat().st_size > 0, f
+    assert latest_checkpoint(d)[1] == 300
+    ev = (d / "evaluations.csv").read_text().splitlines()
+    assert ev[0] == "timesteps,mean,median,std,diverged" and [r.split(",")[0] for r in ev[1:]] == ["150", "300"]
+    assert load_info(d)["steps_per_second"] > 0
+
+
+def test_same_seed_same_model(tiny_run, tmp_path):
+    from stable_baselines3 import DDPG
+
+    d1, _ = tiny_run
+    d2 = train(compose([*TINY, f"train.out_dir={tmp_path}"]))
+    p1 = DDPG.load(d1 / "model.zip").policy.state_dict()
+    p2 = DDPG.load(d2 / "model.zip").policy.state_dict()
+    assert p1.keys() == p2.keys()
+    for k in p1:
+        assert torch.equal(p1[k], p2[k]), k
+    d3 = train(compose([*TINY, f"train.out_dir={tmp_path / 'other'}", "seed=1"]))
+    p3 = DDPG.load(d3 / "model.zip").policy.state_dict()
+    assert not all(torch.equal(p1[k], p3[k]) for k in p1)
+
+
+def test_resume_continues_from_the_last_checkpoint(tmp_path):
+    half = [*TINY[1:], "agent.total_timesteps=150", f"train.out_dir={tmp_path}"]
+    d = train(compose(half))
+    assert latest_checkpoint(d)[1] == 150
+    d = train(compose([*TINY, f"train.out_dir={tmp_path}", "train.resume=true"]))
+    info = load_info(d)
+    assert info["resumed_from"] == 150 and latest_checkpoint(d)[1] == 300
+
+
+@pytest.mark.parametrize("algo", ["ddpg", "td3", "sac"])
+def test_policy_controller_equals_model_predict(tmp_path, algo):
+    from stable_baselines3 import DDPG, SAC, TD3
+
+    from fipwc_cli.train.presets import make_model
+    from fipwc_cli.train.run import make_vec_env
+
+    cfg = compose([*TINY, f"agent={algo}", f"train.out_dir={tmp_path}"])
+    model = make_model(cfg, make_vec_env(cfg, tmp_path), None)
+    model.save(tmp_path / "m.zip")
+    loaded = {"ddpg": DDPG, "td3": TD3, "sac": SAC}[algo].load(tmp_path / "m.zip")
+    x = np.random.default_rng(0).normal(size=(64, 6)) * np.array([1, 1, 0.3, 3, 0.3, 3])
+    obs = observe(x, 1e9)
+    expected, _ = loaded.predict(obs, deterministic=True)
+    ctrl = load_policy_controller(str(tmp_path / "m.zip"), SimParams(), RewardSpec())
+    np.testing.assert_allclose(ctrl.actions(obs), expected[:, 0], rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(ctrl(x), expected[:, 0] * 20.0, rtol=1e-6, atol=1e-6)
+    in_mem = controller_from_model(loaded, 20.0, 1e9)
+    np.testing.assert_array_equal(in_mem.actions(obs), ctrl.actions(obs))
+
+
+def test_bad_model_files_fail_with_one_line(tmp_path, tiny_run):
+    d, _ = tiny_run
+    S, R = SimParams(), RewardSpec()
+    cases = {}
+    cases["missing"] = (str(tmp_path / "nope.zip"), "not found")
+    (tmp_path / "empty.zip").write_bytes(b"")
+    cases["empty"] = (str(tmp_path / "empty.zip"), "not a readable stable-baselines3 model")
+    data = (d / "model.zip").read_bytes()
+    (tmp_path / "trunc.zip").write_bytes(data[: len(data) // 2])
+    cases["truncated"] = (str(tmp_path / "trunc.zip"), "not a readable stable-baselines3 model")
+    (tmp_path / "text.zip").write_text("hello")
+    cases["wrong kind (text)"] = (str(tmp_path / "text.zip"), "not a readable stable-baselines3 model")
+    cases["no policy"] = (None, "needs a model file")
+    cases["shipped unknown"] = ("shipped:nonexistent", "no shipped policy 'nonexistent'")
+    for name, (path, fragment) in cases.items():
+        with pytest.raises(PolicyError) as e:
+            load_policy_controller(path, S, R)
+        assert fragment in str(e.value), name
+        assert "\n" not in str(e.value), name
+
+
+def test_wrong_algorithm_and_wrong_observation_space(tmp_path):
+    import gymnasium as gym
+    from stable_baselines3 import PPO, TD3
+
+    PPO("MlpPolicy", gym.make("Pendulum-v1"), n_steps=16, batch_size=16).save(tmp_path / "ppo.zip")
+    with pytest.raises(PolicyError, match="fipwc evaluates DDPG, TD3 or SAC"):
+        load_policy_controller(str(tmp_path / "ppo.zip"), SimParams(), RewardSpec())
+    TD3("MlpPolicy", gym.make("Pendulum-v1"), policy_kwargs={"net_arch": [8]}).save(tmp_path / "pend.zip")
+    with pytest.raises(PolicyError, match=r"expects observations of shape \(3,\)"):
+        load_policy_controller(str(tmp_path / "pend.zip"), SimParams(), RewardSpec())
