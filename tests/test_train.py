@@ -58,7 +58,7 @@ def test_training_aids_terminate_early_and_clip():
     env.reset(seed=0)
     ended = False
     for _ in range(500):
-        _, r, term, trunc, info = env.step(np.array([1.0], np.float32))  # full push: the pendulum tips
+        _, r, term, _, info = env.step(np.array([1.0], np.float32))  # full push: the pendulum tips
         assert r >= -7.0
         if term:
             ended = True

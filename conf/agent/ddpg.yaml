@@ -10,13 +10,13 @@ learning_rate: 1.0e-3         # paper: alpha = 0.001
 gamma: 0.99                   # paper
 batch_size: 256               # paper: 512
 buffer_size: 200000           # (paper: silent)
-learning_starts: 2000         # (paper: silent) random-policy warm-up steps
+learning_starts: 5000         # (paper: silent) random-policy warm-up steps
 train_freq: 1
 gradient_steps: 1
 tau: 0.005                    # target-network soft update (paper: silent)
 noise:
   kind: annealed_ou           # keras-rl's OU process with linearly annealed scale
-  sigma: 0.3                  # keras-rl's usual 0.3 (paper: silent)
+  sigma: 0.2                  # (paper: silent) keras-rl examples use 0.3; 0.2 x 20 N is already strong
   sigma_min: 0.02
   anneal_fraction: 0.8
   theta: 0.15
@@ -26,6 +26,6 @@ aids:                         # training only; evaluation always uses the paper'
   obs_clip: 10.0
   reward_scale: 1.0
   reward_clip: 10.0           # no single step below -10 in training (a divergence is -1e7)
-  terminate_angle_deg: 90.0   # a fallen pendulum ends the training episode...
-  terminate_penalty: -10.0    # ...with this reward
+  terminate_angle_deg: null   # early termination taught the agent to fall fast (a small penalty
+  terminate_penalty: 0.0      # is cheaper than the cost of staying fallen), so it is off
 extra: {}

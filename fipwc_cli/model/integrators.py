@@ -11,35 +11,40 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+from numba.extending import register_jitable
 
 from fipwc_cli.model.dynamics import accel_s, m_phi_of
 from fipwc_cli.model.params import PlantParams
 
 
+@register_jitable
+def _f(z, zd, phi, phid, th, thd, F, k1, k2, b1, b2, b3, m_t, m_b, m_c, L, g, m_phi):
+    """ẋ for one run, as a tuple (scalars stay in registers)."""
+    zdd, phidd, thdd = accel_s(zd, phi, phid, th, thd, F, k1, k2, b1, b2, b3, m_t, m_b, m_c, L, g, m_phi)
+    return zd, zdd, phid, phidd, thd, thdd
+
+
 @njit(cache=True)
 def _rk4_kernel(x, F, k1, k2, b1, b2, b3, m_t, m_b, m_c, L, g, m_phi, dt, out):  # pragma: no cover - jit
-    n = x.shape[0]
-    s = np.empty(6)
-    ks = np.empty((4, 6))
-    for i in range(n):
-        for stage in range(4):
-            if stage == 0:
-                for j in range(6):
-                    s[j] = x[i, j]
-            else:
-                h = dt if stage == 3 else 0.5 * dt
-                for j in range(6):
-                    s[j] = x[i, j] + h * ks[stage - 1, j]
-            zdd, phidd, thdd = accel_s(s[1], s[2], s[3], s[4], s[5], F[i], k1[i], k2[i], b1[i], b2[i], b3[i],
-                                       m_t, m_b, m_c, L, g, m_phi)
-            ks[stage, 0] = s[1]
-            ks[stage, 1] = zdd
-            ks[stage, 2] = s[3]
-            ks[stage, 3] = phidd
-            ks[stage, 4] = s[5]
-            ks[stage, 5] = thdd
-        for j in range(6):
-            out[i, j] = x[i, j] + (dt / 6.0) * (ks[0, j] + 2.0 * ks[1, j] + 2.0 * ks[2, j] + ks[3, j])
+    """RK4 over every run (serial: a parallel loop stalls when the cores are shared with torch or other jobs)."""
+    h = 0.5 * dt
+    for i in range(x.shape[0]):
+        P = (F[i], k1[i], k2[i], b1[i], b2[i], b3[i], m_t, m_b, m_c, L, g, m_phi)
+        x0, x1, x2, x3, x4, x5 = x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5]
+        a0, a1, a2, a3, a4, a5 = _f(x0, x1, x2, x3, x4, x5, *P)
+        b0, b1_, b2_, b3_, b4, b5 = _f(x0 + h * a0, x1 + h * a1, x2 + h * a2, x3 + h * a3, x4 + h * a4,
+                                       x5 + h * a5, *P)
+        c0, c1, c2, c3, c4, c5 = _f(x0 + h * b0, x1 + h * b1_, x2 + h * b2_, x3 + h * b3_, x4 + h * b4,
+                                    x5 + h * b5, *P)
+        d0, d1, d2, d3, d4, d5 = _f(x0 + dt * c0, x1 + dt * c1, x2 + dt * c2, x3 + dt * c3, x4 + dt * c4,
+                                    x5 + dt * c5, *P)
+        w = dt / 6.0
+        out[i, 0] = x0 + w * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+        out[i, 1] = x1 + w * (a1 + 2.0 * b1_ + 2.0 * c1 + d1)
+        out[i, 2] = x2 + w * (a2 + 2.0 * b2_ + 2.0 * c2 + d2)
+        out[i, 3] = x3 + w * (a3 + 2.0 * b3_ + 2.0 * c3 + d3)
+        out[i, 4] = x4 + w * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
+        out[i, 5] = x5 + w * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
     return out
 
 

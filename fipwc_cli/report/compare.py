@@ -43,6 +43,9 @@ def check_compare_config(cfg: DictConfig) -> None:
         if not Path(c.from_dir).is_dir():
             raise ConfigError(f"compare --from folder {c.from_dir!r} does not exist; pass a report folder "
                               f"(outputs/compare/...) or a folder of studies")
+        from fipwc_cli.report.render import load_results
+
+        load_results(Path(c.from_dir), bool(c.allow_mixed))  # missing, corrupt or mixed studies fail here
         return
     if not c.controllers or not c.scenarios:
         raise ConfigError("compare.controllers and compare.scenarios must each name at least one entry")

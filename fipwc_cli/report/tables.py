@@ -101,7 +101,8 @@ def table1_display(t: pd.DataFrame) -> pd.DataFrame:
 
 def markdown(df: pd.DataFrame) -> str:
     cols = list(df.columns)
-    lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" if i == 0 else "---:" for i in range(len(cols))) + "|"]
+    rule = "|" + "|".join("---" if i == 0 else "---:" for i in range(len(cols))) + "|"
+    lines = ["| " + " | ".join(cols) + " |", rule]
     lines += ["| " + " | ".join(str(v) for v in r) + " |" for r in df.itertuples(index=False)]
     return "\n".join(lines) + "\n"
 

@@ -3,8 +3,8 @@
 | column            | type    | unit  | meaning                                                     |
 |-------------------|---------|-------|-------------------------------------------------------------|
 | study             | string  |       | study id (controller, scenario and config hash)             |
-| controller        | string  |       | controller name (zero, pd, lqr, policy)                     |
-| scenario          | string  |       | disturbance preset (+ uncertainty preset if not the paper's) |
+| controller        | string  |       | controller label: zero, pd, lqr, or a policy's label (ddpg)  |
+| scenario          | string  |       | disturbance preset, + each non-default interpretation         |
 | run               | int64   |       | run index i within the study                                 |
 | seed              | int64   |       | study seed s; run i draws from the stream (s, i)              |
 | k1, k2            | float64 | N/m   | sampled spring stiffnesses                                   |
@@ -13,11 +13,11 @@
 | reward            | float64 |       | episode reward Σ r_k (the paper's eq. 12 and divergence rule) |
 | steps             | int64   |       | steps simulated (= 1000 unless diverged)                     |
 | diverged          | bool    |       | a state left ±1e9 or went non-finite                         |
-| max_abs_phi_deg   | float64 | deg   | max |φ| before any divergence                               |
-| max_abs_theta_deg | float64 | deg   | max |θ| before any divergence                               |
-| max_abs_z         | float64 | m     | max |z| before any divergence                               |
+| max_abs_phi_deg   | float64 | deg   | largest abs(φ) before any divergence                          |
+| max_abs_theta_deg | float64 | deg   | largest abs(θ) before any divergence                          |
+| max_abs_z         | float64 | m     | largest abs(z) before any divergence                          |
 | rms_force         | float64 | N     | RMS of the applied (saturated) force                         |
-| max_abs_force     | float64 | N     | max |F| applied                                             |
+| max_abs_force     | float64 | N     | largest abs(F) applied                                        |
 | saturated_frac    | float64 |       | share of steps where the requested force hit F_max           |
 """
 

@@ -1,0 +1,104 @@
+"""`fipwc compare` end to end: files, numbers recomputed from Parquet, --from byte for byte, mixing guard."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from fipwc_cli.report.tables import PAPER_TABLE1
+
+ARGS = ["compare", "--runs", "12", "--controllers", "pd,zero", "--no-progress", "sim.duration=0.3",
+        "mc.bootstrap=100"]
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    from tests.conftest import run_cli
+
+    cwd = tmp_path_factory.mktemp("cmp")
+    r = run_cli(ARGS, cwd)
+    assert r.returncode == 0, r.stderr
+    (out,) = list((cwd / "outputs" / "compare").glob("*/*"))
+    return cwd, out
+
+
+def test_every_table_and_figure_exists(report):
+    _, out = report
+    for f in ("table1.md", "table1.csv", "table1.tex", "paired.md", "paired.csv", "README.md", "config.yaml",
+              "figures/reward_ecdf.png", "figures/reward_vs_k.png", "figures/ou_disturbances.png"):
+        assert (out / f).stat().st_size > 0, f
+    for c in ("pd", "zero"):
+        for s in ("paper", "no_zdot"):
+            for what in ("angles", "force", "motion"):
+                assert (out / "figures" / f"{c}-{s}-{what}.png").stat().st_size > 0
+    readme = (out / "README.md").read_text()
+    assert "figures/pd-no_zdot-angles.png" in readme and "the paper's Fig. 5" in readme
+    assert len(list((out / "studies").iterdir())) == 4
+
+
+def test_table_numbers_equal_those_recomputed_from_parquet(report):
+    _, out = report
+    t = pd.read_csv(out / "table1.csv")
+    assert t["Control System"].tolist()[:2] == ["PD no d_ż", "PD"]  # the paper's row order
+    for _, row in t.iterrows():
+        (sdir,) = [d for d in (out / "studies").iterdir()
+                   if d.name.startswith(f"{row['controller']}-{row['scenario']}-")]
+        r = pd.read_parquet(sdir / "results.parquet")["reward"].to_numpy()
+        assert row["Average"] == pytest.approx(r.mean(), rel=1e-12)
+        assert row["Standard Deviation"] == pytest.approx(r.std(ddof=1), rel=1e-12)
+        assert row["Median"] == pytest.approx(np.median(r), rel=1e-12)
+        assert row["P5"] == pytest.approx(np.percentile(r, 5), rel=1e-12)
+        assert row["Runs"] == 12
+        paper = PAPER_TABLE1.get((row["controller"], row["scenario"]))
+        if paper:
+            assert row["Paper Average"] == paper[0]
+        md = (out / "table1.md").read_text()
+        assert f"{r.mean():,.2f}" in md
+    p = pd.read_csv(out / "paired.csv")
+    for _, row in p.iterrows():
+        a, b = (pd.read_parquet(next((out / "studies").glob(f"{c}-{row['scenario']}-*")) / "results.parquet")
+                .set_index("run")["reward"] for c in (row["A"], row["B"]))
+        assert row["mean(A-B)"] == pytest.approx((a - b).mean(), rel=1e-12)
+        assert row["share A>B"] == pytest.approx(((a - b) > 0).mean())
+
+
+def test_from_reproduces_tables_byte_for_byte(report, cli):
+    _, out = report
+    r = cli("compare", "--from", str(out), "mc.bootstrap=100")
+    assert r.returncode == 0, r.stderr
+    (again,) = list((cli.cwd / "outputs" / "compare").glob("*/*"))
+    for f in ("table1.md", "table1.csv", "table1.tex", "paired.md", "paired.csv"):
+        assert (again / f).read_bytes() == (out / f).read_bytes(), f
+    assert (again / "figures" / "pd-paper-motion.png").exists()
+
+
+def test_second_compare_reuses_the_studies(report):
+    from tests.conftest import run_cli
+
+    cwd, _ = report
+    r = run_cli(ARGS, cwd)
+    assert r.returncode == 0, r.stderr
+    assert r.stderr.count("Reusing study") == 4
+
+
+def test_compare_refuses_mixed_configs_and_corrupt_parts(report, tmp_path, cli):
+    import shutil
+
+    _, out = report
+    mixed = tmp_path / "mixed"
+    shutil.copytree(out / "studies", mixed / "studies")
+    one = next((mixed / "studies").iterdir())
+    ident = json.loads((one / "identity.json").read_text())
+    ident["sim"]["F_max"] = 5.0
+    (one / "identity.json").write_text(json.dumps(ident))
+    r = cli("compare", "--from", str(mixed))
+    assert r.returncode != 0 and "differ in ['sim']" in r.stderr and "allow_mixed" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    r = cli("compare", "--from", str(mixed), "--allow-mixed")
+    assert r.returncode == 0, r.stderr
+    (one / "results.parquet").write_bytes(b"garbage")
+    r = cli("compare", "--from", str(mixed), "--allow-mixed")
+    assert r.returncode != 0 and "corrupt Parquet file" in r.stderr
+    r = cli("compare", "--from", str(tmp_path / "absent"))
+    assert r.returncode != 0 and "does not exist" in r.stderr
