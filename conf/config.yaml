@@ -14,6 +14,7 @@ defaults:
   - _self_
 
 seed: 0  # study seed: run i of the study draws its plant and gusts from (seed, i)
+threads: null  # threads per job (torch, numba, BLAS); null: cores // parallel jobs
 
 hydra:
   run:

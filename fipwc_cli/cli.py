@@ -177,9 +177,8 @@ def evaluate(
     """
     _positive("runs", runs)
     _positive("chunk_size", chunk_size)
-    if label is None:
-        label = _policy_label(model_path)
-    ovs = ["controller=policy", f"controller.path={_quote(model_path)}", f"controller.label={label}",
+    ovs = ["controller=policy", f"controller.path={_quote(model_path)}",
+           *([f"controller.label={label}"] if label else []),
            *(overrides or []),
            *_ov({"mc.runs": runs, "seed": seed, "mc.chunk_size": chunk_size, "mc.resume": resume or None,
                  "mc.progress": None if progress else False})]
@@ -216,22 +215,6 @@ def compare(
 def _quote(v: str) -> str:
     """Quote a path for a Hydra override (paths may hold '=', ',' or spaces)."""
     return "'" + v.replace("\\", "\\\\").replace("'", "\\'") + "'"
-
-
-def _policy_label(model_path: str) -> str:
-    """``ddpg`` for outputs/models/ddpg-seed0/model.zip and shipped:ddpg; else ``policy``."""
-    if model_path.startswith("shipped:"):
-        return model_path.split(":", 1)[1] or "policy"
-    p = Path(model_path)
-    folder = p if p.is_dir() else p.parent
-    cfg = folder / "config.yaml"
-    if cfg.is_file():
-        import re
-
-        m = re.search(r"^agent:\n(?:  .*\n)*?  name: (\S+)", cfg.read_text(), re.M)
-        if m:
-            return m.group(1)
-    return "policy"
 
 
 def _raw_value(e, argv: list[str]) -> str | None:

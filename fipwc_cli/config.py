@@ -167,6 +167,7 @@ class CompareConf:
 @dataclass
 class Config:
     seed: int = 0
+    threads: int | None = None  # per job; null: cores // parallel jobs (fipwc_cli/threads.py)
     plant: PlantConf = field(default_factory=PlantConf)
     disturbance: DisturbanceConf = field(default_factory=DisturbanceConf)
     uncertainty: UncertaintyConf = field(default_factory=UncertaintyConf)

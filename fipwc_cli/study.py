@@ -25,6 +25,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from fipwc_cli import config as C
 from fipwc_cli.controllers import build as build_controller
+from fipwc_cli.controllers import default_label
 from fipwc_cli.model.linearize import open_loop_stable
 from fipwc_cli.results import store
 from fipwc_cli.results.summary import study_summary, summary_markdown
@@ -87,7 +88,7 @@ class StudySpec:
 def spec_from_cfg(cfg: DictConfig) -> StudySpec:
     C.check_mc(cfg)
     ident = identity(cfg)
-    ctrl = str(cfg.controller.get("label") or cfg.controller.name)
+    ctrl = default_label(OmegaConf.to_container(cfg.controller, resolve=True))
     scen = C.scenario_name(cfg)
     sid = f"{ctrl}-{scen}-{identity_hash(ident)}"
     return StudySpec(study=sid, controller=ctrl, scenario=scen, seed=int(cfg.seed), runs=int(cfg.mc.runs),

@@ -68,10 +68,15 @@ def _print_summary(d) -> None:
 def hydra_task(cfg: DictConfig) -> object:
     """The function decorated by ``hydra.main`` in :mod:`fipwc_cli.cli`."""
     from hydra.core.hydra_config import HydraConfig
+    from omegaconf import OmegaConf
 
     from fipwc_cli.errors import USER_ERRORS
+    from fipwc_cli.threads import configure_threads
 
-    command = HydraConfig.get().job.name
+    hc = HydraConfig.get()
+    command = hc.job.name
+    launcher = OmegaConf.to_container(hc.launcher, resolve=True) if "launcher" in hc else None
+    configure_threads(cfg, launcher if hc.mode.name == "MULTIRUN" else None)
     try:
         return run_command(cfg, command)
     except USER_ERRORS as e:

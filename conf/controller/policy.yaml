@@ -1,4 +1,6 @@
-# A trained stable-baselines3 actor (DDPG/TD3/SAC .zip). Set the path: controller.path=PATH
+# A trained stable-baselines3 actor (DDPG/TD3/SAC .zip): controller=policy controller.path=PATH.
+# label names it in results; null uses the model's run folder (e.g. ddpg-seed0).
 name: policy
+label: null
 path: null
 device: cpu

@@ -27,6 +27,17 @@ class ControllerError(ValueError):
     """A bad controller config; one line naming the value and the fix."""
 
 
+def default_label(conf: dict[str, Any]) -> str:
+    """The controller's name in results: its ``label``, else the kind, else (policies) the model's run folder."""
+    if conf.get("label"):
+        return str(conf["label"])
+    if conf.get("name") == "policy":
+        from fipwc_cli.controllers.policy import policy_label
+
+        return policy_label(conf.get("path"))
+    return str(conf.get("name"))
+
+
 def build(conf: dict[str, Any], plant, sim, reward) -> Controller:
     """Build the controller described by ``conf`` (a plain dict of the ``controller`` node).
 
@@ -41,7 +52,7 @@ def build(conf: dict[str, Any], plant, sim, reward) -> Controller:
     if extra:
         raise ControllerError(f"unknown key(s) {sorted(extra)} for controller {name!r}; "
                               f"allowed: {sorted(KEYS[name] - {'name'})}")
-    label = conf.get("label") or name
+    label = conf.get("label") or default_label(conf)
     ctrl = _build(name, conf, plant, sim, reward)
     ctrl.name = str(label)
     return ctrl

@@ -53,6 +53,20 @@ def resolve_path(path: str | None) -> Path:
     return p
 
 
+def policy_label(path: str | None) -> str:
+    """A readable default label: ``shipped:ddpg`` → ``ddpg``; ``outputs/models/td3-seed1/model.zip`` →
+    ``td3-seed1`` (its run folder); any other file → its stem."""
+    if not path:
+        return "policy"
+    if str(path).startswith("shipped:"):
+        return str(path).split(":", 1)[1] or "policy"
+    p = Path(path)
+    folder = p if p.is_dir() else p.parent
+    if (folder / "config.yaml").is_file() and (folder / "model.zip").exists():
+        return folder.name
+    return p.stem
+
+
 def _inspect(p: Path) -> str:
     """Check the file is an SB3 DDPG/TD3/SAC zip with a (6,) observation; returns 'td3' or 'sac'."""
     try:
