@@ -84,6 +84,7 @@ class SimConf:
 class MCConf:
     runs: int = 10000
     chunk_size: int = 1000
+    workers: int = 1  # worker processes simulating chunks in parallel (numbers do not change)
     resume: bool = False
     studies_dir: str = "outputs/studies"
     record: bool = False  # keep full trajectories (memory: runs x steps x 6 x 8 bytes)
@@ -116,6 +117,7 @@ class AidsConf:
     reward_clip: float | None = None  # floor on each scaled training reward
     terminate_angle_deg: float | None = None  # end training episodes when |φ| or |θ| exceeds this
     terminate_penalty: float = 0.0  # reward of that final step
+    action_repeat: int = 1  # hold each training action for this many steps (evaluation: every step)
 
 
 @dataclass
@@ -134,6 +136,7 @@ class AgentConf:
     train_freq: int = 1
     gradient_steps: int = 1
     tau: float = 0.005
+    final_layer_init: float | None = 3e-3  # actor's last layer ~ U(±v) (Lillicrap et al.); null: SB3 default
     noise: NoiseConf = field(default_factory=NoiseConf)
     aids: AidsConf = field(default_factory=AidsConf)
     extra: dict[str, Any] = field(default_factory=dict)  # algorithm-specific SB3 kwargs (e.g. ent_coef)
@@ -255,6 +258,8 @@ def check_mc(cfg: DictConfig) -> None:
         raise ConfigError(f"runs must be a positive integer, got {m.runs}; pass e.g. --runs 1000")
     if m.chunk_size <= 0:
         raise ConfigError(f"mc.chunk_size must be a positive integer, got {m.chunk_size}")
+    if m.workers <= 0:
+        raise ConfigError(f"mc.workers must be a positive integer, got {m.workers}; pass e.g. --workers 2")
     if cfg.seed < 0:
         raise ConfigError(f"seed must be a non-negative integer, got {cfg.seed}; pass e.g. --seed 0")
     if m.bootstrap < 0:

@@ -136,8 +136,37 @@ def _sigint_after_chunk():
         signal.signal(signal.SIGINT, old)
 
 
+_WORKER_CACHE: dict = {}
+
+
+def _chunk_runs(c: int, chunk: int, runs: int) -> np.ndarray:
+    return np.arange(c * chunk, min((c + 1) * chunk, runs))
+
+
+def _run_chunk(cfg_yaml: str, c: int, threads: int) -> int:
+    """Worker-process entry: simulate chunk ``c`` and write its part (the scenario and controller are
+    built once per worker and cached)."""
+    key = hash(cfg_yaml)
+    if key not in _WORKER_CACHE:
+        import torch
+
+        torch.set_num_threads(threads)
+        cfg = OmegaConf.create(cfg_yaml)
+        spec, sc = spec_from_cfg(cfg), scenario_from_cfg(cfg)
+        _WORKER_CACHE.clear()
+        _WORKER_CACHE[key] = (cfg, spec, sc, controller_from_cfg(cfg, sc))
+    cfg, spec, sc, ctrl = _WORKER_CACHE[key]
+    res = rollout(ctrl, sc, spec.seed, _chunk_runs(c, int(cfg.mc.chunk_size), spec.runs))
+    store.write_table(store.part_path(spec.directory, c), batch_frame(res, spec, sc))
+    return c
+
+
 def run_study(cfg: DictConfig, resume_hint: str = "rerun the same command with --resume") -> Path:
-    """Run (or continue, with ``mc.resume``) the study ``cfg`` describes; returns its folder."""
+    """Run (or continue, with ``mc.resume``) the study ``cfg`` describes; returns its folder.
+
+    Chunks are simulated in this process, or with ``mc.workers > 1`` in that many worker processes;
+    either way each chunk's part file is written atomically and the numbers are identical.
+    """
     from fipwc_cli.progress import progress_bar
 
     spec = spec_from_cfg(cfg)
@@ -156,16 +185,25 @@ def run_study(cfg: DictConfig, resume_hint: str = "rerun the same command with -
     n_chunks = -(-spec.runs // chunk)
     todo = [c for c in range(n_chunks) if not (cfg.mc.resume and store.part_path(d, c).exists())]
     steps = sc.sim.steps
+    workers = min(int(cfg.mc.workers), len(todo)) if todo else 1
     with progress_bar(f"{spec.controller} / {spec.scenario}", total=spec.runs * steps,
                       enabled=bool(cfg.mc.progress)) as advance, _sigint_after_chunk() as sig:
-        advance((n_chunks - len(todo)) * chunk * steps if todo else spec.runs * steps)
-        for c in todo:
-            runs = np.arange(c * chunk, min((c + 1) * chunk, spec.runs))
-            res = rollout(ctrl, sc, spec.seed, runs, on_step=lambda k, n=len(runs): advance(n))
-            store.write_table(store.part_path(d, c), batch_frame(res, spec, sc))
-            if sig["hit"] and c != todo[-1]:
-                raise StudyInterrupted(f"study {spec.study} stopped after chunk {c + 1}/{n_chunks}; "
-                                       f"to continue, {resume_hint}")
+        done = sorted(set(range(n_chunks)) - set(todo))
+        advance(sum(len(_chunk_runs(c, chunk, spec.runs)) for c in done) * steps)
+
+        def stop(c_done: int) -> None:
+            raise StudyInterrupted(f"study {spec.study} stopped with {c_done}/{n_chunks} chunks written; "
+                                   f"to continue, {resume_hint}")
+
+        if workers <= 1:
+            for c in todo:
+                runs = _chunk_runs(c, chunk, spec.runs)
+                res = rollout(ctrl, sc, spec.seed, runs, on_step=lambda k, n=len(runs): advance(n))
+                store.write_table(store.part_path(d, c), batch_frame(res, spec, sc))
+                if sig["hit"] and c != todo[-1]:
+                    stop(len(done) + todo.index(c) + 1)
+        else:
+            _run_parallel(cfg, todo, workers, chunk, spec, steps, advance, sig, stop)
     frames = [store.read_part(store.part_path(d, c)) for c in range(n_chunks)]
     df = pd.concat(frames, ignore_index=True)
     store.write_table(d / "results.parquet", df)
@@ -173,3 +211,28 @@ def run_study(cfg: DictConfig, resume_hint: str = "rerun the same command with -
     store.write_json(d / "summary.json", summ)
     store.write_text(d / "summary.md", summary_markdown(summ))
     return d
+
+
+def _run_parallel(cfg, todo, workers, chunk, spec, steps, advance, sig, stop) -> None:
+    import multiprocessing as mp
+    import os
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    threads = max(1, int(os.environ.get("FIPWC_THREADS", os.cpu_count() or 1)) // workers)
+    cfg_yaml = OmegaConf.to_yaml(cfg, resolve=True)
+    # spawn, not fork: torch and numba keep thread pools that do not survive a fork.
+    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as ex:
+        pending = {ex.submit(_run_chunk, cfg_yaml, c, threads) for c in todo}
+        finished = 0
+        while pending:
+            done, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
+            for f in done:
+                c = f.result()
+                finished += 1
+                advance(len(_chunk_runs(c, chunk, spec.runs)) * steps)
+            if sig["hit"] and pending:
+                for f in pending:
+                    f.cancel()
+                wait(pending)
+                written = sum(store.part_path(spec.directory, c).exists() for c in range(-(-spec.runs // chunk)))
+                stop(written)

@@ -82,3 +82,15 @@ def hydra_task(cfg: DictConfig) -> object:
     except USER_ERRORS as e:
         print(f"Error: {e}", file=sys.stderr)
         raise SystemExit(2) from None
+    except KeyboardInterrupt:
+        print("Error: interrupted; finished chunks and checkpoints are kept, rerun with --resume", file=sys.stderr)
+        raise SystemExit(130) from None
+    except OSError as e:
+        import os
+
+        if os.environ.get("HYDRA_FULL_ERROR") == "1":
+            raise
+        where = f" {e.filename}" if getattr(e, "filename", None) else ""
+        print(f"Error: could not write{where}: {e.strerror or e}; free some space or choose another output "
+              f"folder (mc.studies_dir, train.out_dir, hydra.run.dir)", file=sys.stderr)
+        raise SystemExit(2) from None

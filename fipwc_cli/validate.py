@@ -46,6 +46,32 @@ def compose(overrides: list[str]) -> DictConfig:
         return hcompose(config_name="config", overrides=overrides)
 
 
+MIN_FREE_BYTES = 50 * 2**20
+
+
+def check_writable(path: str, key: str) -> None:
+    """The folder ``path`` (config key ``key``) can be created and written, with some free space."""
+    import os
+    import shutil
+    from pathlib import Path
+
+    from fipwc_cli.config import ConfigError
+
+    p = Path(path).absolute()
+    anc = p
+    while not anc.exists():
+        anc = anc.parent
+    if not anc.is_dir():
+        raise ConfigError(f"{key}={path!r} cannot be created: {anc} is a file, not a folder; choose another {key}")
+    if not os.access(anc, os.W_OK | os.X_OK):
+        raise ConfigError(f"{key}={path!r} is not writable ({anc}); choose a folder you can write, e.g. "
+                          f"{key}=outputs/...")
+    free = shutil.disk_usage(anc).free
+    if free < MIN_FREE_BYTES:
+        raise ConfigError(f"{key}={path!r}: only {free / 2**20:.1f} MiB free on its disk; free some space "
+                          f"or choose another {key}")
+
+
 def check_config(command: str, cfg: DictConfig) -> None:
     """Domain checks that the schemas cannot express (signs, NaN, controller keys, files)."""
     from fipwc_cli import config as C
@@ -54,6 +80,10 @@ def check_config(command: str, cfg: DictConfig) -> None:
                 C.build_reward(cfg))
     if command in ("mc", "evaluate"):
         C.check_mc(cfg)
+    if command in ("mc", "evaluate", "compare"):
+        check_writable(str(cfg.mc.studies_dir), "mc.studies_dir")
+    if command == "train":
+        check_writable(str(cfg.train.out_dir), "train.out_dir")
     if command == "simulate" and cfg.simulate.run < 0:
         raise C.ConfigError(f"simulate.run must be a non-negative integer, got {cfg.simulate.run}")
     if command in ("mc", "evaluate", "simulate"):

@@ -15,8 +15,9 @@ REPO = Path(__file__).resolve().parents[1]
 def run_cli(args: list[str], cwd: Path, timeout: float = 300, env: dict | None = None
             ) -> subprocess.CompletedProcess:
     """Run ``fipwc ARGS`` in a subprocess (a real process: real Hydra, real exit codes)."""
-    e = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
+    e = {**os.environ, "PYTHONUNBUFFERED": "1"}
     e.pop("HYDRA_FULL_ERROR", None)
+    e.update(env or {})
     return subprocess.run([sys.executable, "-m", "fipwc_cli.cli", *args], cwd=cwd, env=e, capture_output=True,
                           text=True, timeout=timeout)
 

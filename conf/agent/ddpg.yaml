@@ -14,6 +14,7 @@ learning_starts: 5000         # (paper: silent) random-policy warm-up steps
 train_freq: 1
 gradient_steps: 1
 tau: 0.005                    # target-network soft update (paper: silent)
+final_layer_init: 3.0e-3      # actor output layer ~ U(±3e-3) as in the DDPG paper: the first policy is ~F = 0
 noise:
   kind: annealed_ou           # keras-rl's OU process with linearly annealed scale
   sigma: 0.2                  # (paper: silent) keras-rl examples use 0.3; 0.2 x 20 N is already strong

@@ -15,6 +15,7 @@ learning_starts: 100          # keras-rl nb_steps_warmup (paper: silent)
 train_freq: 1
 gradient_steps: 1
 tau: 0.001                    # keras-rl target_model_update=1e-3 (paper: silent)
+final_layer_init: 3.0e-3      # keras-rl's DDPG examples and the DDPG paper init the output layer this way (paper: silent)
 noise:
   kind: annealed_ou
   sigma: 0.3

@@ -1,5 +1,6 @@
 runs: 10000         # Monte Carlo runs per study (the paper: 10,000)
 chunk_size: 1000    # runs per Parquet part file; results do not depend on it
+workers: 1          # processes simulating chunks in parallel; results do not depend on it
 resume: false       # skip chunks already written
 studies_dir: outputs/studies  # studies are stored by config hash under here
 record: false       # keep full trajectories (memory heavy)

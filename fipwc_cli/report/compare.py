@@ -141,6 +141,10 @@ def studies_in(src: Path) -> dict[str, Path]:
     """Study folders under ``src``: ``src/studies/*``, any folder with results.parquet, and the
     study folders named by ``study_dir.txt`` pointers (written by `fipwc mc` into its Hydra folder)."""
     found: dict[str, Path] = {}
+    for d in sorted((src / "studies").glob("*")) if (src / "studies").is_dir() else []:
+        if d.is_dir() and not (d / "results.parquet").exists():
+            raise store.StudyError(f"study {d} has no results.parquet (missing or unfinished); rerun "
+                                   f"`fipwc compare` without --from, or remove that folder")
     for f in sorted(src.rglob("results.parquet")):
         found.setdefault(f.parent.name, f.parent)
     for ptr in sorted(src.rglob("study_dir.txt")):

@@ -29,7 +29,7 @@ def check_mixing(idents: dict[str, dict], allow_mixed: bool) -> None:
     """Refuse studies whose configs differ in anything but controller and scenario (unless allowed)."""
     def core(i: dict) -> dict:
         return {k: v for k, v in i.items() if k not in ("controller", *LABEL_KEYS)} | {
-            "plant": {k: v for k, v in i["plant"].items() if k != "tip_phi_gravity"}}
+            "plant": {k: v for k, v in (i.get("plant") or {}).items() if k != "tip_phi_gravity"}}
 
     items = list(idents.items())
     if not items or allow_mixed:
@@ -47,8 +47,8 @@ def load_results(src: Path, allow_mixed: bool) -> tuple[pd.DataFrame, dict[str, 
     studies = studies_in(src)
     if not studies:
         raise store.StudyError(f"no studies (results.parquet) under {src}; run `fipwc compare` or `fipwc mc` first")
-    check_mixing(load_identities(studies), allow_mixed)
     frames = [store.read_results(d) for d in studies.values()]
+    check_mixing(load_identities(studies), allow_mixed)
     df = pd.concat(frames, ignore_index=True)
     dup = df.groupby(["controller", "scenario"])["study"].nunique()
     if (dup > 1).any():

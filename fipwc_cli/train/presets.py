@@ -45,6 +45,8 @@ def check_train_config(cfg: DictConfig) -> None:
         sc = list(a.aids.obs_scale)
         if len(sc) != 6 or not all(math.isfinite(float(v)) and float(v) > 0 for v in sc):
             raise ConfigError(f"agent.aids.obs_scale must be 6 positive numbers or null, got {sc}")
+    if int(a.aids.action_repeat) < 1:
+        raise ConfigError(f"agent.aids.action_repeat must be a positive integer, got {a.aids.action_repeat}")
     if t.device not in DEVICES:
         raise ConfigError(f"train.device must be one of {list(DEVICES)}, got {t.device!r}")
     for key in ("n_envs", "eval_freq", "eval_runs", "checkpoint_freq"):
@@ -52,6 +54,14 @@ def check_train_config(cfg: DictConfig) -> None:
             raise ConfigError(f"train.{key} must be a positive integer, got {t[key]}")
     if int(cfg.seed) < 0:
         raise ConfigError(f"seed must be a non-negative integer, got {cfg.seed}")
+    if a.extra:
+        import inspect
+
+        allowed = set(inspect.signature(algo_class(a.algo).__init__).parameters) - {"self", "policy", "env"}
+        bad = sorted(set(a.extra) - allowed)
+        if bad:
+            raise ConfigError(f"agent.extra has key(s) {bad} that {a.algo.upper()} does not accept; "
+                              f"see stable-baselines3's {a.algo.upper()} arguments")
 
 
 def algo_class(name: str):
@@ -126,6 +136,29 @@ def make_model(cfg: DictConfig, env, tensorboard_log: str | None):
     if noise is not None:
         kwargs["action_noise"] = noise
     try:
-        return cls("MlpPolicy", env, **kwargs, **extra)
+        model = cls("MlpPolicy", env, **kwargs, **extra)
     except TypeError as e:
         raise ConfigError(f"agent.extra has a key {a.algo.upper()} does not accept: {e}") from None
+    if a.final_layer_init is not None:
+        init_final_layer(model, float(a.final_layer_init), int(cfg.seed))
+    return model
+
+
+def init_final_layer(model, v: float, seed: int) -> None:
+    """Draw the actor's output layer from U(−v, v), as DDPG's authors do (Lillicrap et al., 2016).
+
+    The first policy is then close to F = 0, which is a fair start here (the open-loop plant is
+    stable for ~89% of the draws), instead of a random state feedback that can destabilise it.
+    """
+    import torch
+
+    actor = model.actor
+    last = actor.mu if isinstance(actor.mu, torch.nn.Linear) else \
+        [m for m in actor.mu if isinstance(m, torch.nn.Linear)][-1]
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for t in (last.weight, last.bias):
+            t.copy_(torch.rand(t.shape, generator=g) * 2 * v - v)
+    target = getattr(model, "actor_target", None)
+    if target is not None:
+        target.load_state_dict(actor.state_dict())

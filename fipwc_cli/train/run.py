@@ -54,7 +54,8 @@ def make_env(cfg: DictConfig, d: Path, index: int):
                            reward_clip=None if aids.reward_clip is None else float(aids.reward_clip),
                            terminate_angle_deg=None if aids.terminate_angle_deg is None
                            else float(aids.terminate_angle_deg),
-                           terminate_penalty=float(aids.terminate_penalty))
+                           terminate_penalty=float(aids.terminate_penalty),
+                           action_repeat=int(aids.action_repeat))
         return Monitor(env, filename=str(d / f"monitor-{index}"))
 
     return _make

@@ -64,28 +64,3 @@ def test_simulate_writes_trajectory_and_figures(cli):
         assert (out / f).stat().st_size > 0, f
     traj = pd.read_parquet(out / "trajectory.parquet")
     assert len(traj) == 51 and traj["t"].iloc[-1] == pytest.approx(0.5)
-
-
-@pytest.mark.parametrize("args, fragment", [
-    (["mc", "--runs", "-3"], "runs must be a positive integer, got -3"),
-    (["mc", "--runs", "abc"], "abc"),
-    (["mc", "mc.runs=0"], "runs must be a positive integer, got 0"),
-    (["mc", "foo=1"], "foo"),
-    (["mc", "sim.dt=0"], "sim.dt must be a positive finite number, got 0.0"),
-    (["mc", "sim.F_max=-5"], "sim.F_max must be a positive finite number, got -5.0"),
-    (["mc", "controller=bogus"], "bogus"),
-    (["mc", "controller.gains.kp_phi=nan"], "kp_phi must be a finite number"),
-    (["mc", "plant.k1=-1"], "k1 must be non-negative"),
-    (["mc", "plant.m_c=nan"], "m_c must be finite"),
-    (["mc", "disturbance.sigma_is=bogus"], "sigma_is must be 'diffusion' or 'stationary_std'"),
-    (["mc", "-m", "controller=pd,nope"], "nope"),
-    (["simulate", "--run", "-1"], "run must be a non-negative integer"),
-])
-def test_bad_input_is_one_line_nonzero_and_leaves_no_files(cli, args, fragment):
-    r = cli(*args)
-    assert r.returncode != 0
-    err = r.stderr.strip()
-    assert fragment in err, err
-    assert "Traceback" not in err
-    assert len(err.splitlines()) == 1, err
-    assert not (cli.cwd / "outputs").exists()

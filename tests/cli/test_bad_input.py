@@ -1,0 +1,132 @@
+"""The bad-input matrix: every case gives one line naming the value and the fix, no traceback,
+a non-zero exit, and no new files."""
+
+import os
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import run_cli
+
+FILE = "a_regular_file"  # created in the working directory; a folder "inside" it cannot be made
+
+CASES = [
+    # mc: types, signs, unknowns, NaN/inf
+    (["mc", "--runs", "-1"], "runs must be a positive integer, got -1"),
+    (["mc", "--runs", "abc"], "'abc'"),
+    (["mc", "mc.runs=0"], "runs must be a positive integer, got 0"),
+    (["mc", "--seed", "-1"], "seed must be a non-negative integer, got -1"),
+    (["mc", "mc.chunk_size=0"], "mc.chunk_size must be a positive integer, got 0"),
+    (["mc", "mc.workers=0"], "mc.workers must be a positive integer, got 0"),
+    (["mc", "foo=1"], "foo"),
+    (["mc", "sim.dt=0"], "sim.dt must be a positive finite number, got 0.0"),
+    (["mc", "sim.F_max=-5"], "sim.F_max must be a positive finite number, got -5.0"),
+    (["mc", "sim.F_max=inf"], "sim.F_max must be a positive finite number, got inf"),
+    (["mc", "sim.reward.weights=[1,2]"], "reward.weights must be 6 non-negative numbers"),
+    (["mc", "controller=bogus"], "bogus"),
+    (["mc", "controller.gains.kp_phi=nan"], "kp_phi must be a finite number"),
+    (["mc", "controller.gains.kd_theta=inf"], "kd_theta must be a finite number"),
+    (["mc", "+controller.gainz=1"], "unknown key(s) ['gainz']"),
+    (["mc", "plant.k1=-1"], "k1 must be non-negative"),
+    (["mc", "plant.m_c=nan"], "m_c must be finite"),
+    (["mc", "plant.L=inf"], "L must be finite"),
+    (["mc", "plant.m_t=abc"], "m_t"),
+    (["mc", "disturbance.sigma_is=bogus"], "sigma_is must be 'diffusion' or 'stationary_std'"),
+    (["mc", "disturbance.zdot.kappa=0"], "kappa must be positive"),
+    (["mc", "uncertainty.spread=bogus"], "uncertainty.spread must be 'std' or 'variance'"),
+    (["mc", "-m", "controller=pd,nope"], "nope"),
+    (["mc", f"mc.studies_dir={FILE}/studies"], "is a file, not a folder"),
+    (["mc", "--bogus-option"], "No such option: --bogus-option"),
+    # simulate
+    (["simulate", "--run", "-1"], "run must be a non-negative integer"),
+    (["simulate", "simulate.run=abc"], "simulate.run"),
+    (["simulate", "sim.duration=-1"], "sim.duration must be a positive finite number"),
+    # train
+    (["train", "agent=bogus"], "bogus"),
+    (["train", "--steps", "0"], "steps must be a positive integer, got 0"),
+    (["train", "agent.gamma=1.5"], "agent.gamma must be in (0, 1], got 1.5"),
+    (["train", "train.device=tpu"], "train.device must be one of ['cpu', 'cuda', 'auto'], got 'tpu'"),
+    (["train", "agent.actor_layers=[]"], "agent.actor_layers must be a non-empty list"),
+    (["train", "agent.learning_rate=nan"], "agent.learning_rate must be a positive number"),
+    (["train", "+agent.extra.bogus_kw=1"], "['bogus_kw'] that DDPG does not accept"),
+    (["train", f"train.out_dir={FILE}/models"], "is a file, not a folder"),
+    # evaluate: bad model files
+    (["evaluate", "missing.zip"], "model file 'missing.zip' not found"),
+    (["evaluate", "empty.zip"], "not a readable stable-baselines3 model"),
+    (["evaluate", "truncated.zip"], "not a readable stable-baselines3 model"),
+    (["evaluate", FILE], "not a readable stable-baselines3 model"),
+    (["evaluate", "shipped:nope"], "no shipped policy 'nope'"),
+    (["evaluate", "truncated.zip", "--runs", "0"], "runs must be a positive integer, got 0"),
+    # compare
+    (["compare", "--from", "no_such_dir"], "does not exist"),
+    (["compare", "--from", "report_corrupt"], "corrupt Parquet file"),
+    (["compare", "--from", "report_missing_study"], "has no results.parquet"),
+    (["compare", "--from", "empty_dir"], "no studies (results.parquet)"),
+    (["compare", "--controllers", "pd,bogus"], "bogus"),
+    (["compare", "--runs", "-5"], "runs must be a positive integer, got -5"),
+]
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory):
+    """A working directory holding the bad files the cases refer to."""
+    d = tmp_path_factory.mktemp("bad")
+    (d / FILE).write_text("not a folder, not a model")
+    (d / "empty.zip").write_bytes(b"")
+    (d / "truncated.zip").write_bytes(b"PK\x03\x04" + b"\x00" * 40)
+    (d / "empty_dir").mkdir()
+    for name in ("report_corrupt", "report_missing_study"):
+        s = d / name / "studies" / "pd-paper-000000000000"
+        s.mkdir(parents=True)
+        (s / "identity.json").write_text("{}")
+    (d / "report_corrupt" / "studies" / "pd-paper-000000000000" / "results.parquet").write_bytes(b"PAR1junk")
+    return d
+
+
+def _snapshot(d: Path) -> set[str]:
+    return {str(p.relative_to(d)) for p in d.rglob("*")}
+
+
+def test_there_are_at_least_30_cases():
+    assert len(CASES) >= 30
+    assert {c[0][0] for c in CASES} == {"mc", "simulate", "train", "evaluate", "compare"}
+
+
+@pytest.mark.parametrize("args, fragment", CASES, ids=[" ".join(c[0]) for c in CASES])
+def test_bad_input(workdir, args, fragment):
+    before = _snapshot(workdir)
+    r = run_cli(args, workdir)
+    err = r.stderr.strip()
+    assert r.returncode != 0, r.stdout
+    assert fragment in err, err
+    assert "Traceback" not in err, err
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith("Error: ")
+    assert _snapshot(workdir) == before  # nothing new: no outputs/, no partial files
+
+
+def test_full_traceback_with_hydra_full_error(workdir):
+    r = run_cli(["mc", "sim.dt=0"], workdir, env={"HYDRA_FULL_ERROR": "1"})
+    assert r.returncode != 0 and "Traceback" in r.stderr
+
+
+def test_disk_full_while_writing_is_one_line_and_leaves_no_partial_file(tmp_path):
+    """A real CLI run whose Parquet writes fail with ENOSPC (injected through sitecustomize)."""
+    inject = tmp_path / "inject"
+    inject.mkdir()
+    (inject / "sitecustomize.py").write_text(textwrap.dedent("""
+        import errno, pyarrow.parquet as pq
+        def full(table, where, *a, **k):
+            with open(where, "wb") as f:
+                f.write(b"PAR1 half")
+            raise OSError(errno.ENOSPC, "No space left on device", str(where))
+        pq.write_table = full
+    """))
+    env = {"PYTHONPATH": f"{inject}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    r = run_cli(["mc", "--runs", "4", "sim.duration=0.1", "--no-progress"], tmp_path, env=env)
+    err = r.stderr.strip()
+    assert r.returncode == 2, err
+    assert "No space left on device" in err and len(err.splitlines()) == 1 and "Traceback" not in err
+    parts = list((tmp_path / "outputs" / "studies").rglob("*.parquet*"))
+    assert parts == []  # the half-written temporary was removed; nothing reads as complete
