@@ -42,6 +42,22 @@ app = typer.Typer(
 OVERRIDES = typer.Argument(None, help="Hydra overrides, e.g. controller=lqr disturbance=no_zdot sim.F_max=10",
                            show_default=False)
 MULTIRUN = typer.Option(False, "-m", "--multirun", help="Sweep comma-separated overrides with Hydra's launcher.")
+RUNS = typer.Option(None, "--runs", "-n", help="Monte Carlo runs per study (mc.runs).")
+SEED = typer.Option(None, "--seed", help="Study seed (seed): run i draws from the stream (seed, i).")
+CHUNK = typer.Option(None, "--chunk-size", help="Runs per Parquet part (mc.chunk_size).")
+WORKERS = typer.Option(None, "--workers", help="Processes simulating chunks in parallel (mc.workers).")
+RESUME = typer.Option(False, "--resume", help="Skip chunks already written (mc.resume=true).")
+PROGRESS = typer.Option(True, "--progress/--no-progress", help="Show a progress bar.")
+CONTROLLER = typer.Option(None, "--controller", "-c", help="zero | pd | lqr | ddpg | policy (controller=...).")
+
+
+def _study_overrides(runs, seed, chunk_size, workers, resume, progress) -> list[str]:
+    """The study options shared by ``mc`` and ``evaluate`` as Hydra overrides (after checking them)."""
+    _positive("runs", runs)
+    _positive("chunk_size", chunk_size)
+    _positive("workers", workers)
+    return _ov({"mc.runs": runs, "seed": seed, "mc.chunk_size": chunk_size, "mc.workers": workers,
+                "mc.resume": resume or None, "mc.progress": None if progress else False})
 
 
 def fail(msg: str) -> None:
@@ -51,7 +67,8 @@ def fail(msg: str) -> None:
 
 def _positive(name: str, v: int | None) -> None:
     if v is not None and v <= 0:
-        fail(f"{name} must be a positive integer, got {v}; pass e.g. --{name.replace('_', '-')} 1000")
+        example = {"workers": 2, "steps": 100000, "n_envs": 1}.get(name, 1000)
+        fail(f"{name} must be a positive integer, got {v}; pass e.g. --{name.replace('_', '-')} {example}")
 
 
 def launch(command: str, overrides: list[str], multirun: bool) -> None:
@@ -95,31 +112,29 @@ def _ov(pairs: dict[str, object]) -> list[str]:
 @app.command()
 def mc(
     overrides: list[str] | None = OVERRIDES,
-    runs: int | None = typer.Option(None, "--runs", "-n", help="Monte Carlo runs (mc.runs)."),
-    controller: str | None = typer.Option(None, "--controller", "-c", help="zero | pd | lqr | policy."),
-    seed: int | None = typer.Option(None, "--seed", help="Study seed (seed)."),
-    chunk_size: int | None = typer.Option(None, "--chunk-size", help="Runs per Parquet part (mc.chunk_size)."),
-    resume: bool = typer.Option(False, "--resume", help="Skip chunks already written (mc.resume=true)."),
-    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
+    runs: int | None = RUNS,
+    controller: str | None = CONTROLLER,
+    seed: int | None = SEED,
+    chunk_size: int | None = CHUNK,
+    workers: int | None = WORKERS,
+    resume: bool = RESUME,
+    progress: bool = PROGRESS,
     multirun: bool = MULTIRUN,
 ) -> None:
     """Run a Monte Carlo study of one controller: Parquet results, summary.json and summary.md.
 
     Example: fipwc mc --runs 10000 --controller pd disturbance=no_zdot
     """
-    _positive("runs", runs)
-    _positive("chunk_size", chunk_size)
-    ovs = [*(overrides or []), *_ov({"mc.runs": runs, "controller": controller, "seed": seed,
-                                     "mc.chunk_size": chunk_size, "mc.resume": resume or None,
-                                     "mc.progress": None if progress else False})]
+    ovs = [*(overrides or []), *_ov({"controller": controller}),
+           *_study_overrides(runs, seed, chunk_size, workers, resume, progress)]
     launch("mc", ovs, multirun)
 
 
 @app.command()
 def simulate(
     overrides: list[str] | None = OVERRIDES,
-    controller: str | None = typer.Option(None, "--controller", "-c", help="zero | pd | lqr | policy."),
-    seed: int | None = typer.Option(None, "--seed", help="Study seed."),
+    controller: str | None = CONTROLLER,
+    seed: int | None = SEED,
     run: int | None = typer.Option(None, "--run", help="Run index i: replays run i of study (seed, i)."),
     gif: bool = typer.Option(False, "--gif", help="Also write an animated GIF."),
     multirun: bool = MULTIRUN,
@@ -144,7 +159,7 @@ def train(
     device: str | None = typer.Option(None, "--device", help="cpu | cuda | auto (train.device)."),
     n_envs: int | None = typer.Option(None, "--n-envs", help="Envs stepped together (train.n_envs)."),
     resume: bool = typer.Option(False, "--resume", help="Continue from the last checkpoint."),
-    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
+    progress: bool = PROGRESS,
     multirun: bool = MULTIRUN,
 ) -> None:
     """Train an agent (stable-baselines3) on fipwc/FIPWC-v0, with evaluation, checkpoints and logs.
@@ -163,39 +178,36 @@ def train(
 def evaluate(
     model_path: str = typer.Argument(..., help="A trained SB3 model (.zip), its run folder, or shipped:NAME."),
     overrides: list[str] | None = OVERRIDES,
-    runs: int | None = typer.Option(None, "--runs", "-n", help="Monte Carlo runs (mc.runs)."),
-    seed: int | None = typer.Option(None, "--seed", help="Study seed (seed)."),
+    runs: int | None = RUNS,
+    seed: int | None = SEED,
     label: str | None = typer.Option(None, "--label", help="Name of the policy in results (controller.label)."),
-    chunk_size: int | None = typer.Option(None, "--chunk-size", help="Runs per Parquet part (mc.chunk_size)."),
-    resume: bool = typer.Option(False, "--resume", help="Skip chunks already written (mc.resume=true)."),
-    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
+    chunk_size: int | None = CHUNK,
+    workers: int | None = WORKERS,
+    resume: bool = RESUME,
+    progress: bool = PROGRESS,
     multirun: bool = MULTIRUN,
 ) -> None:
     """Run the Monte Carlo study of a trained policy (same options and outputs as `fipwc mc`).
 
     Example: fipwc evaluate outputs/models/ddpg-seed0/model.zip --runs 10000 disturbance=no_zdot
     """
-    _positive("runs", runs)
-    _positive("chunk_size", chunk_size)
     ovs = ["controller=policy", f"controller.path={_quote(model_path)}",
-           *([f"controller.label={label}"] if label else []),
-           *(overrides or []),
-           *_ov({"mc.runs": runs, "seed": seed, "mc.chunk_size": chunk_size, "mc.resume": resume or None,
-                 "mc.progress": None if progress else False})]
+           *([f"controller.label={label}"] if label else []), *(overrides or []),
+           *_study_overrides(runs, seed, chunk_size, workers, resume, progress)]
     launch("evaluate", ovs, multirun)
 
 
 @app.command()
 def compare(
     overrides: list[str] | None = OVERRIDES,
-    runs: int | None = typer.Option(None, "--runs", "-n", help="Monte Carlo runs per study (mc.runs)."),
-    seed: int | None = typer.Option(None, "--seed", help="Study seed shared by every study (seed)."),
+    runs: int | None = RUNS,
+    seed: int | None = SEED,
     controllers: str | None = typer.Option(None, "--controllers",
                                            help="Comma list: presets or LABEL@PATH (compare.controllers)."),
     scenarios: str | None = typer.Option(None, "--scenarios", help="Comma list of disturbance presets."),
     from_dir: str | None = typer.Option(None, "--from", help="Re-render from Parquet studies, no simulation."),
     allow_mixed: bool = typer.Option(False, "--allow-mixed", help="Allow studies with different configs."),
-    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
+    progress: bool = PROGRESS,
     multirun: bool = MULTIRUN,
 ) -> None:
     """Reproduce the paper's Table 1 and figures: PD and DRL, with and without d_ż, plus zero and LQR rows.

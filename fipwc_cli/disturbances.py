@@ -115,9 +115,12 @@ class OUDisturbance:
         y0 = np.array([c.y0 if c.enabled else 0.0 for c in self.channels])
         return np.broadcast_to(y0, (n, 3)).copy()
 
-    def step(self, y: np.ndarray, xi: np.ndarray, dt: float) -> np.ndarray:
-        """Advance OU states ``y`` (n, 3) by one step with standard normals ``xi`` (n, 3)."""
-        a, c, s, on = self.coefficients(dt)
+    def step(self, y: np.ndarray, xi: np.ndarray, dt: float, coefficients=None) -> np.ndarray:
+        """Advance OU states ``y`` (n, 3) by one step with standard normals ``xi`` (n, 3).
+
+        ``coefficients`` (from :meth:`coefficients`) may be passed to skip recomputing them every step.
+        """
+        a, c, s, on = self.coefficients(dt) if coefficients is None else coefficients
         return (a * y + c + s * xi) * on
 
     def paths(self, xi: np.ndarray, dt: float) -> np.ndarray:

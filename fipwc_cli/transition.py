@@ -51,9 +51,9 @@ class RewardSpec:
         with np.errstate(invalid="ignore"):
             return ~np.all(np.abs(x) <= self.bound, axis=-1)
 
-    def reward(self, x: np.ndarray, F: np.ndarray | float, dt: float) -> np.ndarray:
+    def reward(self, x: np.ndarray, F: np.ndarray | float, dt: float, div: np.ndarray | None = None) -> np.ndarray:
         """Reward of each run for post-disturbance state x (N, 6) and applied force F [N]."""
-        div = self.diverged(x)
+        div = self.diverged(x) if div is None else div
         with np.errstate(over="ignore", invalid="ignore"):
             cost = rowdot(np.square(x), self.weights) + self.force_weight * np.square(F)
         return np.where(div, self.diverged_reward, -dt * cost)
@@ -77,4 +77,5 @@ def transition(x: np.ndarray, F: np.ndarray | float, p: PlantParams, y: np.ndarr
     with np.errstate(over="ignore", invalid="ignore"):
         xn = rk4_step(x, F, p, dt)
         xn[:, RATE_INDICES] += y
-    return xn, spec.reward(xn, F, dt), spec.diverged(xn)
+    div = spec.diverged(xn)
+    return xn, spec.reward(xn, F, dt, div), div

@@ -24,7 +24,12 @@ from omegaconf import DictConfig, OmegaConf
 from fipwc_cli.config import ConfigError
 from fipwc_cli.results import store
 
-DROP_PREFIXES = ("controller", "disturbance", "compare", "hydra", "mc.resume", "+controller", "+disturbance")
+
+def _dropped(override: str) -> bool:
+    """Overrides a comparison sets per study itself: the controller (group and keys), the disturbance
+    group choice (``disturbance.x=...`` keys are kept: they apply to every scenario), compare.*, hydra.*."""
+    key = override.lstrip("~+").split("=", 1)[0]
+    return (key in ("controller", "disturbance", "mc.resume") or key.startswith(("controller.", "compare.", "hydra")))
 
 
 def controller_overrides(entry: str) -> list[str]:
@@ -56,7 +61,7 @@ def check_compare_config(cfg: DictConfig) -> None:
 
 
 def study_overrides(cfg: DictConfig, base: list[str]) -> list[list[str]]:
-    kept = [o for o in base if not o.lstrip("~").startswith(DROP_PREFIXES)]
+    kept = [o for o in base if not _dropped(o)]
     return [[*kept, *controller_overrides(str(ctrl)), f"disturbance={scen}", "mc.resume=true"]
             for scen in cfg.compare.scenarios for ctrl in cfg.compare.controllers]
 

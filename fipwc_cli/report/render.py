@@ -146,11 +146,12 @@ def readme(df, shown, pr, figs, studies) -> str:
 
 def _print(shown: pd.DataFrame) -> None:
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     t = Table(title="Table 1 (ours beside the paper's)")
     for c in shown.columns:
         t.add_column(c, justify="left" if c == "Control System" else "right")
     for r in shown.itertuples(index=False):
-        t.add_row(*map(str, r))
+        t.add_row(*(escape(str(v)) for v in r))  # labels like "PD [stationary_std]" are not markup
     Console(width=max(Console().width, 180)).print(t)

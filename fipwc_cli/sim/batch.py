@@ -64,6 +64,8 @@ def rollout(controller: Controller, sc: Scenario, seed: int, runs: np.ndarray, r
     runs = np.asarray(runs, dtype=np.int64)
     n, steps, dt, spec = len(runs), sc.sim.steps, sc.sim.dt, sc.reward
     pxi, oxi = draw_runs(seed, runs, steps)
+    oxi = np.ascontiguousarray(oxi.transpose(1, 0, 2))  # (steps, n, 3): each step's draws contiguous
+    ou = sc.disturbance.coefficients(dt)
     p = sc.uncertainty.apply(sc.plant, pxi)
     x = np.zeros((n, 6))
     y = sc.disturbance.initial(n)
@@ -81,7 +83,7 @@ def rollout(controller: Controller, sc: Scenario, seed: int, runs: np.ndarray, r
     for k in range(steps):
         u = controller(x)
         F, sat = saturate(u, sc.sim.F_max)
-        y = sc.disturbance.step(y, oxi[:, k], dt)
+        y = sc.disturbance.step(y, oxi[k], dt, ou)
         xn, r, div = transition(x, F, p, y, dt, spec)
         total += np.where(alive, r, 0.0)
         nsteps += alive
