@@ -57,7 +57,7 @@ def test_sigint_stops_after_the_chunk_and_prints_the_resume_command(cli):
     p = _popen(STUDY, cli.cwd)
     _wait_for(lambda: len(_parts(cli.cwd)) >= 1, p)
     p.send_signal(signal.SIGINT)
-    out, err = p.communicate(timeout=120)
+    _, err = p.communicate(timeout=120)
     assert p.returncode != 0
     assert "stopped with" in err and "--resume" in err, err
     assert "Traceback" not in err
@@ -78,7 +78,7 @@ def test_sigint_in_training_saves_a_checkpoint_and_resume_continues(cli):
     _wait_for(lambda: (run / "monitor-0.monitor.csv").exists()
               and len((run / "monitor-0.monitor.csv").read_text().splitlines()) > 6, p)
     p.send_signal(signal.SIGINT)
-    out, err = p.communicate(timeout=120)
+    _, err = p.communicate(timeout=120)
     assert p.returncode != 0
     assert "checkpoint saved" in err and "--resume" in err, err
     ckpts = list((run / "checkpoints").glob("ckpt_*_steps.zip"))
