@@ -85,7 +85,7 @@ def _inspect(p: Path) -> str:
 
 def load_sb3_model(path: str | Path, device: str = "cpu"):
     """Load the SB3 model at ``path`` (DDPG and TD3 share TD3's policy class)."""
-    p = resolve_path(str(path))
+    p = resolve_path(None if path is None else str(path))
     kind = _inspect(p)
     from stable_baselines3 import SAC, TD3
 

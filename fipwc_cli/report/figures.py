@@ -111,11 +111,19 @@ def learning_curve(run_dir: Path, path: Path) -> Path:
     ev = run_dir / "evaluations.csv"
     if ev.exists():
         e = pd.read_csv(ev)
-        a1.plot(e["timesteps"], e["mean"], "-o", ms=3, label="mean")
-        a1.plot(e["timesteps"], e["median"], "-s", ms=3, label="median")
+        a1.plot(e["timesteps"], e["mean"], "-o", ms=3, color="tab:blue", label="policy mean")
+        a1.plot(e["timesteps"], e["median"], "-s", ms=3, color="tab:orange", label="policy median")
+        bl = run_dir / "eval_baselines.json"
+        if bl.exists():
+            import json
+
+            for (name, v), ls in zip(json.loads(bl.read_text()).items(), ("--", ":"), strict=False):
+                a1.axhline(v["mean"], color="tab:blue", ls=ls, lw=1, label=f"{name} mean")
+                a1.axhline(v["median"], color="tab:orange", ls=ls, lw=1, label=f"{name} median")
         a1.set_yscale("symlog", linthresh=10)
-        a1.legend()
-    a1.set(xlabel="training steps", ylabel="episode reward (paper's)", title="evaluation on fixed seeds")
+        a1.legend(fontsize=7)
+    a1.set(xlabel="training steps (agent decisions)", ylabel="episode reward (paper's)",
+           title="evaluation on fixed seeds")
     frames = [pd.read_csv(f, skiprows=1) for f in sorted(glob.glob(str(run_dir / "monitor-*.csv")))]
     frames = [f for f in frames if len(f)]
     if frames:
@@ -125,7 +133,8 @@ def learning_curve(run_dir: Path, path: Path) -> Path:
         a2.plot(steps, m["r"].rolling(10, min_periods=1).mean(), lw=1.5, label="rolling mean (10)")
         a2.set_yscale("symlog", linthresh=10)
         a2.legend()
-    a2.set(xlabel="training steps", ylabel="episode reward (with training aids)", title="training episodes")
+    a2.set(xlabel="training steps (agent decisions)", ylabel="episode reward (with training aids)",
+           title="training episodes (with exploration noise)")
     for a in (a1, a2):
         a.grid(alpha=0.3)
     return _save(fig, path)

@@ -71,7 +71,7 @@ class MCEvalCallback:
     """Factory for an SB3 callback: evaluate the current actor with the batch MC engine on fixed seeds."""
 
     @staticmethod
-    def create(cfg: DictConfig, d: Path):
+    def create(cfg: DictConfig, d: Path, total: int):
         from stable_baselines3.common.callbacks import BaseCallback
 
         from fipwc_cli.controllers.policy import controller_from_model
@@ -98,9 +98,22 @@ class MCEvalCallback:
 
             def _on_training_start(self) -> None:
                 self.next_eval = (self.num_timesteps // freq + 1) * freq
+                self.baselines()
+
+            def baselines(self) -> None:
+                """Zero force and the configured classical controller on the same seeds, for the curve."""
+                from fipwc_cli.controllers.linear import zero
+                from fipwc_cli.study import controller_from_cfg
+
+                out = {}
+                for ctrl in (zero(), controller_from_cfg(cfg, sc)):
+                    r = rollout(ctrl, sc, seed, runs).reward
+                    out[ctrl.name] = {"mean": float(r.mean()), "median": float(np.median(r))}
+                write_json(d / "eval_baselines.json", out)
 
             def _on_step(self) -> bool:
-                if self.num_timesteps >= self.next_eval:
+                # The last evaluation runs after training's final update (in train()), not here.
+                if self.next_eval <= self.num_timesteps < total:
                     self.next_eval += freq
                     self.evaluate()
                 return True
@@ -189,7 +202,7 @@ def train(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
         _restore_noise(model, done, n_envs)
         print(f"Resuming {d.name} from {done} steps.", file=sys.stderr)
     model.set_logger(configure(str(d), ["csv", *(["tensorboard"] if tb else [])]))
-    evalcb = MCEvalCallback.create(cfg, d)
+    evalcb = MCEvalCallback.create(cfg, d, total)
     ckcb = CheckpointCallback(save_freq=max(1, int(cfg.train.checkpoint_freq) // n_envs),
                               save_path=str(d / "checkpoints"), name_prefix="ckpt", save_replay_buffer=True)
     t0 = time.perf_counter()
@@ -208,7 +221,7 @@ def train(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
                                f"to continue, rerun the same command with --resume") from None
     wall = time.perf_counter() - t0
     if remaining:
-        evalcb.evaluate()
+        evalcb.evaluate()  # the final model, after its last update
     model.save(d / "model.tmp.zip")
     (d / "model.tmp.zip").replace(d / "model.zip")
     if not (d / "best_model.zip").exists():
