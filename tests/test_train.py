@@ -162,3 +162,13 @@ def test_wrong_algorithm_and_wrong_observation_space(tmp_path):
     TD3("MlpPolicy", gym.make("Pendulum-v1"), policy_kwargs={"net_arch": [8]}).save(tmp_path / "pend.zip")
     with pytest.raises(PolicyError, match=r"expects observations of shape \(3,\)"):
         load_policy_controller(str(tmp_path / "pend.zip"), SimParams(), RewardSpec())
+
+
+def test_the_shipped_policy_loads_and_matches_its_own_predict():
+    from fipwc_cli.controllers.policy import load_sb3_model
+
+    model, path = load_sb3_model("shipped:ddpg")
+    assert path.name == "model.zip" and path.stat().st_size < 3 * 2**20
+    ctrl = load_policy_controller("shipped:ddpg", SimParams(), RewardSpec())
+    obs = observe(np.random.default_rng(3).normal(size=(32, 6)), 1e9)
+    np.testing.assert_allclose(ctrl.actions(obs), model.predict(obs, deterministic=True)[0][:, 0], atol=1e-6)
