@@ -10,9 +10,11 @@ one run at a time with the same PD law (timed on a few runs, extrapolated), and 
 from __future__ import annotations
 
 import argparse
+import resource
 import time
 
 import gymnasium as gym
+import numba
 import numpy as np
 
 import fipwc_cli
@@ -39,15 +41,21 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=10000)
     ap.add_argument("--chunk-size", type=int, default=1000)
     ap.add_argument("--gym-runs", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=0, help="numba threads (0: all cores)")
     a = ap.parse_args()
+    if a.threads:
+        numba.set_num_threads(a.threads)
     sc = Scenario(PlantParams(), OUDisturbance(), Uncertainty(), SimParams(), RewardSpec())
     ctrl = default_pd()
     steps = sc.sim.steps
 
+    rollout(ctrl, sc, 0, np.arange(8))  # compile the numba kernels (cached on disk after the first run)
+    rollout(ctrl, sc, 0, np.arange(1024))  # and the parallel one (batches of >= 512 runs)
     t0 = time.perf_counter()
     for c0 in range(0, a.runs, a.chunk_size):
         rollout(ctrl, sc, 0, np.arange(c0, min(c0 + a.chunk_size, a.runs)))
     t_batch = time.perf_counter() - t0
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # Linux reports KiB
     rate_batch = a.runs * steps / t_batch
 
     env = gym.make(fipwc_cli.ENV_ID)
@@ -66,7 +74,8 @@ def main() -> None:
     rate_gym = n_steps / t_gym
 
     print(f"batch MC engine (PD): {a.runs} runs x {steps} steps in {t_batch:.1f} s "
-          f"= {rate_batch:,.0f} run-steps/s (chunk size {a.chunk_size})")
+          f"= {rate_batch:,.0f} run-steps/s (chunk size {a.chunk_size}, numba threads {numba.get_num_threads()}, "
+          f"peak RSS of the process {peak / 2**20:,.0f} MiB)")
     print(f"gymnasium loop (PD):  {n_steps} run-steps in {t_gym:.2f} s = {rate_gym:,.0f} run-steps/s "
           f"-> {a.runs * steps / rate_gym / 3600:.2f} h extrapolated for {a.runs} runs")
     print(f"speed-up: {rate_batch / rate_gym:.0f}x")

@@ -33,10 +33,17 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba.extending import register_jitable
 
 from fipwc_cli.model.params import UNCERTAIN, PlantParams
 
 CHANNELS = ("zdot", "phidot", "thetadot")
+
+
+@register_jitable
+def ou_update(a, c, s, on, y, xi):
+    """One OU update ``y ← (a·y + c + s·ξ)·on``: elementwise on numpy arrays, or per channel in a kernel."""
+    return (a * y + c + s * xi) * on
 
 
 def run_rng(seed: int, run: int) -> np.random.Generator:
@@ -121,7 +128,7 @@ class OUDisturbance:
         ``coefficients`` (from :meth:`coefficients`) may be passed to skip recomputing them every step.
         """
         a, c, s, on = self.coefficients(dt) if coefficients is None else coefficients
-        return (a * y + c + s * xi) * on
+        return ou_update(a, c, s, on, y, xi)
 
     def paths(self, xi: np.ndarray, dt: float) -> np.ndarray:
         """Whole OU histories from pre-drawn normals ``xi`` (n, steps, 3) → (n, steps, 3).

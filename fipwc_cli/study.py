@@ -148,9 +148,11 @@ def _run_chunk(cfg_yaml: str, c: int, threads: int) -> int:
     built once per worker and cached)."""
     key = hash(cfg_yaml)
     if key not in _WORKER_CACHE:
+        import numba
         import torch
 
         torch.set_num_threads(threads)
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
         cfg = OmegaConf.create(cfg_yaml)
         spec, sc = spec_from_cfg(cfg), scenario_from_cfg(cfg)
         _WORKER_CACHE.clear()

@@ -16,11 +16,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit, prange
+from numba.extending import register_jitable
 
-from fipwc_cli.model.dynamics import RATE_INDICES
-from fipwc_cli.model.integrators import rk4_step
+from fipwc_cli.model.dynamics import m_phi_of
+from fipwc_cli.model.integrators import per_run, rk4_one
 from fipwc_cli.model.params import PlantParams
-from fipwc_cli.numerics import rowdot
 
 
 @dataclass(frozen=True)
@@ -46,18 +47,6 @@ class RewardSpec:
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f"reward.{name} must be finite, got {getattr(self, name)!r}")
 
-    def diverged(self, x: np.ndarray) -> np.ndarray:
-        """True per run where any state is non-finite or beyond ``bound``; x (N, 6) → (N,)."""
-        with np.errstate(invalid="ignore"):
-            return ~np.all(np.abs(x) <= self.bound, axis=-1)
-
-    def reward(self, x: np.ndarray, F: np.ndarray | float, dt: float, div: np.ndarray | None = None) -> np.ndarray:
-        """Reward of each run for post-disturbance state x (N, 6) and applied force F [N]."""
-        div = self.diverged(x) if div is None else div
-        with np.errstate(over="ignore", invalid="ignore"):
-            cost = rowdot(np.square(x), self.weights) + self.force_weight * np.square(F)
-        return np.where(div, self.diverged_reward, -dt * cost)
-
 
 def observe(x: np.ndarray, bound: float) -> np.ndarray:
     """What an agent sees: the state clipped to ±bound, NaN mapped to +bound, as float32.
@@ -68,14 +57,59 @@ def observe(x: np.ndarray, bound: float) -> np.ndarray:
     return np.nan_to_num(np.clip(x, -bound, bound), nan=bound).astype(np.float32)
 
 
+@register_jitable(inline="always")  # array arguments: avoid a call with refcounting per run
+def _step_one(i, x, F, k1, k2, b1, b2, b3, m_t, m_b, m_c, L, g, m_phi, dt, y, w, fw, bound, div_r, xn, r, div):
+    """Run i: RK4, add the OU sample to the rates, score; written into xn[i], r[i], div[i]."""
+    s0, s1, s2, s3, s4, s5 = rk4_one(x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], F[i], k1[i], k2[i],
+                                     b1[i], b2[i], b3[i], m_t, m_b, m_c, L, g, m_phi, dt)
+    # Written out (no loop over a tuple): numba compiles this to straight-line code.
+    s1 += y[i, 0]
+    s3 += y[i, 1]
+    s5 += y[i, 2]
+    xn[i, 0], xn[i, 1], xn[i, 2], xn[i, 3], xn[i, 4], xn[i, 5] = s0, s1, s2, s3, s4, s5
+    bad = not (abs(s0) <= bound and abs(s1) <= bound and abs(s2) <= bound and abs(s3) <= bound
+               and abs(s4) <= bound and abs(s5) <= bound)  # also catches NaN
+    cost = ((((w[0] * (s0 * s0) + w[1] * (s1 * s1)) + w[2] * (s2 * s2)) + w[3] * (s3 * s3)) + w[4] * (s4 * s4)) \
+        + w[5] * (s5 * s5)
+    div[i] = bad
+    r[i] = div_r if bad else -dt * (cost + fw * (F[i] * F[i]))
+
+
+@njit(cache=True)
+def _step_serial(x, F, k1, k2, b1, b2, b3, m_t, m_b, m_c, L, g, m_phi, dt, y, w, fw, bound, div_r, xn, r, div):
+    for i in range(x.shape[0]):  # pragma: no cover - jit
+        _step_one(i, x, F, k1, k2, b1, b2, b3, m_t, m_b, m_c, L, g, m_phi, dt, y, w, fw, bound, div_r, xn, r, div)
+
+
+@njit(cache=True, parallel=True)
+def _step_parallel(x, F, k1, k2, b1, b2, b3, m_t, m_b, m_c, L, g, m_phi, dt, y, w, fw, bound, div_r, xn, r, div):
+    for i in prange(x.shape[0]):  # pragma: no cover - jit; runs are independent: same bits as serial
+        _step_one(i, x, F, k1, k2, b1, b2, b3, m_t, m_b, m_c, L, g, m_phi, dt, y, w, fw, bound, div_r, xn, r, div)
+
+
+PARALLEL_MIN_RUNS = 512
+"""Batches at least this large use numba's thread pool (``threads`` config); smaller ones run serially,
+where a thread pool costs more than it saves (the env steps N = 1)."""
+
+
 def transition(x: np.ndarray, F: np.ndarray | float, p: PlantParams, y: np.ndarray, dt: float,
                spec: RewardSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Advance (N, 6) states by one step; returns ``(x_next, reward (N,), diverged (N,))``.
 
-    ``y`` (N, 3) is the OU sample added to (ż, φ̇, θ̇) after the RK4 step.
+    ``y`` (N, 3) is the OU sample added to (ż, φ̇, θ̇) after the RK4 step. One compiled kernel does the
+    step, the disturbance, the reward (summed in a fixed order) and the divergence test per run.
     """
-    with np.errstate(over="ignore", invalid="ignore"):
-        xn = rk4_step(x, F, p, dt)
-        xn[:, RATE_INDICES] += y
-    div = spec.diverged(xn)
-    return xn, spec.reward(xn, F, dt, div), div
+    import numba
+
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    n = x.shape[0]
+    xn = np.empty_like(x)
+    r = np.empty(n)
+    div = np.empty(n, dtype=np.bool_)
+    kernel = _step_parallel if n >= PARALLEL_MIN_RUNS and numba.get_num_threads() > 1 else _step_serial
+    kernel(x, per_run(F, n), per_run(p.k1, n), per_run(p.k2, n), per_run(p.b1, n), per_run(p.b2, n),
+           per_run(p.b3, n), float(p.m_t), float(p.m_b), float(p.m_c), float(p.L), float(p.g),
+           float(m_phi_of(p)), float(dt), np.ascontiguousarray(np.broadcast_to(y, (n, 3)), dtype=np.float64),
+           np.asarray(spec.weights, dtype=np.float64), float(spec.force_weight), float(spec.bound),
+           float(spec.diverged_reward), xn, r, div)
+    return xn, r, div

@@ -15,7 +15,9 @@ from fipwc_cli.sim.batch import Scenario, rollout
 from fipwc_cli.sim.episode import episode
 from fipwc_cli.transition import RewardSpec
 
-SHORT = SimParams(duration=1.0)  # 100 steps keeps the tests quick
+# 100 steps keeps the tests quick; F_max = 16 N (a power of two) so that the env's action u / F_max,
+# scaled back by F_max, is exactly u and env and batch can be compared bit for bit.
+SHORT = SimParams(duration=1.0, F_max=16.0)
 
 
 def scenario(sim=SHORT, **dist):
@@ -44,12 +46,29 @@ def test_batch_equals_single_env_run_by_run(run):
         _, r, term, trunc, _ = env.step(a)
         total += r
         k += 1
-        np.testing.assert_allclose(env.state, res.trajectory["x"][run, k], rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(env.state, res.trajectory["x"][run, k])  # bit for bit
+        assert r == res.trajectory["reward"][run, k - 1]
         if term or trunc:
             break
     assert k == res.steps[run]
-    assert total == pytest.approx(res.reward[run], rel=1e-12)
+    assert total == res.reward[run]
     assert adapter.predict(obs)[0].shape == (1,)
+
+
+def test_no_disturbance_from_rest_scores_exactly_zero():
+    none = {c: dataclasses.replace(getattr(OUDisturbance(), c), enabled=False) for c in ("zdot", "phidot", "thetadot")}
+    res = rollout(PD, scenario(sim=SimParams(), **none), 0, np.arange(5), record=True)
+    assert np.all(res.reward == 0.0) and np.all(res.trajectory["x"] == 0.0)
+
+
+def test_zero_force_nominal_plant_with_disturbances_stays_bounded():
+    sc = Scenario(PlantParams(), OUDisturbance(), Uncertainty(enabled=False), SimParams(), RewardSpec())
+    res = rollout(zero(), sc, 0, np.arange(20), record=True)
+    assert not res.diverged.any()
+    x = res.trajectory["x"]
+    # Bounded, not upright: d_ż's per-step velocity kicks swing the pendulum over (measured: angles up to
+    # ~2 turns, rates ~30 rad/s, cart ~6 m in 10 s), but nothing grows without bound.
+    assert np.all(np.isfinite(x)) and np.abs(x).max() < 100.0
 
 
 def test_results_do_not_depend_on_chunking():
