@@ -121,7 +121,7 @@ def mc(
     progress: bool = PROGRESS,
     multirun: bool = MULTIRUN,
 ) -> None:
-    """Run a Monte Carlo study of one controller: Parquet results, summary.json and summary.md.
+    """Run a Monte Carlo study of one controller: results.parquet, _summary.json and _summary.md.
 
     Example: fipwc mc --runs 10000 --controller pd disturbance=no_zdot
     """

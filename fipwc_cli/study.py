@@ -177,12 +177,13 @@ def run_study(cfg: DictConfig, resume_hint: str = "rerun the same command with -
     d = spec.directory
     if not cfg.mc.resume and d.exists():
         # A fresh run replaces an earlier study of the same identity.
-        for f in [*d.glob("parts/*.parquet"), d / "results.parquet", d / "summary.json", d / "summary.md"]:
+        for f in [*d.glob(f"{store.PARTS}/*.parquet"), d / store.RESULTS, d / store.SUMMARY_JSON,
+                  d / store.SUMMARY_MD]:
             f.unlink(missing_ok=True)
     d.mkdir(parents=True, exist_ok=True)
     store.clean_temporaries(d)
-    store.write_text(d / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
-    store.write_json(d / "identity.json", identity(cfg))
+    store.write_text(d / store.CONFIG, OmegaConf.to_yaml(cfg, resolve=True))
+    store.write_json(d / store.IDENTITY, identity(cfg))
     chunk = int(cfg.mc.chunk_size)
     n_chunks = -(-spec.runs // chunk)
     todo = [c for c in range(n_chunks) if not (cfg.mc.resume and store.part_path(d, c).exists())]
@@ -208,10 +209,11 @@ def run_study(cfg: DictConfig, resume_hint: str = "rerun the same command with -
             _run_parallel(cfg, todo, workers, chunk, spec, steps, advance, sig, stop)
     frames = [store.read_part(store.part_path(d, c)) for c in range(n_chunks)]
     df = pd.concat(frames, ignore_index=True)
-    store.write_table(d / "results.parquet", df)
+    # Summaries first, results last: results.parquet under its name means the study is complete.
     summ = study_summary(df, int(cfg.mc.bootstrap))
-    store.write_json(d / "summary.json", summ)
-    store.write_text(d / "summary.md", summary_markdown(summ))
+    store.write_json(d / store.SUMMARY_JSON, summ)
+    store.write_text(d / store.SUMMARY_MD, summary_markdown(summ))
+    store.write_table(d / store.RESULTS, df)
     return d
 
 

@@ -54,7 +54,9 @@ def _print_summary(d) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    s = json.loads((d / "summary.json").read_text())
+    from fipwc_cli.results.store import SUMMARY_JSON
+
+    s = json.loads((d / SUMMARY_JSON).read_text())
     r = s["reward"]
     t = Table(title=f"{s['controller']} / {s['scenario']}  ({r['runs']} runs, seed {s['seed']})")
     for col in ("mean", "std", "median", "p05", "p95", "diverged", "95% CI of mean"):

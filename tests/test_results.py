@@ -24,13 +24,15 @@ def test_study_writes_schema_summary_and_config(tmp_path):
     df = store.read_results(d)
     assert list(df.columns) == COLUMNS
     assert len(df) == 25 and df["run"].tolist() == list(range(25))
-    assert sorted(p.name for p in (d / "parts").iterdir()) == [f"part-0000{i}.parquet" for i in range(3)]
-    assert (d / "config.yaml").read_text().count("controller:") == 1
-    s = json.loads((d / "summary.json").read_text())
+    assert sorted(p.name for p in (d / "_parts").iterdir()) == [f"part-0000{i}.parquet" for i in range(3)]
+    assert (d / "_config.yaml").read_text().count("controller:") == 1
+    s = json.loads((d / "_summary.json").read_text())
     assert s["reward"]["mean"] == pytest.approx(df["reward"].mean())
     assert s["reward"]["median"] == pytest.approx(df["reward"].median())
     assert s["reward"]["diverged"] == int(df["diverged"].sum())
-    assert "| median |" in (d / "summary.md").read_text()
+    assert "| median |" in (d / "_summary.md").read_text()
+    # pandas reads the study folder as exactly its runs (the _-prefixed files are skipped)
+    pd.testing.assert_frame_equal(pd.read_parquet(d), df)
     assert not list(d.rglob("*.tmp-*"))
 
 
@@ -40,7 +42,8 @@ def test_resume_is_bit_identical_and_chunk_size_does_not_matter(tmp_path):
     # lose one finished chunk and the combined file, as a killed run would, then resume
     store.part_path(d, 1).unlink()
     (d / "results.parquet").unlink()
-    (d / "parts" / "part-00002.parquet.tmp-999").write_bytes(b"half a file")
+    (d / "_parts" / ".part-00002.parquet.tmp-999").write_bytes(b"half a file")
+    assert pd.read_parquet(d).shape == (0, 0)  # an unfinished study does not read as (partial) data
     before = store.part_path(d, 0).stat().st_mtime_ns
     resumed = store.read_results(run_study(cfg_for(tmp_path, "mc.resume=true")))
     assert store.part_path(d, 0).stat().st_mtime_ns == before  # finished chunk was skipped

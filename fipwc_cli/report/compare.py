@@ -103,14 +103,14 @@ def compute(cfg: DictConfig, out: Path, base: list[str]) -> None:
         OmegaConf.set_struct(scfg, False)
         scfg.mc.progress = cfg.mc.progress
         spec = spec_from_cfg(scfg)
-        if (spec.directory / "results.parquet").exists():
+        if (spec.directory / store.RESULTS).exists():
             print(f"Reusing study {spec.study}", file=sys.stderr)
             d = spec.directory
         else:
             d = run_study(scfg)
         dest = out / "studies" / spec.study
         dest.mkdir(parents=True, exist_ok=True)
-        for f in ("results.parquet", "config.yaml", "identity.json", "summary.json", "summary.md"):
+        for f in store.STUDY_FILES:
             shutil.copyfile(d / f, dest / f)
         df = store.read_results(d)
         run = representative_run(df)
@@ -147,14 +147,14 @@ def studies_in(src: Path) -> dict[str, Path]:
     study folders named by ``study_dir.txt`` pointers (written by `fipwc mc` into its Hydra folder)."""
     found: dict[str, Path] = {}
     for d in sorted((src / "studies").glob("*")) if (src / "studies").is_dir() else []:
-        if d.is_dir() and not (d / "results.parquet").exists():
+        if d.is_dir() and not (d / store.RESULTS).exists():
             raise store.StudyError(f"study {d} has no results.parquet (missing or unfinished); rerun "
                                    f"`fipwc compare` without --from, or remove that folder")
-    for f in sorted(src.rglob("results.parquet")):
+    for f in sorted(src.rglob(store.RESULTS)):
         found.setdefault(f.parent.name, f.parent)
     for ptr in sorted(src.rglob("study_dir.txt")):
         d = Path(ptr.read_text().strip())
-        if (d / "results.parquet").exists():
+        if (d / store.RESULTS).exists():
             found.setdefault(d.name, d)
         else:
             raise store.StudyError(f"{ptr} points to {d}, which has no results.parquet; rerun that study "
@@ -165,8 +165,8 @@ def studies_in(src: Path) -> dict[str, Path]:
 def load_identities(studies: dict[str, Path]) -> dict[str, dict]:
     out = {}
     for sid, d in studies.items():
-        f = d / "identity.json"
+        f = d / store.IDENTITY
         if not f.exists():
-            raise store.StudyError(f"study {d} has no identity.json, so its config is unknown; rerun it")
+            raise store.StudyError(f"study {d} has no {store.IDENTITY}, so its config is unknown; rerun it")
         out[sid] = json.loads(f.read_text())
     return out

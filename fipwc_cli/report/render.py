@@ -63,7 +63,7 @@ def render(src: Path, out: Path, allow_mixed: bool = False, figures: bool = True
         for sid, d in studies.items():
             dest = out / "studies" / sid
             dest.mkdir(parents=True, exist_ok=True)
-            for f in ("results.parquet", "config.yaml", "identity.json", "summary.json", "summary.md"):
+            for f in store.STUDY_FILES:
                 if (d / f).exists():
                     shutil.copyfile(d / f, dest / f)
         if (src / "trajectories").is_dir():
@@ -138,7 +138,7 @@ def readme(df, shown, pr, figs, studies) -> str:
              "## Figures", ""]
     lines += [f"- [{t}]({p})" for t, p in figs] or ["(none)"]
     lines += ["", "## Studies", ""]
-    lines += [f"- `{sid}`: [summary](studies/{sid}/summary.md), [results](studies/{sid}/results.parquet)"
+    lines += [f"- `{sid}`: [summary](studies/{sid}/{store.SUMMARY_MD}), [results](studies/{sid}/{store.RESULTS})"
               for sid in sorted(studies)]
     lines += ["", "Rebuild this report without simulating: `fipwc compare --from <this folder>`.", ""]
     return "\n".join(lines)

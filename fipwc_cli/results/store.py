@@ -2,15 +2,21 @@
 
 Layout of a study folder::
 
-    config.yaml          # the resolved config that produced it (written first)
-    parts/part-00000.parquet ...   # chunk c holds runs [c·chunk, (c+1)·chunk)
-    results.parquet      # all parts concatenated, written once every chunk exists
-    summary.json, summary.md
+    results.parquet      # all runs, written once every chunk exists: the only data file
+    _parts/part-00000.parquet ...   # chunk c holds runs [c·chunk, (c+1)·chunk)
+    _config.yaml         # the resolved config that produced it (written first)
+    _identity.json       # the part of it that determines the numbers
+    _summary.json, _summary.md
 
-Every file is written to ``<name>.tmp-<pid>`` and renamed into place, so a file
+Names starting with ``_`` (and ``.``) are skipped by pyarrow's dataset discovery, so
+``pandas.read_parquet(study_folder)`` returns exactly the study's rows, and an empty frame for an
+unfinished study rather than part of it.
+
+Every file is written to ``.<name>.tmp-<pid>`` and renamed into place, so a file
 that exists under its final name is complete. A killed study leaves only whole
-parts (and perhaps a stray ``.tmp-*`` that is ignored and cleaned on resume).
+parts (and perhaps a stray temporary, hidden from readers, cleaned on resume).
 """
+
 
 from __future__ import annotations
 
@@ -26,11 +32,19 @@ import pyarrow.parquet as pq
 
 from fipwc_cli.results.schema import SCHEMA
 
+RESULTS = "results.parquet"
+PARTS = "_parts"
+CONFIG = "_config.yaml"
+IDENTITY = "_identity.json"
+SUMMARY_JSON = "_summary.json"
+SUMMARY_MD = "_summary.md"
+STUDY_FILES = (RESULTS, CONFIG, IDENTITY, SUMMARY_JSON, SUMMARY_MD)
+
 
 def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
     """Call ``write(tmp)`` then rename tmp → path (same directory, so the rename is atomic)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
         write(tmp)
         os.replace(tmp, path)
@@ -54,11 +68,11 @@ def write_table(path: Path, df: pd.DataFrame) -> None:
 
 
 def part_path(study_dir: Path, chunk: int) -> Path:
-    return study_dir / "parts" / f"part-{chunk:05d}.parquet"
+    return study_dir / PARTS / f"part-{chunk:05d}.parquet"
 
 
 def clean_temporaries(study_dir: Path) -> None:
-    for p in study_dir.rglob("*.tmp-*"):
+    for p in study_dir.rglob(".*.tmp-*"):
         p.unlink(missing_ok=True)
 
 
@@ -76,7 +90,7 @@ def read_part(path: Path) -> pd.DataFrame:
 
 def read_results(study_dir: Path) -> pd.DataFrame:
     """All runs of a finished study, sorted by run."""
-    f = study_dir / "results.parquet"
+    f = study_dir / RESULTS
     if not f.exists():
         raise StudyError(f"{study_dir} has no results.parquet (unfinished study); rerun it with --resume")
     return read_part(f)

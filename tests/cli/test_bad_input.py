@@ -79,7 +79,7 @@ def workdir(tmp_path_factory):
     for name in ("report_corrupt", "report_missing_study"):
         s = d / name / "studies" / "pd-paper-000000000000"
         s.mkdir(parents=True)
-        (s / "identity.json").write_text("{}")
+        (s / "_identity.json").write_text("{}")
     (d / "report_corrupt" / "studies" / "pd-paper-000000000000" / "results.parquet").write_bytes(b"PAR1junk")
     return d
 

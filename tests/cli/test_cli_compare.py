@@ -89,9 +89,9 @@ def test_compare_refuses_mixed_configs_and_corrupt_parts(report, tmp_path, cli):
     mixed = tmp_path / "mixed"
     shutil.copytree(out / "studies", mixed / "studies")
     one = next((mixed / "studies").iterdir())
-    ident = json.loads((one / "identity.json").read_text())
+    ident = json.loads((one / "_identity.json").read_text())
     ident["sim"]["F_max"] = 5.0
-    (one / "identity.json").write_text(json.dumps(ident))
+    (one / "_identity.json").write_text(json.dumps(ident))
     r = cli("compare", "--from", str(mixed))
     assert r.returncode != 0 and "differ in ['sim']" in r.stderr and "allow_mixed" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1

@@ -38,7 +38,8 @@ def test_mc_runs_a_study_under_hydra(cli):
     assert len(studies) == 1 and studies[0].name.startswith("lqr-paper-")
     df = pd.read_parquet(studies[0] / "results.parquet")
     assert list(df.columns) == COLUMNS and len(df) == 12 and set(df["seed"]) == {3}
-    s = json.loads((studies[0] / "summary.json").read_text())
+    s = json.loads((studies[0] / "_summary.json").read_text())
+    assert len(pd.read_parquet(studies[0])) == 12  # the study folder reads as its runs
     assert s["reward"]["runs"] == 12
     assert f"Study written to outputs/studies/{studies[0].name}" in r.stdout
     hydra_dirs = list((cli.cwd / "outputs" / "mc").glob("*/*/.hydra"))
