@@ -172,3 +172,23 @@ def test_the_shipped_policy_loads_and_matches_its_own_predict():
     ctrl = load_policy_controller("shipped:ddpg", SimParams(), RewardSpec())
     obs = observe(np.random.default_rng(3).normal(size=(32, 6)), 1e9)
     np.testing.assert_allclose(ctrl.actions(obs), model.predict(obs, deterministic=True)[0][:, 0], atol=1e-6)
+
+
+def test_policy_actions_do_not_depend_on_the_batch():
+    ctrl = load_policy_controller("shipped:ddpg", SimParams(), RewardSpec())
+    obs = observe(np.random.default_rng(5).normal(size=(2500, 6)), 1e9)
+    full = ctrl.actions(obs)
+    for start, size in ((0, 1), (3, 1), (7, 993), (100, 2400)):
+        np.testing.assert_array_equal(ctrl.actions(obs[start:start + size]), full[start:start + size])
+
+
+def test_policy_study_does_not_depend_on_chunking():
+    from fipwc_cli.disturbances import OUDisturbance, Uncertainty
+    from fipwc_cli.model.params import PlantParams
+    from fipwc_cli.sim.batch import Scenario, rollout
+
+    sc = Scenario(PlantParams(), OUDisturbance(), Uncertainty(), SimParams(duration=0.5), RewardSpec())
+    ctrl = load_policy_controller("shipped:ddpg", SimParams(), RewardSpec())
+    whole = rollout(ctrl, sc, 0, np.arange(12)).reward
+    parts = np.concatenate([rollout(ctrl, sc, 0, np.arange(a, b)).reward for a, b in ((0, 1), (1, 5), (5, 12))])
+    np.testing.assert_array_equal(whole, parts)

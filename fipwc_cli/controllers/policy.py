@@ -98,6 +98,13 @@ def load_sb3_model(path: str | Path, device: str = "cpu"):
     return model, p
 
 
+BLOCK = 1024
+"""Rows per forward pass. torch's matrix kernels round differently for different batch sizes, so a run's
+action would depend on how many runs share its batch (measured: a few actions in 3,000 changed in the last
+bit), and the model is chaotic enough to turn that into different episodes. Evaluating in zero-padded blocks
+of a fixed size makes each run's action independent of its chunk (tested)."""
+
+
 class PolicyController:
     """``u = a(obs) · F_max`` for a torch actor ``a`` (obs (N, 6) float32 → actions (N, 1) in [−1, 1])."""
 
@@ -115,10 +122,14 @@ class PolicyController:
         self._kw = {"deterministic": True} if deterministic_kw else {}
 
     def actions(self, obs: np.ndarray) -> np.ndarray:
-        """Normalised actions (N,) for float32 observations (N, 6): one forward pass."""
+        """Normalised actions (N,) for float32 observations (N, 6): one forward pass per block of BLOCK rows."""
+        n = obs.shape[0]
+        padded = np.zeros((-(-n // BLOCK) * BLOCK, obs.shape[1]), dtype=np.float32)
+        padded[:n] = obs
+        x = self.torch.from_numpy(padded).to(self.device)
         with self.torch.inference_mode():
-            a = self.actor(self.torch.from_numpy(obs).to(self.device), **self._kw)
-        return np.clip(a.cpu().numpy()[:, 0].astype(np.float64), -1.0, 1.0)
+            a = self.torch.cat([self.actor(x[s:s + BLOCK], **self._kw) for s in range(0, len(x), BLOCK)])
+        return np.clip(a.cpu().numpy()[:n, 0].astype(np.float64), -1.0, 1.0)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         return self.actions(observe(x, self.bound)) * self.F_max

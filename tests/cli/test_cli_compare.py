@@ -63,6 +63,17 @@ def test_table_numbers_equal_those_recomputed_from_parquet(report):
         assert row["share A>B"] == pytest.approx(((a - b) > 0).mean())
 
 
+def test_representative_trajectories_replay_the_study_runs(report):
+    _, out = report
+    metas = sorted((out / "trajectories").glob("*.json"))
+    assert len(metas) == 4
+    for m in metas:
+        meta = json.loads(m.read_text())
+        r = pd.read_parquet(out / "studies" / meta["study"] / "results.parquet").set_index("run")["reward"]
+        assert meta["reward"] == r[meta["run"]]  # the figure's run is the study's run, bit for bit
+        assert abs(r[meta["run"]] - r.mean()) == (r - r.mean()).abs().min()
+
+
 def test_from_reproduces_tables_byte_for_byte(report, cli):
     _, out = report
     r = cli("compare", "--from", str(out), "mc.bootstrap=100")
