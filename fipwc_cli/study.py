@@ -62,9 +62,12 @@ def identity(cfg: DictConfig) -> dict:
              for k in IDENTITY_KEYS}
     ident["runs"] = int(cfg.mc.runs)
     path = ident["controller"].get("path")
-    if path and Path(path).is_file():
-        ident["controller"] = {**ident["controller"], "path": str(Path(path).name),
-                               "sha256": _file_digest(path)}
+    if ident["controller"].get("name") == "policy" and path:
+        from fipwc_cli.controllers.policy import resolve_path
+
+        # The model's content, not its path, identifies the study (shipped:NAME included).
+        f = resolve_path(str(path))
+        ident["controller"] = {**ident["controller"], "path": None, "sha256": _file_digest(str(f))}
     # Presentation-only names do not change numbers.
     ident["disturbance"].pop("name", None)
     ident["uncertainty"].pop("name", None)

@@ -110,3 +110,18 @@ def test_parquet_types_match_schema(tmp_path):
     schema = pq.read_schema(d / "results.parquet")
     assert str(schema.field("run").type) == "int64"
     assert str(schema.field("diverged").type) == "bool"
+
+
+def test_policy_study_identity_follows_the_model_content(tmp_path):
+    import shutil
+
+    from fipwc_cli.controllers.policy import resolve_path
+
+    a = spec_from_cfg(cfg_for(tmp_path, "controller=ddpg"))
+    copy = tmp_path / "copy.zip"
+    shutil.copyfile(resolve_path("shipped:ddpg"), copy)
+    b = spec_from_cfg(cfg_for(tmp_path, "controller=ddpg", f"controller.path={copy}"))
+    assert a.study.split("-")[-1] == b.study.split("-")[-1]  # same bytes, same numbers
+    copy.write_bytes(copy.read_bytes() + b"\0")
+    c = spec_from_cfg(cfg_for(tmp_path, "controller=ddpg", f"controller.path={copy}"))
+    assert c.study != b.study
