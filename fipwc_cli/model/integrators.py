@@ -1,10 +1,10 @@
 """Fixed-step integrators. The force is held constant over the step (zero-order hold),
 as GNCPy's ``rk4`` does in the paper.
 
-:func:`rk4_step` runs a numba-compiled kernel that loops over runs and calls the
-physics of :mod:`fipwc_cli.model.dynamics` (``accel_s``) one run at a time; it is
-the only RK4 in the package and serves the Gymnasium env (N = 1) and the batch
-MC engine alike.
+:func:`rk4_one` is the only RK4 in the package: one run, compiled by numba, calling the
+physics of :mod:`fipwc_cli.model.dynamics` (``accel_s``). :func:`rk4_step` loops it over a
+batch (used by the tests and the linear-algebra checks); the transition kernel in
+:mod:`fipwc_cli.transition`, which the Gymnasium env and the batch MC engine share, inlines it.
 """
 
 from __future__ import annotations

@@ -99,7 +99,7 @@ class PlantParams:
     def open_loop_stable_springs(self) -> np.ndarray:
         """Static test: do the springs beat gravity at the upright equilibrium?
 
-        True where ``k1 L² > m_t g L`` and ``k2 l² > m_g g l`` (with ``m_g`` =
+        True where ``k1 L² > m_t g L`` and ``k2 l² > m_φ g l`` (with ``m_φ`` =
         ``m_b`` or ``m_b + m_t`` when ``tip_phi_gravity``). This is the
         potential-energy (stiffness) condition only; damping is checked by
         :func:`fipwc_cli.model.linearize.open_loop_stable`.

@@ -67,78 +67,75 @@ def make_vec_env(cfg: DictConfig, d: Path):
     return DummyVecEnv([make_env(cfg, d, i) for i in range(int(cfg.train.n_envs))])
 
 
-class MCEvalCallback:
-    """Factory for an SB3 callback: evaluate the current actor with the batch MC engine on fixed seeds."""
+def mc_eval_callback(cfg: DictConfig, d: Path, total: int):
+    """An SB3 callback that evaluates the current actor with the batch MC engine on fixed seeds."""
+    from stable_baselines3.common.callbacks import BaseCallback
 
-    @staticmethod
-    def create(cfg: DictConfig, d: Path, total: int):
-        from stable_baselines3.common.callbacks import BaseCallback
+    from fipwc_cli.controllers.policy import controller_from_model
+    from fipwc_cli.sim.batch import rollout
+    from fipwc_cli.study import scenario_from_cfg
 
-        from fipwc_cli.controllers.policy import controller_from_model
-        from fipwc_cli.sim.batch import rollout
-        from fipwc_cli.study import scenario_from_cfg
+    sc = scenario_from_cfg(cfg)
+    runs = np.arange(int(cfg.train.eval_runs))
+    seed = int(cfg.train.eval_seed)
+    freq = int(cfg.train.eval_freq)
+    csv = d / "evaluations.csv"
 
-        sc = scenario_from_cfg(cfg)
-        runs = np.arange(int(cfg.train.eval_runs))
-        seed = int(cfg.train.eval_seed)
-        freq = int(cfg.train.eval_freq)
-        csv = d / "evaluations.csv"
+    class _CB(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.next_eval = freq
+            self.best = -np.inf
+            if csv.exists():
+                import pandas as pd
 
-        class _CB(BaseCallback):
-            def __init__(self) -> None:
-                super().__init__()
-                self.next_eval = freq
-                self.best = -np.inf
-                if csv.exists():
-                    import pandas as pd
+                prev = pd.read_csv(csv)
+                if len(prev):
+                    self.best = float(prev["mean"].max())
 
-                    prev = pd.read_csv(csv)
-                    if len(prev):
-                        self.best = float(prev["mean"].max())
+        def _on_training_start(self) -> None:
+            self.next_eval = (self.num_timesteps // freq + 1) * freq
+            self.baselines()
 
-            def _on_training_start(self) -> None:
-                self.next_eval = (self.num_timesteps // freq + 1) * freq
-                self.baselines()
+        def baselines(self) -> None:
+            """Zero force and the configured classical controller on the same seeds, for the curve."""
+            from fipwc_cli.controllers.linear import zero
+            from fipwc_cli.study import controller_from_cfg
 
-            def baselines(self) -> None:
-                """Zero force and the configured classical controller on the same seeds, for the curve."""
-                from fipwc_cli.controllers.linear import zero
-                from fipwc_cli.study import controller_from_cfg
+            out = {}
+            for ctrl in (zero(), controller_from_cfg(cfg, sc)):
+                r = rollout(ctrl, sc, seed, runs).reward
+                out[ctrl.name] = {"mean": float(r.mean()), "median": float(np.median(r))}
+            write_json(d / "eval_baselines.json", out)
 
-                out = {}
-                for ctrl in (zero(), controller_from_cfg(cfg, sc)):
-                    r = rollout(ctrl, sc, seed, runs).reward
-                    out[ctrl.name] = {"mean": float(r.mean()), "median": float(np.median(r))}
-                write_json(d / "eval_baselines.json", out)
+        def _on_step(self) -> bool:
+            # The last evaluation runs after training's final update (in train()), not here.
+            if self.next_eval <= self.num_timesteps < total:
+                self.next_eval += freq
+                self.evaluate()
+            return True
 
-            def _on_step(self) -> bool:
-                # The last evaluation runs after training's final update (in train()), not here.
-                if self.next_eval <= self.num_timesteps < total:
-                    self.next_eval += freq
-                    self.evaluate()
-                return True
+        def evaluate(self) -> float:
+            ctrl = controller_from_model(self.model, sc.sim.F_max, sc.reward.bound)
+            res = rollout(ctrl, sc, seed, runs)
+            self.model.policy.set_training_mode(False)
+            mean, med = float(res.reward.mean()), float(np.median(res.reward))
+            self.logger.record("eval/mean_reward", mean)
+            self.logger.record("eval/median_reward", med)
+            self.logger.record("eval/diverged", int(res.diverged.sum()))
+            new = not csv.exists()
+            with csv.open("a") as f:
+                if new:
+                    f.write("timesteps,mean,median,std,diverged\n")
+                f.write(f"{self.num_timesteps},{mean:.6f},{med:.6f},{float(res.reward.std()):.6f},"
+                        f"{int(res.diverged.sum())}\n")
+            if mean > self.best:
+                self.best = mean
+                self.model.save(d / "best_model.tmp.zip")
+                (d / "best_model.tmp.zip").replace(d / "best_model.zip")
+            return mean
 
-            def evaluate(self) -> float:
-                ctrl = controller_from_model(self.model, sc.sim.F_max, sc.reward.bound)
-                res = rollout(ctrl, sc, seed, runs)
-                self.model.policy.set_training_mode(False)
-                mean, med = float(res.reward.mean()), float(np.median(res.reward))
-                self.logger.record("eval/mean_reward", mean)
-                self.logger.record("eval/median_reward", med)
-                self.logger.record("eval/diverged", int(res.diverged.sum()))
-                new = not csv.exists()
-                with csv.open("a") as f:
-                    if new:
-                        f.write("timesteps,mean,median,std,diverged\n")
-                    f.write(f"{self.num_timesteps},{mean:.6f},{med:.6f},{float(res.reward.std()):.6f},"
-                            f"{int(res.diverged.sum())}\n")
-                if mean > self.best:
-                    self.best = mean
-                    self.model.save(d / "best_model.tmp.zip")
-                    (d / "best_model.tmp.zip").replace(d / "best_model.zip")
-                return mean
-
-        return _CB()
+    return _CB()
 
 
 def latest_checkpoint(d: Path) -> tuple[Path, int] | None:
@@ -202,7 +199,7 @@ def train(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
         _restore_noise(model, done, n_envs)
         print(f"Resuming {d.name} from {done} steps.", file=sys.stderr)
     model.set_logger(configure(str(d), ["csv", *(["tensorboard"] if tb else [])]))
-    evalcb = MCEvalCallback.create(cfg, d, total)
+    evalcb = mc_eval_callback(cfg, d, total)
     ckcb = CheckpointCallback(save_freq=max(1, int(cfg.train.checkpoint_freq) // n_envs),
                               save_path=str(d / "checkpoints"), name_prefix="ckpt", save_replay_buffer=True)
     t0 = time.perf_counter()
