@@ -121,6 +121,12 @@ class AidsConf:
 
 
 @dataclass
+class ResidualConf:
+    base: str | None = None  # a controller preset (conf/controller/<base>.yaml): F = base(x) + scale·a
+    scale: float = 10.0  # N per unit action of the learned correction
+
+
+@dataclass
 class AgentConf:
     name: str = "ddpg"
     algo: str = "ddpg"  # ddpg | td3 | sac
@@ -139,6 +145,9 @@ class AgentConf:
     final_layer_init: float | None = 3e-3  # actor's last layer ~ U(±v) (Lillicrap et al.); null: SB3 default
     noise: NoiseConf = field(default_factory=NoiseConf)
     aids: AidsConf = field(default_factory=AidsConf)
+    features: list[str] = field(default_factory=lambda: ["raw"])  # policy inputs (fipwc_cli/features.py)
+    residual: ResidualConf = field(default_factory=ResidualConf)
+    es: dict[str, Any] = field(default_factory=dict)  # agent=es only: evolution-strategy settings
     extra: dict[str, Any] = field(default_factory=dict)  # algorithm-specific SB3 kwargs (e.g. ent_coef)
 
 
@@ -146,7 +155,7 @@ class AgentConf:
 class TrainConf:
     out_dir: str = "outputs/models"  # the model goes to <out_dir>/<agent.name>-seed<seed>
     device: str = "cpu"  # cpu | cuda | auto
-    n_envs: int = 1  # parallel envs in a DummyVecEnv
+    n_envs: int = 1  # envs stepped together; > 1 (or features/residual) uses the batched FIPWCVecEnv
     eval_freq: int = 10_000  # env steps between evaluations
     eval_runs: int = 200  # MC runs per evaluation (batch engine, paper scenario)
     eval_seed: int = 10_000  # evaluation study seed, disjoint from training and from `fipwc mc`'s
@@ -181,6 +190,25 @@ class Config:
     agent: AgentConf = field(default_factory=AgentConf)
     train: TrainConf = field(default_factory=TrainConf)
     compare: CompareConf = field(default_factory=CompareConf)
+
+
+def conf_dir():
+    """The Hydra config folder (``FIPWC_CONF_DIR`` overrides it)."""
+    import os
+    from pathlib import Path
+
+    return Path(os.environ.get("FIPWC_CONF_DIR", Path(__file__).resolve().parent.parent / "conf"))
+
+
+def controller_preset(name: str) -> dict:
+    """The controller config of preset ``name`` (``conf/controller/<name>.yaml``) as a plain dict."""
+    path = conf_dir() / "controller" / f"{name}.yaml"
+    if not path.is_file():
+        avail = sorted(p.stem for p in (conf_dir() / "controller").glob("*.yaml"))
+        raise ConfigError(f"unknown controller preset {name!r}; choose one of {avail}")
+    d = OmegaConf.to_container(OmegaConf.load(path), resolve=True)
+    d.pop("defaults", None)
+    return d
 
 
 def register_configs() -> None:

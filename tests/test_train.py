@@ -127,7 +127,7 @@ def test_policy_controller_equals_model_predict(tmp_path, algo):
     ctrl = load_policy_controller(str(tmp_path / "m.zip"), SimParams(), RewardSpec())
     np.testing.assert_allclose(ctrl.actions(obs), expected[:, 0], rtol=1e-6, atol=1e-7)
     np.testing.assert_allclose(ctrl(x), expected[:, 0].astype(np.float64) * 20.0, rtol=1e-6, atol=1e-5)  # µN
-    in_mem = controller_from_model(loaded, 20.0, 1e9)
+    in_mem = controller_from_model(loaded, SimParams(), RewardSpec())
     np.testing.assert_array_equal(in_mem.actions(obs), ctrl.actions(obs))
 
 

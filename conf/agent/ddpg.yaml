@@ -1,35 +1,39 @@
-# Default DDPG preset: small networks so it trains on a 2-core CPU in well under 30 minutes
-# (`fipwc train agent=ddpg`, about 10 minutes). It trained the shipped policy fipwc_cli/policies/ddpg/.
-# The paper's own setup is agent=ddpg_paper. Choices the paper is silent on are marked (paper: silent).
+# Default DDPG preset (the paper's algorithm), set up to learn on a 2-core CPU in under an hour:
+# `fipwc train agent=ddpg`. It trained the shipped policy fipwc_cli/policies/ddpg/.
+# The paper's own network and learning setup is agent=ddpg_paper. Choices the paper is silent on are
+# marked (paper: silent); each departure from the earlier preset is explained in the README ("Training").
 name: ddpg
 algo: ddpg
-total_timesteps: 40000        # agent decisions; x action_repeat 5 = 200,000 sim steps, 200 episodes (paper: 100,000 steps)
-actor_layers: [64, 64]        # paper: 20 x 256; smaller trains far faster and is enough for 6 inputs
-critic_layers: [64, 64]       # paper: 20 x 512
+total_timesteps: 4000000      # transitions (decisions summed over all envs) = 20,000 episodes (paper: 100,000 steps)
+features: [state, angles, delta, last_action, time]   # fipwc_cli/features.py: wide fixed scales, never clipped
+residual:
+  base: pd                    # F = PD(x) + 10 N · a: the agent learns a bounded correction to the tuned PD
+  scale: 10.0                 # N per unit action
+actor_layers: [64, 64]        # paper: 20 x 256
+critic_layers: [256, 256]     # paper: 20 x 512
 activation: relu              # (paper: silent)
-learning_rate: 1.0e-4         # paper: alpha = 0.001; 1e-3 drove the actor to saturated forces within 5k steps
-gamma: 0.98                   # per decision of 0.05 s, a 2.5 s horizon (paper: 0.99 per 0.01 s step, 1 s)
+learning_rate: 3.0e-4         # paper: 1e-3
+gamma: 0.98                   # per decision of 0.05 s: a 2.5 s horizon (paper: 0.99 per 0.01 s step)
 batch_size: 256               # paper: 512
-buffer_size: 200000           # (paper: silent)
-learning_starts: 2000         # (paper: silent) random-action warm-up decisions
-train_freq: 1
-gradient_steps: 1
+buffer_size: 1000000          # (paper: silent)
+learning_starts: 20000        # (paper: silent) transitions before the first update
+train_freq: 1                 # one vector step (n_envs transitions) between update rounds
+gradient_steps: 8             # updates per vector step: 8 per 64 transitions
 tau: 0.005                    # target-network soft update (paper: silent)
-final_layer_init: 3.0e-3      # actor output layer ~ U(±3e-3) as in the DDPG paper: the first policy is ~F = 0
+final_layer_init: 3.0e-3      # actor output layer ~ U(±3e-3) (DDPG paper): the first policy is PD itself
 noise:
-  kind: annealed_ou           # keras-rl's OU process with linearly annealed scale
-  sigma: 0.1                  # (paper: silent) keras-rl examples use 0.3; OU at dt 0.01 wanders far, 0.1 x 20 N is strong
-  sigma_min: 0.02
-  anneal_fraction: 0.8
+  kind: gaussian              # independent per decision: exploration, not a slow bias (see README)
+  sigma: 0.2                  # 0.2 x 10 N = 2 N per decision
+  sigma_min: 0.0              # (unused by gaussian noise)
+  anneal_fraction: 1.0
   theta: 0.15
   dt: 0.01
-aids:                         # training only; evaluation always uses the paper's reward
-  obs_scale: [1.0, 1.0, 0.2, 2.0, 0.2, 2.0]   # typical magnitudes of z, ż, φ, φ̇, θ, θ̇
+aids:                         # training only; evaluation always uses the paper's reward, every 0.01 s
+  obs_scale: null             # features are scaled by fixed wide scales instead (no saturating clip)
   obs_clip: 10.0
-  reward_scale: 1.0
-  reward_clip: 10.0           # no single step below -10 in training (a divergence is -1e7)
-  terminate_angle_deg: null   # early termination taught the agent to fall fast (a small penalty
-  terminate_penalty: 0.0      # is cheaper than the cost of staying fallen), so it is off
-  action_repeat: 5            # one decision per 0.05 s in training; at 0.01 s one action barely moves the state
-                              # and the critic cannot tell actions apart. Evaluation acts every 0.01 s.
+  reward_scale: 0.1           # a scale instead of a floor: fallen and fallen-and-spinning stay apart
+  reward_clip: null
+  terminate_angle_deg: null
+  terminate_penalty: 0.0
+  action_repeat: 5            # one decision per 0.05 s in training
 extra: {}

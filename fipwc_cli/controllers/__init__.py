@@ -1,4 +1,4 @@
-"""Controllers: ``zero``, ``pd``, ``lqr`` and ``policy`` (a trained SB3 actor), built from config.
+"""Controllers: ``zero``, ``pd``, ``lqr``, ``nonlinear`` and ``policy`` (a trained actor), built from config.
 
 Each kind accepts only its own keys (listed in ``KEYS``); anything else is an error
 naming the key, so a typo never silently falls back to a default.
@@ -17,6 +17,7 @@ KEYS: dict[str, set[str]] = {
     "zero": {"name", "label"},
     "pd": {"name", "label", "gains"},
     "lqr": {"name", "label", "Q", "R", "discrete", "design"},
+    "nonlinear": {"name", "label", "params"},
     "policy": {"name", "label", "path", "device"},
 }
 
@@ -83,6 +84,19 @@ def _build(name: str, conf: dict[str, Any], plant, sim, reward) -> Controller:
         if design != "nominal":
             raise ControllerError(f"controller.design must be 'nominal', got {design!r}")
         return lqr(plant, sim.dt, Q, R, bool(conf.get("discrete", True)))
+    if name == "nonlinear":
+        from fipwc_cli.controllers.nonlinear import NAMES, NonlinearLaw
+
+        params = dict(conf.get("params") or {})
+        if set(params) != set(NAMES):
+            missing, bad = sorted(set(NAMES) - set(params)), sorted(set(params) - set(NAMES))
+            raise ControllerError(f"controller.params must give exactly {list(NAMES)}"
+                                  f"{f'; missing {missing}' if missing else ''}{f'; unknown {bad}' if bad else ''}")
+        try:
+            return NonlinearLaw([float(params[k]) for k in NAMES])
+        except (TypeError, ValueError) as e:
+            raise ControllerError(str(e)) from None
     from fipwc_cli.controllers.policy import load_policy_controller
 
-    return load_policy_controller(conf.get("path"), sim=sim, reward=reward, device=conf.get("device") or "cpu")
+    return load_policy_controller(conf.get("path"), sim=sim, reward=reward, device=conf.get("device") or "cpu",
+                                  plant=plant)

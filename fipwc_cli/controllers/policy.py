@@ -19,7 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
+from fipwc_cli import features as feats
 from fipwc_cli.controllers import ControllerError
+from fipwc_cli.controllers.action import ActionMap
 from fipwc_cli.transition import observe
 
 SHIPPED_DIR = Path(__file__).resolve().parent.parent / "policies"
@@ -105,11 +107,28 @@ bit), and the model is chaotic enough to turn that into different episodes. Eval
 of a fixed size makes each run's action independent of its chunk (tested)."""
 
 
+def model_inputs(model) -> tuple[tuple[str, ...], ActionMap]:
+    """The policy inputs and action map a model was trained with (recorded in its policy kwargs).
+
+    Models without that record (plain SB3 models, or ``obs_scale`` ones) see the raw observation
+    and act as ``a · F_max``.
+    """
+    kw = (getattr(model, "policy_kwargs", None) or {}).get("features_extractor_kwargs") or {}
+    if "features" not in kw:
+        return feats.RAW, ActionMap()
+    return feats.check(kw["features"]), ActionMap.from_dict(kw.get("action_map"))
+
+
 class PolicyController:
-    """``u = a(obs) · F_max`` for a torch actor ``a`` (obs (N, 6) float32 → actions (N, 1) in [−1, 1])."""
+    """``u = ActionMap(x, a)`` for a torch actor ``a`` (inputs (N, d) float32 → actions (N, 1) in [−1, 1]).
+
+    The inputs are :func:`fipwc_cli.features.compute` of the state, the previous state and the last
+    action, so the controller remembers the previous step; the batch engine calls :meth:`reset`
+    before each rollout.
+    """
 
     def __init__(self, actor, F_max: float, bound: float, name: str = "policy", deterministic_kw: bool = False,
-                 source: str = "") -> None:
+                 source: str = "", features=feats.RAW, action_map=None, steps: int = 1000) -> None:
         import torch
 
         self.torch = torch
@@ -120,9 +139,12 @@ class PolicyController:
         self.name = name
         self.source = source
         self._kw = {"deterministic": True} if deterministic_kw else {}
+        self.features = feats.check(features)
+        self.history = feats.History(self.features, steps)
+        self._u = action_map or (lambda x, a: a * F_max)
 
     def actions(self, obs: np.ndarray) -> np.ndarray:
-        """Normalised actions (N,) for float32 observations (N, 6): one forward pass per block of BLOCK rows."""
+        """Normalised actions (N,) for float32 inputs (N, d): one forward pass per block of BLOCK rows."""
         n = obs.shape[0]
         padded = np.zeros((-(-n // BLOCK) * BLOCK, obs.shape[1]), dtype=np.float32)
         padded[:n] = obs
@@ -131,26 +153,45 @@ class PolicyController:
             a = self.torch.cat([self.actor(x[s:s + BLOCK], **self._kw) for s in range(0, len(x), BLOCK)])
         return np.clip(a.cpu().numpy()[:n, 0].astype(np.float64), -1.0, 1.0)
 
+    def inputs(self, x: np.ndarray) -> np.ndarray:
+        if self.features == feats.RAW:
+            return observe(x, self.bound)
+        return self.history.inputs(x)
+
+    def reset(self, n: int) -> None:
+        self.history.reset(n)
+
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        return self.actions(observe(x, self.bound)) * self.F_max
+        a = self.actions(self.inputs(x))
+        self.history.record(x, a)
+        return self._u(x, a)
 
     def __repr__(self) -> str:
         return f"PolicyController({self.source})"
 
 
-def controller_from_model(model, F_max: float, bound: float, source: str = "") -> PolicyController:
+def controller_from_model(model, sim, reward, source: str = "", plant=None) -> PolicyController:
     """Wrap an in-memory SB3 model's actor (used for evaluation during training too)."""
     from stable_baselines3 import SAC
 
-    if model.observation_space.shape != (6,):
-        raise PolicyError(f"{source or 'the model'} expects observations of shape {model.observation_space.shape}, "
-                          f"but FIPWC observations have shape (6,); it was trained on another environment")
+    from fipwc_cli.model.params import PlantParams
+
+    features, amap = model_inputs(model)
+    want = (feats.dim(features),)
+    if model.observation_space.shape != want:
+        raise PolicyError(f"{source or 'the model'} expects inputs of shape {model.observation_space.shape}, "
+                          f"but its recorded features {list(features)} give {want}; the file does not match its "
+                          f"feature set (retrain it, or it was trained on another environment)")
     if model.action_space.shape != (1,):
         raise PolicyError(f"{source or 'the model'} has actions of shape {model.action_space.shape}, FIPWC needs (1,)")
-    return PolicyController(model.policy.actor, F_max, bound, deterministic_kw=isinstance(model, SAC),
-                            source=source)
+    try:
+        u = amap.build(plant or PlantParams(), sim, reward)
+    except ControllerError as e:
+        raise PolicyError(f"{source or 'the model'}: its base law is invalid ({e})") from None
+    return PolicyController(model.policy.actor, sim.F_max, reward.bound, deterministic_kw=isinstance(model, SAC),
+                            source=source, features=features, action_map=u, steps=sim.steps)
 
 
-def load_policy_controller(path: str | None, sim, reward, device: str = "cpu") -> PolicyController:
+def load_policy_controller(path: str | None, sim, reward, device: str = "cpu", plant=None) -> PolicyController:
     model, p = load_sb3_model(path, device=device)
-    return controller_from_model(model, sim.F_max, reward.bound, source=str(p))
+    return controller_from_model(model, sim, reward, source=str(p), plant=plant)

@@ -103,7 +103,8 @@ def gif(traj: pd.DataFrame, plant: PlantParams, path: Path, stride: int = 5, dt:
     return path
 
 
-def learning_curve(run_dir: Path, path: Path) -> Path:
+def learning_curve(run_dir: Path, path: Path, x_label: str = "training transitions (agent decisions, all envs)"
+                   ) -> Path:
     """Evaluation reward (batch MC on fixed seeds, paper reward) and training episode reward vs steps."""
     import glob
 
@@ -122,7 +123,7 @@ def learning_curve(run_dir: Path, path: Path) -> Path:
                 a1.axhline(v["median"], color="tab:orange", ls=ls, lw=1, label=f"{name} median")
         a1.set_yscale("symlog", linthresh=10)
         a1.legend(fontsize=7)
-    a1.set(xlabel="training steps (agent decisions)", ylabel="episode reward (paper's)",
+    a1.set(xlabel=x_label, ylabel="episode reward (paper's)",
            title="evaluation on fixed seeds")
     frames = [pd.read_csv(f, skiprows=1) for f in sorted(glob.glob(str(run_dir / "monitor-*.csv")))]
     frames = [f for f in frames if len(f)]

@@ -54,16 +54,21 @@ class BatchResult:
 
 
 def rollout(controller: Controller, sc: Scenario, seed: int, runs: np.ndarray, record: bool = False,
-            on_step=None) -> BatchResult:
+            on_step=None, draws: tuple[np.ndarray, np.ndarray] | None = None) -> BatchResult:
     """Simulate the given run indices of study ``seed`` under ``controller``.
 
     ``record=True`` keeps full trajectories: ``t`` (steps+1,), ``x`` (N, steps+1, 6),
     ``force`` (N, steps), ``disturbance`` (N, steps, 3), ``reward`` (N, steps), ``alive`` (N, steps).
-    ``on_step(k)`` is called after each step (progress reporting).
+    ``on_step(k)`` is called after each step (progress reporting). ``draws`` may pass the runs'
+    standard normals ``(param_xi (N, 5), ou_xi (N, steps, 3))`` as :func:`draw_runs` returns them
+    (a population search reuses one draw for every candidate).
+
+    A controller with a ``reset(n)`` method (one that remembers earlier steps, such as a policy
+    with ``delta`` or ``last_action`` inputs) is reset before the first step.
     """
     runs = np.asarray(runs, dtype=np.int64)
     n, steps, dt, spec = len(runs), sc.sim.steps, sc.sim.dt, sc.reward
-    pxi, oxi = draw_runs(seed, runs, steps)
+    pxi, oxi = draw_runs(seed, runs, steps) if draws is None else draws
     oxi = np.ascontiguousarray(oxi.transpose(1, 0, 2))  # (steps, n, 3): each step's draws contiguous
     ou = sc.disturbance.coefficients(dt)
     p = sc.uncertainty.apply(sc.plant, pxi)
@@ -80,6 +85,8 @@ def rollout(controller: Controller, sc: Scenario, seed: int, runs: np.ndarray, r
         traj = {"x": np.zeros((n, steps + 1, 6)), "force": np.zeros((n, steps)),
                 "disturbance": np.zeros((n, steps, 3)), "reward": np.zeros((n, steps)),
                 "alive": np.zeros((n, steps), dtype=bool)}
+    if hasattr(controller, "reset"):
+        controller.reset(n)
     for k in range(steps):
         u = controller(x)
         F, sat = saturate(u, sc.sim.F_max)

@@ -8,7 +8,7 @@ from omegaconf import DictConfig
 
 from fipwc_cli.config import ConfigError
 
-ALGOS = ("ddpg", "td3", "sac")
+ALGOS = ("ddpg", "td3", "sac", "es")
 ACTIVATIONS = ("relu", "tanh", "elu")
 NOISES = ("annealed_ou", "gaussian", "none")
 DEVICES = ("cpu", "cuda", "auto")
@@ -18,7 +18,7 @@ def check_train_config(cfg: DictConfig) -> None:
     """Validate the agent and train nodes (one-line :class:`ConfigError` naming the key)."""
     a, t = cfg.agent, cfg.train
     if a.algo not in ALGOS:
-        raise ConfigError(f"unknown agent algorithm {a.algo!r}; choose agent=ddpg, ddpg_paper, td3 or sac")
+        raise ConfigError(f"unknown agent algorithm {a.algo!r}; choose agent=ddpg, ddpg_paper, td3, sac or es")
     if a.activation not in ACTIVATIONS:
         raise ConfigError(f"agent.activation must be one of {list(ACTIVATIONS)}, got {a.activation!r}")
     if a.noise.kind not in NOISES:
@@ -47,6 +47,28 @@ def check_train_config(cfg: DictConfig) -> None:
             raise ConfigError(f"agent.aids.obs_scale must be 6 positive numbers or null, got {sc}")
     if int(a.aids.action_repeat) < 1:
         raise ConfigError(f"agent.aids.action_repeat must be a positive integer, got {a.aids.action_repeat}")
+    from fipwc_cli.features import FeatureError, check
+
+    try:
+        names = check(list(a.features))
+    except FeatureError as e:
+        raise ConfigError(str(e)) from None
+    if names != ("raw",) and a.aids.obs_scale is not None:
+        raise ConfigError("agent.aids.obs_scale applies to raw observations only; the feature groups in "
+                          "agent.features are already scaled: set agent.aids.obs_scale=null")
+    if uses_batched_env(cfg) and a.aids.terminate_angle_deg is not None:
+        raise ConfigError("agent.aids.terminate_angle_deg needs the single Gymnasium env (train.n_envs=1, "
+                          "agent.features=[raw], no residual); set it to null")
+    if a.residual.base is not None:
+        rs = float(a.residual.scale)
+        if not (math.isfinite(rs) and rs > 0):
+            raise ConfigError(f"agent.residual.scale must be a positive number of newtons, got {a.residual.scale}")
+        from fipwc_cli.config import controller_preset
+
+        base = controller_preset(str(a.residual.base))
+        if base.get("name") == "policy":
+            raise ConfigError(f"agent.residual.base must be a classical law (pd, lqr, nonlinear, zero), "
+                              f"got {a.residual.base!r}")
     if t.device not in DEVICES:
         raise ConfigError(f"train.device must be one of {list(DEVICES)}, got {t.device!r}")
     for key in ("n_envs", "eval_freq", "eval_runs", "checkpoint_freq"):
@@ -54,7 +76,11 @@ def check_train_config(cfg: DictConfig) -> None:
             raise ConfigError(f"train.{key} must be a positive integer, got {t[key]}")
     if int(cfg.seed) < 0:
         raise ConfigError(f"seed must be a non-negative integer, got {cfg.seed}")
-    if a.extra:
+    if a.algo == "es":
+        from fipwc_cli.train.es import es_settings
+
+        es_settings(cfg)
+    elif a.extra:
         import inspect
 
         allowed = set(inspect.signature(algo_class(a.algo).__init__).parameters) - {"self", "policy", "env"}
@@ -62,6 +88,26 @@ def check_train_config(cfg: DictConfig) -> None:
         if bad:
             raise ConfigError(f"agent.extra has key(s) {bad} that {a.algo.upper()} does not accept; "
                               f"see stable-baselines3's {a.algo.upper()} arguments")
+
+
+def uses_batched_env(cfg: DictConfig) -> bool:
+    """Training steps the batched :class:`~fipwc_cli.train.vecenv.FIPWCVecEnv` unless it is the legacy
+    single-env setup (one env, raw observations, no residual), which keeps the Gymnasium env and its aids."""
+    a = cfg.agent
+    return int(cfg.train.n_envs) > 1 or list(a.features) != ["raw"] or a.residual.base is not None
+
+
+def action_map(cfg: DictConfig):
+    """The :class:`~fipwc_cli.controllers.action.ActionMap` of ``cfg.agent`` (base law resolved to its config)."""
+    from fipwc_cli.config import controller_preset
+    from fipwc_cli.controllers.action import ActionMap
+
+    r = cfg.agent.residual
+    if r.base is None:
+        return ActionMap()
+    base = controller_preset(str(r.base))
+    base.setdefault("label", str(r.base))
+    return ActionMap(base=base, scale=float(r.scale))
 
 
 def algo_class(name: str):
@@ -105,15 +151,19 @@ def action_noise(a: DictConfig, seed: int, n_envs: int):
     return vec
 
 
-def policy_kwargs(a: DictConfig) -> dict:
+def policy_kwargs(a: DictConfig, cfg: DictConfig | None = None) -> dict:
     import torch.nn as nn
 
-    from fipwc_cli.train.features import ScaledObs
+    from fipwc_cli.train.features import PolicyInputs, ScaledObs
 
     act = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}[a.activation]
     kw: dict = {"net_arch": {"pi": [int(x) for x in a.actor_layers], "qf": [int(x) for x in a.critic_layers]},
                 "activation_fn": act}
-    if a.aids.obs_scale is not None:
+    if cfg is not None and uses_batched_env(cfg):
+        kw["features_extractor_class"] = PolicyInputs
+        kw["features_extractor_kwargs"] = {"features": [str(f) for f in a.features],
+                                           "action_map": action_map(cfg).to_dict()}
+    elif a.aids.obs_scale is not None:
         kw["features_extractor_class"] = ScaledObs
         kw["features_extractor_kwargs"] = {"scale": [float(v) for v in a.aids.obs_scale],
                                            "clip": float(a.aids.obs_clip)}
@@ -129,7 +179,7 @@ def make_model(cfg: DictConfig, env, tensorboard_log: str | None):
         "learning_rate": float(a.learning_rate), "buffer_size": int(a.buffer_size),
         "learning_starts": int(a.learning_starts), "batch_size": int(a.batch_size), "tau": float(a.tau),
         "gamma": float(a.gamma), "train_freq": int(a.train_freq), "gradient_steps": int(a.gradient_steps),
-        "policy_kwargs": policy_kwargs(a), "seed": int(cfg.seed), "device": resolve_device(cfg.train.device),
+        "policy_kwargs": policy_kwargs(a, cfg), "seed": int(cfg.seed), "device": resolve_device(cfg.train.device),
         "tensorboard_log": tensorboard_log, "verbose": 0,
     }
     noise = action_noise(a, int(cfg.seed), env.num_envs)

@@ -62,8 +62,21 @@ def make_env(cfg: DictConfig, d: Path, index: int):
 
 
 def make_vec_env(cfg: DictConfig, d: Path):
+    """The training envs: the batched :class:`FIPWCVecEnv` (see ``uses_batched_env``), else Gymnasium envs."""
     from stable_baselines3.common.vec_env import DummyVecEnv
 
+    from fipwc_cli.train.presets import action_map, uses_batched_env
+
+    if uses_batched_env(cfg):
+        from fipwc_cli.study import scenario_from_cfg
+        from fipwc_cli.train.vecenv import TRAIN_STREAM_BASE, FIPWCVecEnv
+
+        aids = cfg.agent.aids
+        return FIPWCVecEnv(scenario_from_cfg(cfg), int(cfg.train.n_envs), TRAIN_STREAM_BASE + int(cfg.seed),
+                           features=list(cfg.agent.features), action_map=action_map(cfg),
+                           action_repeat=int(aids.action_repeat), reward_scale=float(aids.reward_scale),
+                           reward_clip=None if aids.reward_clip is None else float(aids.reward_clip),
+                           monitor=d / "monitor-0.csv")
     return DummyVecEnv([make_env(cfg, d, i) for i in range(int(cfg.train.n_envs))])
 
 
@@ -116,7 +129,7 @@ def mc_eval_callback(cfg: DictConfig, d: Path, total: int):
             return True
 
         def evaluate(self) -> float:
-            ctrl = controller_from_model(self.model, sc.sim.F_max, sc.reward.bound)
+            ctrl = controller_from_model(self.model, sc.sim, sc.reward, plant=sc.plant)
             res = rollout(ctrl, sc, seed, runs)
             self.model.policy.set_training_mode(False)
             mean, med = float(res.reward.mean()), float(np.median(res.reward))
@@ -184,6 +197,8 @@ def train(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
         shutil.rmtree(d)  # a fresh run replaces an earlier run of the same agent and seed
     d.mkdir(parents=True, exist_ok=True)
     write_text(d / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
+    if cfg.agent.algo == "es":
+        return _train_es(cfg, d, hydra_dir)
     env = make_vec_env(cfg, d)
     tb = str(d / "tb") if cfg.train.tensorboard else None
     if ckpt is None:
@@ -232,6 +247,24 @@ def train(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
     from fipwc_cli.report.figures import learning_curve
 
     learning_curve(d, d / "learning_curve.png")
+    print(f"Model written to {d / 'model.zip'} (best evaluation: {d / 'best_model.zip'})")
+    if hydra_dir is not None:
+        atomic_write(hydra_dir / "model_dir.txt", lambda p: p.write_text(str(d.resolve()) + "\n"))
+    return d
+
+
+def _train_es(cfg: DictConfig, d: Path, hydra_dir: Path | None) -> Path:
+    import torch
+
+    from fipwc_cli.train.es import train_es
+
+    info = train_es(cfg, d, resume=bool(cfg.train.resume), progress=bool(cfg.train.progress))
+    info = {"agent": cfg.agent.name, "algo": "es", "seed": int(cfg.seed), **info, "device": "cpu",
+            "torch": torch.__version__}
+    write_json(d / "train_info.json", info)
+    from fipwc_cli.report.figures import learning_curve
+
+    learning_curve(d, d / "learning_curve.png", x_label="ES generations")
     print(f"Model written to {d / 'model.zip'} (best evaluation: {d / 'best_model.zip'})")
     if hydra_dir is not None:
         atomic_write(hydra_dir / "model_dir.txt", lambda p: p.write_text(str(d.resolve()) + "\n"))

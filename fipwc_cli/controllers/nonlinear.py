@@ -1,0 +1,59 @@
+r"""A small nonlinear state-feedback law with bounded, periodic angle terms (``controller=nonlinear``).
+
+    F = p₀ sin φ + p₁ φ̇ cos φ + p₂ sin θ + p₃ θ̇ cos θ + p₄ φ̇ + p₅ θ̇ + p₆ z + p₇ ż
+        + p₈ sin φ (1 + cos φ)/2 + p₉ sin θ (1 + cos θ)/2                           [N]
+
+with x = [z, ż, φ, φ̇, θ, θ̇] (m, m/s, rad, rad/s), angles from the upward vertical, positive
+towards +z, and F the cart force, positive towards +z (positive p₀ pushes towards the lean).
+The caller saturates F at F_max.
+
+Why these terms: a cart acceleration torques the pendulum in proportion to cos φ, so
+``φ̇ cos φ`` damps the swing near upright *and* when hanging down (where the sign must flip);
+``sin φ`` is φ near upright but bounded and periodic, so a pendulum knocked over by the ż drift
+is not chased around with ever larger forces; the ``(1 + cos φ)/2`` terms act only near upright
+(balance hard there, let a fallen pendulum lie). The 10 coefficients are tuned by CMA-ES on the
+MC mean (:mod:`fipwc_cli.controllers.tune_nonlinear`).
+
+Each row may carry its own coefficients (``params`` of shape (N, 10)), so a whole CMA-ES
+population is evaluated as one batch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+NAMES = ("sin_phi", "phidot_cos_phi", "sin_theta", "thetadot_cos_theta", "phidot", "thetadot", "z", "zdot",
+         "sin_phi_up", "sin_theta_up")
+
+
+def terms(x: np.ndarray) -> list[np.ndarray]:
+    """The law's 10 terms for states (N, 6), in NAMES order."""
+    sp, cp, st, ct = np.sin(x[:, 2]), np.cos(x[:, 2]), np.sin(x[:, 4]), np.cos(x[:, 4])
+    return [sp, x[:, 3] * cp, st, x[:, 5] * ct, x[:, 3], x[:, 5], x[:, 0], x[:, 1],
+            sp * (0.5 + 0.5 * cp), st * (0.5 + 0.5 * ct)]
+
+
+class NonlinearLaw:
+    """``F = Σ pⱼ fⱼ(x)`` (module docstring); ``params`` (10,) for all runs or (N, 10) per run."""
+
+    def __init__(self, params, name: str = "nonlinear") -> None:
+        p = np.asarray(params, dtype=float)
+        if p.shape[-1] != len(NAMES) or p.ndim not in (1, 2):
+            raise ValueError(f"controller.params must have {len(NAMES)} values ({', '.join(NAMES)}), "
+                             f"got shape {p.shape}")
+        if not np.all(np.isfinite(p)):
+            raise ValueError(f"controller.params must be finite, got {p.tolist()}")
+        self.params = p
+        self.name = name
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        f = terms(x)
+        p = self.params
+        # A fixed summation order (not BLAS): run i's force never depends on its batch.
+        out = f[0] * p[..., 0]
+        for j in range(1, len(NAMES)):
+            out = out + f[j] * p[..., j]
+        return out
+
+    def __repr__(self) -> str:
+        return f"NonlinearLaw({np.array2string(np.asarray(self.params), precision=4)})"

@@ -1,0 +1,304 @@
+r"""``agent=es``: policy search directly on the episode reward with the batch MC engine.
+
+OpenAI-style evolution strategy (Salimans et al., 2017) over the flat weights θ of a small MLP
+actor ``a = tanh(W₂ act(W₁ f + b₁) + b₂)`` on the policy inputs f (:mod:`fipwc_cli.features`),
+optionally residual on a base law (``F = base(x) + scale · a``, :mod:`fipwc_cli.controllers.action`).
+
+Each generation g:
+
+1. draw ``pairs`` antithetic perturbations ±εᵢ, εᵢ ~ N(0, I), from the run's own generator;
+2. score every candidate θ ± σ εᵢ on the same ``runs`` episodes (common random numbers within a
+   generation), in every scenario of ``es.scenarios`` (the paper's, and d_ż off): fitness is the
+   mean paper reward over scenarios and runs. Generation g uses runs ``g·runs … (g+1)·runs − 1`` of
+   the training stream seed (``TRAIN_STREAM_BASE + seed``), so every generation meets new plants
+   and gusts, and none of them are the validation (10000) or evaluation (0) seeds;
+3. centred ranks of the fitnesses give the search direction
+   ``ĝ = Σᵢ (rank⁺ᵢ − rank⁻ᵢ) εᵢ / (2 · pairs · σ)``, applied with Adam (``lr``) and weight decay.
+
+All candidates of a generation run as one batch: row ``c·R + r`` is candidate c on run r, and the
+MLP is evaluated for all candidates at once with batched matrix products (no torch per step).
+Every ``eval_every`` generations the mean θ is saved as an SB3 TD3 model (the same file format as
+DDPG/TD3/SAC, so ``fipwc evaluate``, ``controller=policy`` and ``compare`` load it alike) and scored
+on the validation seed with the batch engine; the best is ``best_model.zip``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+from fipwc_cli import features as feats
+from fipwc_cli.config import ConfigError
+from fipwc_cli.controllers.base import saturate
+from fipwc_cli.disturbances import draw_runs
+from fipwc_cli.results.store import atomic_write, write_json, write_text
+from fipwc_cli.sim.batch import Scenario, rollout
+
+ES_DEFAULTS = {
+    "generations": 150,  # updates
+    "pairs": 16,  # antithetic pairs per generation (2·pairs candidates)
+    "runs": 100,  # episodes per candidate per scenario per generation
+    "sigma": 0.05,  # perturbation std in weight space
+    "lr": 0.02,  # Adam step size
+    "weight_decay": 0.005,  # L2 pull on θ, per update (× lr)
+    "scenarios": ["paper", "no_zdot"],  # fitness averages these (no_zdot: the ż channel off)
+    "eval_every": 5,  # generations between validation evaluations and checkpoints
+}
+
+ACTS = {"tanh": np.tanh, "relu": lambda v: np.maximum(v, 0.0), "elu": lambda v: np.where(v > 0, v, np.expm1(v))}
+
+
+def es_settings(cfg: DictConfig) -> dict:
+    """``agent.es`` merged over :data:`ES_DEFAULTS`, checked (one-line ConfigError)."""
+    given = OmegaConf.to_container(cfg.agent.es, resolve=True) if cfg.agent.es else {}
+    bad = sorted(set(given) - set(ES_DEFAULTS))
+    if bad:
+        raise ConfigError(f"unknown key(s) {bad} in agent.es; allowed: {sorted(ES_DEFAULTS)}")
+    s = {**ES_DEFAULTS, **given}
+    for k in ("generations", "pairs", "runs", "eval_every"):
+        if not (isinstance(s[k], int) and s[k] > 0):
+            raise ConfigError(f"agent.es.{k} must be a positive integer, got {s[k]!r}")
+    for k in ("sigma", "lr"):
+        if not (isinstance(s[k], int | float) and np.isfinite(s[k]) and s[k] > 0):
+            raise ConfigError(f"agent.es.{k} must be a positive number, got {s[k]!r}")
+    if not (isinstance(s["weight_decay"], int | float) and s["weight_decay"] >= 0):
+        raise ConfigError(f"agent.es.weight_decay must be a non-negative number, got {s['weight_decay']!r}")
+    if not s["scenarios"] or any(x not in ("paper", "no_zdot") for x in s["scenarios"]):
+        raise ConfigError(f"agent.es.scenarios must list 'paper' and/or 'no_zdot', got {s['scenarios']!r}")
+    if cfg.agent.activation not in ACTS:
+        raise ConfigError(f"agent.activation must be one of {sorted(ACTS)}, got {cfg.agent.activation!r}")
+    return s
+
+
+# ------------------------------------------------------------------------------------------------
+# the MLP as a flat vector
+# ------------------------------------------------------------------------------------------------
+def layer_shapes(d_in: int, hidden: list[int]) -> list[tuple[int, int]]:
+    sizes = [d_in, *hidden, 1]
+    return [(sizes[i], sizes[i + 1]) for i in range(len(sizes) - 1)]
+
+
+def n_params(shapes) -> int:
+    return sum(i * o + o for i, o in shapes)
+
+
+def init_theta(shapes, rng: np.random.Generator) -> np.ndarray:
+    """Hidden layers ~ U(±1/√fan_in) (torch's Linear default); the output layer 0, so the first policy
+    is the base law itself (or F = 0 without one)."""
+    parts = []
+    for j, (i, o) in enumerate(shapes):
+        b = 1.0 / np.sqrt(i)
+        last = j == len(shapes) - 1
+        parts += [np.zeros(i * o) if last else rng.uniform(-b, b, i * o), np.zeros(o)]
+    return np.concatenate(parts)
+
+
+def unflatten(theta: np.ndarray, shapes) -> list[tuple[np.ndarray, np.ndarray]]:
+    """θ (..., n) → [(W (..., in, out), b (..., out))] per layer."""
+    out, k = [], 0
+    lead = theta.shape[:-1]
+    for i, o in shapes:
+        W = theta[..., k:k + i * o].reshape(*lead, i, o)
+        k += i * o
+        b = theta[..., k:k + o]
+        k += o
+        out.append((W, b))
+    return out
+
+
+class PopulationMLP:
+    """Batch controller for C candidates × R runs (rows ``c·R + r``), each candidate with its own weights."""
+
+    def __init__(self, thetas: np.ndarray, shapes, act: str, features, u_map, steps: int, runs: int) -> None:
+        self.layers = unflatten(np.asarray(thetas), shapes)
+        self.C, self.R = thetas.shape[0], runs
+        self.act = ACTS[act]
+        self.history = feats.History(features, steps)
+        self.u_map = u_map
+        self.name = "es-population"
+
+    def reset(self, n: int) -> None:
+        self.history.reset(n)
+
+    def actions(self, f: np.ndarray) -> np.ndarray:
+        h = f.astype(np.float64).reshape(self.C, self.R, -1)
+        for j, (W, b) in enumerate(self.layers):
+            h = np.matmul(h, W) + b[:, None, :]
+            h = self.act(h) if j < len(self.layers) - 1 else np.tanh(h)
+        return h.reshape(-1)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        a = self.actions(self.history.inputs(x))
+        self.history.record(x, a)
+        return self.u_map(x, a)
+
+
+def centred_ranks(v: np.ndarray) -> np.ndarray:
+    """Ranks of v scaled to [−0.5, 0.5] (ties broken by order)."""
+    r = np.empty(v.size)
+    r[np.argsort(v.ravel(), kind="stable")] = np.arange(v.size)
+    return (r / (v.size - 1) - 0.5).reshape(v.shape)
+
+
+def scenarios_for(sc: Scenario, names) -> list[Scenario]:
+    d = sc.disturbance
+    out = []
+    for n in names:
+        dist = d if n == "paper" else dataclasses.replace(d, zdot=dataclasses.replace(d.zdot, enabled=False))
+        out.append(dataclasses.replace(sc, disturbance=dist))
+    return out
+
+
+# ------------------------------------------------------------------------------------------------
+# saving as an SB3 model
+# ------------------------------------------------------------------------------------------------
+def to_sb3(theta: np.ndarray, cfg: DictConfig, sc: Scenario, shapes):
+    """An SB3 TD3 model whose actor computes exactly this MLP (its critic is an unused stub)."""
+    import torch
+    from stable_baselines3 import TD3
+
+    from fipwc_cli.train.presets import action_map
+    from fipwc_cli.train.vecenv import FIPWCVecEnv
+
+    a = cfg.agent
+    amap = action_map(cfg)
+    env = FIPWCVecEnv(sc, 1, 0, features=list(a.features), action_map=amap)
+    from fipwc_cli.train.features import PolicyInputs
+
+    act = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "elu": torch.nn.ELU}[a.activation]
+    model = TD3("MlpPolicy", env, seed=int(cfg.seed), device="cpu", verbose=0, buffer_size=1,
+                policy_kwargs={"net_arch": {"pi": [int(h) for h in a.actor_layers], "qf": [8]}, "activation_fn": act,
+                               "features_extractor_class": PolicyInputs,
+                               "features_extractor_kwargs": {"features": [str(f) for f in a.features],
+                                                             "action_map": amap.to_dict()}})
+    linears = [m for m in model.actor.mu if isinstance(m, torch.nn.Linear)]
+    with torch.no_grad():
+        for lin, (W, b) in zip(linears, unflatten(theta, shapes), strict=True):
+            lin.weight.copy_(torch.as_tensor(W.T, dtype=torch.float32))
+            lin.bias.copy_(torch.as_tensor(b, dtype=torch.float32))
+    model.actor_target.load_state_dict(model.actor.state_dict())
+    env.close()
+    return model
+
+
+def save_model(model, path: Path) -> None:
+    tmp = path.with_name(path.stem + ".tmp.zip")
+    model.save(tmp)
+    tmp.replace(path)
+
+
+# ------------------------------------------------------------------------------------------------
+# the training loop
+# ------------------------------------------------------------------------------------------------
+def train_es(cfg: DictConfig, d: Path, resume: bool, progress: bool = True) -> dict:
+    """Run the ES of ``cfg`` in run folder ``d`` (created by the caller); returns train_info fields."""
+    from fipwc_cli.controllers.policy import controller_from_model
+    from fipwc_cli.study import controller_from_cfg, scenario_from_cfg
+    from fipwc_cli.train.presets import action_map
+    from fipwc_cli.train.vecenv import TRAIN_STREAM_BASE
+
+    s = es_settings(cfg)
+    a = cfg.agent
+    sc = scenario_from_cfg(cfg)
+    names = feats.check(list(a.features))
+    if names == feats.RAW:
+        raise ConfigError("agent=es needs agent.features (e.g. [state, angles, delta, last_action, time]), not raw")
+    shapes = layer_shapes(feats.dim(names), [int(h) for h in a.actor_layers])
+    u_map = action_map(cfg).build(sc.plant, sc.sim, sc.reward)
+    scs = scenarios_for(sc, s["scenarios"])
+    stream = TRAIN_STREAM_BASE + int(cfg.seed)
+    P, R, sigma = int(s["pairs"]), int(s["runs"]), float(s["sigma"])
+    ck = d / "checkpoints" / "es_state.npz"
+    rng = np.random.default_rng([int(cfg.seed), 7])
+    theta = init_theta(shapes, rng)
+    m, v, gen0 = np.zeros_like(theta), np.zeros_like(theta), 0
+    if resume and ck.exists():
+        st = np.load(ck, allow_pickle=False)
+        theta, m, v, gen0 = st["theta"], st["m"], st["v"], int(st["generation"])
+        rng.bit_generator.state = json.loads(str(st["rng"]))
+        print(f"Resuming {d.name} from generation {gen0}.", file=sys.stderr)
+    csv = d / "evaluations.csv"
+    eval_runs = np.arange(int(cfg.train.eval_runs))
+    eval_seed = int(cfg.train.eval_seed)
+    best = -np.inf
+    if csv.exists():
+        import pandas as pd
+
+        prev = pd.read_csv(csv)
+        best = float(prev["mean"].max()) if len(prev) else best
+    if gen0 == 0:
+        from fipwc_cli.controllers.linear import zero
+
+        bl = {}
+        for ctrl in (zero(), controller_from_cfg(cfg, sc)):
+            r = rollout(ctrl, sc, eval_seed, eval_runs).reward
+            bl[ctrl.name] = {"mean": float(r.mean()), "median": float(np.median(r))}
+        write_json(d / "eval_baselines.json", bl)
+    steps = sc.sim.steps
+
+    def evaluate(th: np.ndarray, gen: int) -> float:
+        nonlocal best
+        model = to_sb3(th, cfg, sc, shapes)
+        res = rollout(controller_from_model(model, sc.sim, sc.reward, plant=sc.plant), sc, eval_seed, eval_runs)
+        mean, med = float(res.reward.mean()), float(np.median(res.reward))
+        new = not csv.exists()
+        with csv.open("a") as f:
+            if new:
+                f.write("timesteps,mean,median,std,diverged\n")
+            f.write(f"{gen},{mean:.6f},{med:.6f},{float(res.reward.std()):.6f},{int(res.diverged.sum())}\n")
+        save_model(model, d / "model.zip")
+        if mean > best:
+            best = mean
+            save_model(model, d / "best_model.zip")
+        return mean
+
+    t0 = time.perf_counter()
+    gens = int(s["generations"])
+    from fipwc_cli.progress import progress_bar
+
+    with progress_bar(f"ES {d.name}: generations", gens - gen0, enabled=progress) as advance:
+        for g in range(gen0, gens):
+            eps = rng.standard_normal((P, theta.size))
+            cands = np.concatenate([theta + sigma * eps, theta - sigma * eps])
+            runs = np.arange(g * R, (g + 1) * R, dtype=np.int64)
+            pxi, oxi = draw_runs(stream, runs, steps)
+            draws = (np.tile(pxi, (2 * P, 1)), np.tile(oxi, (2 * P, 1, 1)))
+            fit = np.zeros(2 * P)
+            for scn in scs:
+                ctrl = PopulationMLP(cands, shapes, a.activation, names, u_map, steps, R)
+                res = rollout(ctrl, scn, stream, np.tile(runs, 2 * P), draws=draws)
+                fit += res.reward.reshape(2 * P, R).mean(axis=1) / len(scs)
+            rk = centred_ranks(fit)
+            grad = ((rk[:P] - rk[P:]) @ eps) / (2 * P * sigma)
+            # Adam ascent on the fitness, with an L2 pull on θ.
+            step = -grad + float(s["weight_decay"]) * theta
+            m = 0.9 * m + 0.1 * step
+            v = 0.999 * v + 0.001 * step * step
+            t = g + 1
+            theta = theta - float(s["lr"]) * (m / (1 - 0.9 ** t)) / (np.sqrt(v / (1 - 0.999 ** t)) + 1e-8)
+            with (d / "es_log.csv").open("a") as f:
+                if f.tell() == 0:
+                    f.write("generation,fit_mean,fit_best,seconds\n")
+                f.write(f"{g + 1},{fit.mean():.4f},{fit.max():.4f},{time.perf_counter() - t0:.1f}\n")
+            if (g + 1) % int(s["eval_every"]) == 0 or g + 1 == gens:
+                val = evaluate(theta, g + 1)
+                ck.parent.mkdir(parents=True, exist_ok=True)
+
+                def _w(p, th=theta, mm=m, vv=v, gg=g + 1):
+                    with open(p, "wb") as fh:
+                        np.savez(fh, theta=th, m=mm, v=vv, generation=gg,
+                                 rng=json.dumps(rng.bit_generator.state))
+
+                atomic_write(ck, _w)
+                print(f"generation {g + 1}/{gens}: training fitness {fit.mean():.1f}, "
+                      f"validation mean {val:.1f} (best {best:.1f})", file=sys.stderr, flush=True)
+            advance(1)
+    write_text(d / "theta.json", json.dumps({"shapes": shapes, "theta": theta.tolist()}))
+    return {"generations": gens, "resumed_from": gen0, "wall_seconds": round(time.perf_counter() - t0, 2),
+            "episodes": 2 * P * R * len(scs) * (gens - gen0)}
