@@ -135,6 +135,8 @@ class AgentConf:
     critic_layers: list[int] = field(default_factory=lambda: [64, 64])
     activation: str = "relu"  # relu | tanh | elu
     learning_rate: float = 1e-3
+    actor_lr_scale: float = 1.0  # the actor's learning rate is learning_rate × this (the critic's is learning_rate)
+    actor_warmup: int = 0  # transitions during which only the critic learns (the actor's rate is 0)
     gamma: float = 0.99
     batch_size: int = 256
     buffer_size: int = 200_000

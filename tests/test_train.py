@@ -12,9 +12,10 @@ from fipwc_cli.train.run import latest_checkpoint, load_info, train
 from fipwc_cli.transition import RewardSpec, observe
 from fipwc_cli.validate import compose
 
-TINY = ["agent.total_timesteps=300", "agent.learning_starts=100", "agent.actor_layers=[8]",
-        "agent.critic_layers=[8]", "agent.batch_size=32", "train.eval_freq=150", "train.eval_runs=4",
-        "train.checkpoint_freq=150", "sim.duration=1.0", "train.progress=false", "train.tensorboard=false"]
+TINY = ["agent.total_timesteps=320", "agent.learning_starts=100", "agent.actor_layers=[8]",
+        "agent.critic_layers=[8]", "agent.batch_size=32", "train.eval_freq=160", "train.eval_runs=4",
+        "train.checkpoint_freq=160", "sim.duration=1.0", "train.progress=false", "train.tensorboard=false",
+        "train.n_envs=4"]
 
 
 def test_annealed_ou_noise_decays_linearly_and_is_seeded():
@@ -80,9 +81,9 @@ def test_train_writes_model_logs_curve_and_config(tiny_run):
     for f in ("model.zip", "best_model.zip", "config.yaml", "evaluations.csv", "progress.csv",
               "learning_curve.png", "train_info.json"):
         assert (d / f).stat().st_size > 0, f
-    assert latest_checkpoint(d)[1] == 300
+    assert latest_checkpoint(d)[1] == 320
     ev = (d / "evaluations.csv").read_text().splitlines()
-    assert ev[0] == "timesteps,mean,median,std,diverged" and [r.split(",")[0] for r in ev[1:]] == ["150", "300"]
+    assert ev[0] == "timesteps,mean,median,std,diverged" and [r.split(",")[0] for r in ev[1:]] == ["160", "320"]
     assert load_info(d)["steps_per_second"] > 0
 
 
@@ -102,31 +103,45 @@ def test_same_seed_same_model(tiny_run, tmp_path):
 
 
 def test_resume_continues_from_the_last_checkpoint(tmp_path):
-    half = [*TINY[1:], "agent.total_timesteps=150", f"train.out_dir={tmp_path}"]
+    half = [*TINY[1:], "agent.total_timesteps=160", f"train.out_dir={tmp_path}"]
     d = train(compose(half))
-    assert latest_checkpoint(d)[1] == 150
+    assert latest_checkpoint(d)[1] == 160
     d = train(compose([*TINY, f"train.out_dir={tmp_path}", "train.resume=true"]))
     info = load_info(d)
-    assert info["resumed_from"] == 150 and latest_checkpoint(d)[1] == 300
+    assert info["resumed_from"] == 160 and latest_checkpoint(d)[1] == 320
+
+
+LEGACY = ["agent.features=[raw]", "agent.residual.base=null", "train.n_envs=1"]
 
 
 @pytest.mark.parametrize("algo", ["ddpg", "td3", "sac"])
-def test_policy_controller_equals_model_predict(tmp_path, algo):
+@pytest.mark.parametrize("setup", ["features+residual", "legacy raw"])
+def test_policy_controller_equals_model_predict(tmp_path, algo, setup):
+    """The batch controller computes the same inputs and actions as SB3's own predict, and applies
+    the model's recorded action map (PD + 10 N·a for the default preset, a·F_max for raw models)."""
     from stable_baselines3 import DDPG, SAC, TD3
 
+    from fipwc_cli.controllers.linear import PDGains, pd
     from fipwc_cli.train.presets import make_model
     from fipwc_cli.train.run import make_vec_env
 
-    cfg = compose([*TINY, f"agent={algo}", f"train.out_dir={tmp_path}"])
+    extra = LEGACY if setup == "legacy raw" else []
+    cfg = compose([*TINY, f"agent={algo}", f"train.out_dir={tmp_path}", *extra])
     model = make_model(cfg, make_vec_env(cfg, tmp_path), None)
     model.save(tmp_path / "m.zip")
     loaded = {"ddpg": DDPG, "td3": TD3, "sac": SAC}[algo].load(tmp_path / "m.zip")
-    x = np.random.default_rng(0).normal(size=(64, 6)) * np.array([1, 1, 0.3, 3, 0.3, 3])
-    obs = observe(x, 1e9)
-    expected, _ = loaded.predict(obs, deterministic=True)
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(64, 6)) * np.array([1, 1, 0.3, 3, 0.3, 3])
     ctrl = load_policy_controller(str(tmp_path / "m.zip"), SimParams(), RewardSpec())
+    ctrl.reset(64)
+    ctrl(x * 0.5)  # one step of history, so delta and last_action are not trivial
+    obs = ctrl.inputs(x)
+    assert obs.shape == (64, 6 if extra else 18)
+    expected, _ = loaded.predict(obs, deterministic=True)
     np.testing.assert_allclose(ctrl.actions(obs), expected[:, 0], rtol=1e-6, atol=1e-7)
-    np.testing.assert_allclose(ctrl(x), expected[:, 0].astype(np.float64) * 20.0, rtol=1e-6, atol=1e-5)  # µN
+    base = 0.0 if extra else pd(PDGains(**dict(cfg.controller.gains)))(x)
+    scale = 20.0 if extra else 10.0
+    np.testing.assert_allclose(ctrl(x), base + expected[:, 0].astype(np.float64) * scale, rtol=1e-6, atol=1e-5)
     in_mem = controller_from_model(loaded, SimParams(), RewardSpec())
     np.testing.assert_array_equal(in_mem.actions(obs), ctrl.actions(obs))
 
@@ -160,7 +175,7 @@ def test_wrong_algorithm_and_wrong_observation_space(tmp_path):
     with pytest.raises(PolicyError, match="fipwc evaluates DDPG, TD3 or SAC"):
         load_policy_controller(str(tmp_path / "ppo.zip"), SimParams(), RewardSpec())
     TD3("MlpPolicy", gym.make("Pendulum-v1"), policy_kwargs={"net_arch": [8]}).save(tmp_path / "pend.zip")
-    with pytest.raises(PolicyError, match=r"expects observations of shape \(3,\)"):
+    with pytest.raises(PolicyError, match=r"expects inputs of shape \(3,\)"):
         load_policy_controller(str(tmp_path / "pend.zip"), SimParams(), RewardSpec())
 
 

@@ -12,7 +12,9 @@ residual:
 actor_layers: [64, 64]        # paper: 20 x 256
 critic_layers: [256, 256]     # paper: 20 x 512
 activation: relu              # (paper: silent)
-learning_rate: 3.0e-4         # paper: 1e-3
+learning_rate: 3.0e-4         # the critic's (paper: 1e-3 for both)
+actor_lr_scale: 0.33          # the actor learns at 1e-4: slower than its critic
+actor_warmup: 200000          # transitions during which only the critic learns (the value of PD first)
 gamma: 0.98                   # per decision of 0.05 s: a 2.5 s horizon (paper: 0.99 per 0.01 s step)
 batch_size: 256               # paper: 512
 buffer_size: 1000000          # (paper: silent)

@@ -32,6 +32,10 @@ def check_train_config(cfg: DictConfig) -> None:
         v = float(a[key])
         if not (math.isfinite(v) and v > 0):
             raise ConfigError(f"agent.{key} must be a positive number, got {a[key]}")
+    if not (math.isfinite(float(a.actor_lr_scale)) and float(a.actor_lr_scale) > 0):
+        raise ConfigError(f"agent.actor_lr_scale must be a positive number, got {a.actor_lr_scale}")
+    if int(a.actor_warmup) < 0:
+        raise ConfigError(f"agent.actor_warmup must be >= 0 transitions, got {a.actor_warmup}")
     if not (0 < float(a.gamma) <= 1):
         raise ConfigError(f"agent.gamma must be in (0, 1], got {a.gamma}")
     for key in ("actor_layers", "critic_layers"):
@@ -83,7 +87,9 @@ def check_train_config(cfg: DictConfig) -> None:
     elif a.extra:
         import inspect
 
-        allowed = set(inspect.signature(algo_class(a.algo).__init__).parameters) - {"self", "policy", "env"}
+        from fipwc_cli.train.algos import SB3_CLASSES
+
+        allowed = set(inspect.signature(SB3_CLASSES[a.algo].__init__).parameters) - {"self", "policy", "env"}
         bad = sorted(set(a.extra) - allowed)
         if bad:
             raise ConfigError(f"agent.extra has key(s) {bad} that {a.algo.upper()} does not accept; "
@@ -111,7 +117,7 @@ def action_map(cfg: DictConfig):
 
 
 def algo_class(name: str):
-    from stable_baselines3 import DDPG, SAC, TD3
+    from fipwc_cli.train.algos import DDPG, SAC, TD3
 
     return {"ddpg": DDPG, "td3": TD3, "sac": SAC}[name]
 
@@ -181,6 +187,7 @@ def make_model(cfg: DictConfig, env, tensorboard_log: str | None):
         "gamma": float(a.gamma), "train_freq": int(a.train_freq), "gradient_steps": int(a.gradient_steps),
         "policy_kwargs": policy_kwargs(a, cfg), "seed": int(cfg.seed), "device": resolve_device(cfg.train.device),
         "tensorboard_log": tensorboard_log, "verbose": 0,
+        "actor_lr_scale": float(a.actor_lr_scale), "actor_warmup": int(a.actor_warmup),
     }
     noise = action_noise(a, int(cfg.seed), env.num_envs)
     if noise is not None:

@@ -190,7 +190,11 @@ def train(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
     d = run_dir(cfg)
     total = int(cfg.agent.total_timesteps)
     n_envs = int(cfg.train.n_envs)
-    ckpt = latest_checkpoint(d) if cfg.train.resume else None
+    if cfg.agent.algo == "es":
+        es_state = d / "checkpoints" / "es_state.npz"
+        ckpt = (es_state, 0) if cfg.train.resume and es_state.is_file() else None
+    else:
+        ckpt = latest_checkpoint(d) if cfg.train.resume else None
     if cfg.train.resume and ckpt is None:
         print(f"No checkpoint in {d}/checkpoints; starting a fresh run.", file=sys.stderr)
     if ckpt is None and d.exists():

@@ -1,0 +1,59 @@
+"""agent=es: reproducible by seed, saved as an SB3 model that the batch controller evaluates exactly."""
+
+import numpy as np
+
+from fipwc_cli.controllers.policy import controller_from_model, load_policy_controller
+from fipwc_cli.study import scenario_from_cfg
+from fipwc_cli.train import es
+from fipwc_cli.train.presets import action_map
+from fipwc_cli.train.run import load_info, train
+from fipwc_cli.validate import compose
+
+TINY_ES = ["agent=es", "agent.es.generations=3", "agent.es.pairs=2", "agent.es.runs=3", "agent.es.eval_every=2",
+           "train.eval_runs=3", "sim.duration=0.5", "train.progress=false", "agent.actor_layers=[4]"]
+
+
+def test_es_run_is_reproducible_by_seed_and_writes_a_loadable_model(tmp_path):
+    d1 = train(compose([*TINY_ES, f"train.out_dir={tmp_path / 'a'}"]))
+    d2 = train(compose([*TINY_ES, f"train.out_dir={tmp_path / 'b'}"]))
+    d3 = train(compose([*TINY_ES, f"train.out_dir={tmp_path / 'c'}", "seed=1"]))
+    t = [(d / "theta.json").read_text() for d in (d1, d2, d3)]
+    assert t[0] == t[1] and t[0] != t[2]
+    assert (d1 / "evaluations.csv").read_text().splitlines()[0] == "timesteps,mean,median,std,diverged"
+    assert [r.split(",")[0] for r in (d1 / "evaluations.csv").read_text().splitlines()[1:]] == ["2", "3"]
+    for f in ("model.zip", "best_model.zip", "learning_curve.png", "es_log.csv", "eval_baselines.json"):
+        assert (d1 / f).stat().st_size > 0, f
+    assert load_info(d1)["algo"] == "es"
+    cfg = compose([*TINY_ES])
+    ctrl = load_policy_controller(str(d1 / "model.zip"), scenario_from_cfg(cfg).sim, scenario_from_cfg(cfg).reward)
+    assert ctrl.features == ("state", "angles", "delta", "last_action", "time")
+
+
+def test_es_resume_equals_an_uninterrupted_run(tmp_path):
+    full = train(compose([*TINY_ES, "agent.es.generations=4", f"train.out_dir={tmp_path / 'full'}"]))
+    train(compose([*TINY_ES, "agent.es.generations=2", f"train.out_dir={tmp_path / 'part'}"]))
+    part = train(compose([*TINY_ES, "agent.es.generations=4", f"train.out_dir={tmp_path / 'part'}",
+                          "train.resume=true"]))
+    assert (full / "theta.json").read_text() == (part / "theta.json").read_text()
+    assert load_info(part)["resumed_from"] == 2
+
+
+def test_numpy_population_mlp_matches_the_saved_torch_actor():
+    cfg = compose(["agent=es", "agent.actor_layers=[16, 8]"])
+    sc = scenario_from_cfg(cfg)
+    shapes = es.layer_shapes(18, [16, 8])
+    rng = np.random.default_rng(0)
+    th = rng.normal(0, 0.4, es.n_params(shapes))
+    ctrl = controller_from_model(es.to_sb3(th, cfg, sc, shapes), sc.sim, sc.reward, plant=sc.plant)
+    pop = es.PopulationMLP(th[None], shapes, "tanh", cfg.agent.features,
+                           action_map(cfg).build(sc.plant, sc.sim, sc.reward), 1000, 40)
+    x = rng.normal(0, 1, (40, 6))
+    ctrl.reset(40)
+    f = ctrl.inputs(x)
+    np.testing.assert_allclose(ctrl.actions(f), pop.actions(f), atol=1e-6)
+    np.testing.assert_allclose(ctrl(x), pop(x), rtol=1e-6, atol=1e-5)
+
+
+def test_centred_ranks():
+    r = es.centred_ranks(np.array([3.0, -1.0, 10.0, 0.0]))
+    np.testing.assert_allclose(r, [1 / 6, -0.5, 0.5, -1 / 6], rtol=1e-12)

@@ -1,0 +1,85 @@
+"""The batched training env: its episodes are fipwc/FIPWC-v0's, bit for bit, and it speaks SB3's VecEnv."""
+
+import numpy as np
+import pytest
+
+from fipwc_cli.controllers.action import ActionMap
+from fipwc_cli.disturbances import OUDisturbance, Uncertainty
+from fipwc_cli.env import FIPWCEnv
+from fipwc_cli.model.params import PlantParams, SimParams
+from fipwc_cli.sim.batch import Scenario
+from fipwc_cli.train.vecenv import FIPWCVecEnv
+from fipwc_cli.transition import RewardSpec
+
+
+def scenario(duration=10.0, F_max=16.0):
+    # F_max = 16 N so that a·F_max/F_max·F_max is exact (as in test_batch.py)
+    return Scenario(PlantParams(), OUDisturbance(), Uncertainty(), SimParams(duration=duration, F_max=F_max),
+                    RewardSpec())
+
+
+def test_vecenv_episodes_equal_the_gym_env_bit_for_bit():
+    sc = scenario(duration=3.0)
+    N, seed = 3, 77
+    v = FIPWCVecEnv(sc, N, seed)
+    obs = v.reset()
+    envs = [FIPWCEnv(sc.plant, sc.disturbance, sc.uncertainty, sc.sim, sc.reward) for _ in range(N)]
+    eo = [e.reset(seed=seed, options={"run": j})[0] for j, e in enumerate(envs)]
+    np.testing.assert_array_equal(obs, np.stack(eo))
+    acts = np.random.default_rng(0).uniform(-1.2, 1.2, (700, N, 1))  # beyond ±1: both clip
+    episodes = [0] * N
+    for t in range(700):
+        o, r, d, info = v.step(acts[t])
+        for j, e in enumerate(envs):
+            oe, re_, term, trunc, _ = e.step(acts[t, j])
+            assert np.float32(re_) == r[j]
+            assert bool(d[j]) == (term or trunc)
+            if term or trunc:
+                np.testing.assert_array_equal(info[j]["terminal_observation"], oe)
+                assert info[j]["TimeLimit.truncated"] == trunc
+                assert info[j]["episode"]["l"] == 300
+                episodes[j] += 1
+                oe, _ = e.reset(seed=seed, options={"run": v.run_of(j, episodes[j])})
+            else:
+                np.testing.assert_array_equal(e.state, v.x[j])
+            np.testing.assert_array_equal(oe, o[j])
+    assert episodes == [2, 2, 2]
+
+
+def test_episode_return_is_the_paper_reward_and_scaling_only_shapes_the_training_reward():
+    sc = scenario(duration=0.5)
+    a = FIPWCVecEnv(sc, 2, 5)
+    b = FIPWCVecEnv(sc, 2, 5, reward_scale=0.01, action_repeat=5)
+    a.reset(), b.reset()
+    act = np.full((2, 1), 0.3)
+    ra = sum(a.step(act)[1] for _ in range(49))
+    _, r_last, done_a, info_a = a.step(act)
+    rb = 0.0
+    for _ in range(10):
+        _, r, done_b, info_b = b.step(act)
+        rb = rb + r
+    assert done_a.all() and done_b.all()
+    for j in range(2):
+        assert info_a[j]["episode"]["r"] == pytest.approx(info_b[j]["episode"]["r"], rel=1e-12)
+        assert info_b[j]["episode"]["l"] == 10  # decisions
+        assert rb[j] == pytest.approx(0.01 * info_b[j]["episode"]["r"], rel=1e-5)
+    assert ra.shape == (2,) and r_last.dtype == np.float32
+
+
+def test_residual_action_map_adds_the_base_law():
+    sc = scenario(duration=0.2, F_max=20.0)
+    pdconf = {"name": "pd", "gains": {"kp_phi": 3.0, "kd_z": -1.0}}
+    amap = ActionMap(base=pdconf, scale=10.0)
+    u = amap.build(sc.plant, sc.sim, sc.reward)
+    x = np.array([[0.0, 0.5, 0.1, 0.0, 0.0, 0.0]])
+    assert u(x, np.array([0.2]))[0] == pytest.approx(3.0 * 0.1 - 1.0 * 0.5 + 2.0)
+    assert ActionMap().build(sc.plant, sc.sim, sc.reward)(x, np.array([0.5]))[0] == 10.0
+
+
+def test_bad_vecenv_arguments():
+    with pytest.raises(ValueError, match="n_envs must be a positive integer"):
+        FIPWCVecEnv(scenario(), 0, 1)
+    with pytest.raises(ValueError, match="action_repeat"):
+        FIPWCVecEnv(scenario(), 2, 1, action_repeat=0)
+    with pytest.raises(ValueError, match="unknown feature 'angels'.*did you mean 'angles'"):
+        FIPWCVecEnv(scenario(), 2, 1, features=["state", "angels"])
