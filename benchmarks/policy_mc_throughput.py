@@ -80,8 +80,9 @@ def main() -> None:
         torch.set_num_threads(a.threads)
     print(f"torch threads: {torch.get_num_threads()}, runs per batch: {a.runs}")
     model, path = load_sb3_model("shipped:ddpg")
-    cases = [("shipped ddpg policy", controller_from_model(model, SimParams(), RewardSpec(), str(path)), a.steps),
-             ("paper-sized actor (20x256)", controller_from_model(paper_sized_actor(), SimParams(), RewardSpec()), a.paper_steps)]
+    S, R = SimParams(), RewardSpec()
+    cases = [("shipped ddpg policy", controller_from_model(model, S, R, str(path)), a.steps),
+             ("paper-sized actor (20x256)", controller_from_model(paper_sized_actor(), S, R), a.paper_steps)]
     for name, ctrl, steps in cases:
         t_mc, t_fwd = measure(ctrl, a.runs, steps)
         print(f"{name}: MC {a.runs * steps / t_mc:,.0f} run-steps/s ({t_mc:.2f} s for {a.runs} runs x {steps} steps); "

@@ -81,5 +81,5 @@ def test_bad_vecenv_arguments():
         FIPWCVecEnv(scenario(), 0, 1)
     with pytest.raises(ValueError, match="action_repeat"):
         FIPWCVecEnv(scenario(), 2, 1, action_repeat=0)
-    with pytest.raises(ValueError, match="unknown feature 'angels'.*did you mean 'angles'"):
+    with pytest.raises(ValueError, match=r"unknown feature 'angels'.*did you mean 'angles'"):
         FIPWCVecEnv(scenario(), 2, 1, features=["state", "angels"])

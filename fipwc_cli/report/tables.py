@@ -1,8 +1,9 @@
 """Table 1 and the paired comparisons, computed from results tables only.
 
 Rows follow the paper's order (PD no d_ż, DRL no d_ż, PD, DRL), then any extra
-rows. ``DRL`` is any policy controller (label other than zero/pd/lqr); the
-paper's figures appear beside the matching rows.
+rows. ``DRL`` is any policy controller (label other than the classical laws); the
+paper's figures appear beside the matching rows. The shipped ``best`` policy (found by an
+evolution strategy, not by DRL) is labelled "Best learned".
 """
 
 from __future__ import annotations
@@ -21,7 +22,8 @@ PAPER_TABLE1 = {  # (kind, scenario) -> (average, standard deviation), the paper
     ("drl", "paper"): (-212.35, 105.79),
 }
 PAPER_ORDER = [("pd", "no_zdot"), ("drl", "no_zdot"), ("pd", "paper"), ("drl", "paper")]
-CLASSICAL = ("zero", "pd", "lqr")
+CLASSICAL = ("zero", "pd", "lqr", "nonlinear")
+NAMES = {"pd": "PD", "lqr": "LQR", "zero": "Zero force", "nonlinear": "Nonlinear feedback"}
 SCENARIO_TEXT = {"paper": "", "no_zdot": " no d_ż", "none": " no disturbance"}
 
 
@@ -34,7 +36,7 @@ def base_scenario(scenario: str) -> str:
 
 
 def row_label(controller: str, scenario: str) -> str:
-    name = {"pd": "PD", "lqr": "LQR", "zero": "Zero force"}.get(controller, f"DRL ({controller})")
+    name = NAMES.get(controller) or ("Best learned (ES)" if controller == "best" else f"DRL ({controller})")
     extra = scenario.split("+", 1)[1] if "+" in scenario else ""
     return name + SCENARIO_TEXT.get(base_scenario(scenario), f" {base_scenario(scenario)}") + \
         (f" [{extra}]" if extra else "")

@@ -35,9 +35,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from fipwc_cli import features as feats
 from fipwc_cli.config import ConfigError
-from fipwc_cli.controllers.base import saturate
 from fipwc_cli.disturbances import draw_runs
-from fipwc_cli.results.store import atomic_write, write_json, write_text
+from fipwc_cli.results.store import atomic_write, write_text
 from fipwc_cli.sim.batch import Scenario, rollout
 
 ES_DEFAULTS = {
@@ -199,7 +198,8 @@ def save_model(model, path: Path) -> None:
 def train_es(cfg: DictConfig, d: Path, resume: bool, progress: bool = True) -> dict:
     """Run the ES of ``cfg`` in run folder ``d`` (created by the caller); returns train_info fields."""
     from fipwc_cli.controllers.policy import controller_from_model
-    from fipwc_cli.study import controller_from_cfg, scenario_from_cfg
+    from fipwc_cli.study import scenario_from_cfg
+    from fipwc_cli.train.evaluation import append_evaluation, best_so_far, write_baselines
     from fipwc_cli.train.presets import action_map
     from fipwc_cli.train.vecenv import TRAIN_STREAM_BASE
 
@@ -226,32 +226,16 @@ def train_es(cfg: DictConfig, d: Path, resume: bool, progress: bool = True) -> d
     csv = d / "evaluations.csv"
     eval_runs = np.arange(int(cfg.train.eval_runs))
     eval_seed = int(cfg.train.eval_seed)
-    best = -np.inf
-    if csv.exists():
-        import pandas as pd
-
-        prev = pd.read_csv(csv)
-        best = float(prev["mean"].max()) if len(prev) else best
+    best = best_so_far(csv)
     if gen0 == 0:
-        from fipwc_cli.controllers.linear import zero
-
-        bl = {}
-        for ctrl in (zero(), controller_from_cfg(cfg, sc)):
-            r = rollout(ctrl, sc, eval_seed, eval_runs).reward
-            bl[ctrl.name] = {"mean": float(r.mean()), "median": float(np.median(r))}
-        write_json(d / "eval_baselines.json", bl)
+        write_baselines(cfg, sc, d)
     steps = sc.sim.steps
 
     def evaluate(th: np.ndarray, gen: int) -> float:
         nonlocal best
         model = to_sb3(th, cfg, sc, shapes)
         res = rollout(controller_from_model(model, sc.sim, sc.reward, plant=sc.plant), sc, eval_seed, eval_runs)
-        mean, med = float(res.reward.mean()), float(np.median(res.reward))
-        new = not csv.exists()
-        with csv.open("a") as f:
-            if new:
-                f.write("timesteps,mean,median,std,diverged\n")
-            f.write(f"{gen},{mean:.6f},{med:.6f},{float(res.reward.std()):.6f},{int(res.diverged.sum())}\n")
+        mean, _ = append_evaluation(csv, gen, res.reward, res.diverged)
         save_model(model, d / "model.zip")
         if mean > best:
             best = mean

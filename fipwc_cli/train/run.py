@@ -87,6 +87,7 @@ def mc_eval_callback(cfg: DictConfig, d: Path, total: int):
     from fipwc_cli.controllers.policy import controller_from_model
     from fipwc_cli.sim.batch import rollout
     from fipwc_cli.study import scenario_from_cfg
+    from fipwc_cli.train.evaluation import append_evaluation, best_so_far, write_baselines
 
     sc = scenario_from_cfg(cfg)
     runs = np.arange(int(cfg.train.eval_runs))
@@ -98,28 +99,11 @@ def mc_eval_callback(cfg: DictConfig, d: Path, total: int):
         def __init__(self) -> None:
             super().__init__()
             self.next_eval = freq
-            self.best = -np.inf
-            if csv.exists():
-                import pandas as pd
-
-                prev = pd.read_csv(csv)
-                if len(prev):
-                    self.best = float(prev["mean"].max())
+            self.best = best_so_far(csv)
 
         def _on_training_start(self) -> None:
             self.next_eval = (self.num_timesteps // freq + 1) * freq
-            self.baselines()
-
-        def baselines(self) -> None:
-            """Zero force and the configured classical controller on the same seeds, for the curve."""
-            from fipwc_cli.controllers.linear import zero
-            from fipwc_cli.study import controller_from_cfg
-
-            out = {}
-            for ctrl in (zero(), controller_from_cfg(cfg, sc)):
-                r = rollout(ctrl, sc, seed, runs).reward
-                out[ctrl.name] = {"mean": float(r.mean()), "median": float(np.median(r))}
-            write_json(d / "eval_baselines.json", out)
+            write_baselines(cfg, sc, d)
 
         def _on_step(self) -> bool:
             # The last evaluation runs after training's final update (in train()), not here.
@@ -132,16 +116,10 @@ def mc_eval_callback(cfg: DictConfig, d: Path, total: int):
             ctrl = controller_from_model(self.model, sc.sim, sc.reward, plant=sc.plant)
             res = rollout(ctrl, sc, seed, runs)
             self.model.policy.set_training_mode(False)
-            mean, med = float(res.reward.mean()), float(np.median(res.reward))
+            mean, med = append_evaluation(csv, self.num_timesteps, res.reward, res.diverged)
             self.logger.record("eval/mean_reward", mean)
             self.logger.record("eval/median_reward", med)
             self.logger.record("eval/diverged", int(res.diverged.sum()))
-            new = not csv.exists()
-            with csv.open("a") as f:
-                if new:
-                    f.write("timesteps,mean,median,std,diverged\n")
-                f.write(f"{self.num_timesteps},{mean:.6f},{med:.6f},{float(res.reward.std()):.6f},"
-                        f"{int(res.diverged.sum())}\n")
             if mean > self.best:
                 self.best = mean
                 self.model.save(d / "best_model.tmp.zip")

@@ -82,7 +82,7 @@ class FIPWCVecEnv(VecEnv):
         self._t0 = time.time()
         self._monitor = None
         if monitor is not None:
-            self._monitor = open(monitor, "a", buffering=1)  # noqa: SIM115 - closed in close()
+            self._monitor = open(monitor, "a", buffering=1)
             if self._monitor.tell() == 0:
                 self._monitor.write("#" + json.dumps({"t_start": self._t0, "env_id": "FIPWCVecEnv"}) + "\n")
                 self._monitor.write("r,l,t\n")
