@@ -92,7 +92,11 @@ def hydra_task(cfg: DictConfig) -> object:
 
         if os.environ.get("HYDRA_FULL_ERROR") == "1":
             raise
+        import errno
+
         where = f" {e.filename}" if getattr(e, "filename", None) else ""
-        print(f"Error: could not write{where}: {e.strerror or e}; free some space or choose another output "
+        # Only a full disk or quota calls for freeing space; other errors (permissions, same file, ...) do not.
+        hint = "free some space or choose" if e.errno in (errno.ENOSPC, errno.EDQUOT) else "choose"
+        print(f"Error: could not write{where}: {e.strerror or e}; {hint} another output "
               f"folder (mc.studies_dir, train.out_dir, hydra.run.dir)", file=sys.stderr)
         raise SystemExit(2) from None

@@ -109,9 +109,11 @@ def compute(cfg: DictConfig, out: Path, base: list[str]) -> None:
         else:
             d = run_study(scfg)
         dest = out / "studies" / spec.study
-        dest.mkdir(parents=True, exist_ok=True)
-        for f in store.STUDY_FILES:
-            shutil.copyfile(d / f, dest / f)
+        # With mc.studies_dir=<report>/studies (one folder per experiment) the study is already in place.
+        if dest.resolve() != d.resolve():
+            dest.mkdir(parents=True, exist_ok=True)
+            for f in store.STUDY_FILES:
+                shutil.copyfile(d / f, dest / f)
         df = store.read_results(d)
         run = representative_run(df)
         sc = scenario_from_cfg(scfg)

@@ -128,5 +128,23 @@ def test_disk_full_while_writing_is_one_line_and_leaves_no_partial_file(tmp_path
     err = r.stderr.strip()
     assert r.returncode == 2, err
     assert "No space left on device" in err and len(err.splitlines()) == 1 and "Traceback" not in err
+    assert "free some space" in err
     parts = list((tmp_path / "outputs" / "studies").rglob("*.parquet*"))
     assert parts == []  # the half-written temporary was removed; nothing reads as complete
+
+
+def test_write_error_that_is_not_a_full_disk_does_not_blame_disk_space(tmp_path):
+    """A permission error (injected as EACCES) names its real cause, without "free some space"."""
+    inject = tmp_path / "inject"
+    inject.mkdir()
+    (inject / "sitecustomize.py").write_text(textwrap.dedent("""
+        import errno, pyarrow.parquet as pq
+        def denied(table, where, *a, **k):
+            raise OSError(errno.EACCES, "Permission denied", str(where))
+        pq.write_table = denied
+    """))
+    env = {"PYTHONPATH": f"{inject}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    r = run_cli(["mc", "--runs", "4", "sim.duration=0.1", "--no-progress"], tmp_path, env=env)
+    err = r.stderr.strip()
+    assert r.returncode == 2, err
+    assert "Permission denied" in err and "free some space" not in err and "choose another output folder" in err

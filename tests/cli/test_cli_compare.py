@@ -113,3 +113,21 @@ def test_compare_refuses_mixed_configs_and_corrupt_parts(report, tmp_path, cli):
     assert r.returncode != 0 and "corrupt Parquet file" in r.stderr
     r = cli("compare", "--from", str(tmp_path / "absent"))
     assert r.returncode != 0 and "does not exist" in r.stderr
+
+
+def test_studies_folder_inside_the_report_folder(tmp_path):
+    """One folder per experiment: mc.studies_dir inside hydra.run.dir works, and --from re-renders it."""
+    from tests.conftest import run_cli
+
+    args = ["compare", "--runs", "6", "--controllers", "pd,zero", "--no-progress", "sim.duration=0.2",
+            "mc.bootstrap=50", "hydra.run.dir=exp1", "mc.studies_dir=exp1/studies", "compare.figures=false"]
+    r = run_cli(args, tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "same file" not in r.stderr
+    studies = sorted((tmp_path / "exp1" / "studies").iterdir())
+    assert len(studies) == 4 and all((d / "results.parquet").is_file() for d in studies)
+    first = (tmp_path / "exp1" / "table1.csv").read_text()
+    r = run_cli(["compare", "--from", "exp1", "hydra.run.dir=exp2", "compare.figures=false", "mc.bootstrap=50"],
+                tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "exp2" / "table1.csv").read_text() == first
