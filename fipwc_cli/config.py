@@ -118,6 +118,7 @@ class AidsConf:
     terminate_angle_deg: float | None = None  # end training episodes when |φ| or |θ| exceeds this
     terminate_penalty: float = 0.0  # reward of that final step
     action_repeat: int = 1  # hold each training action for this many steps (evaluation: every step)
+    action_penalty: float = 0.0  # batched env only: training reward minus this × a² per decision
 
 
 @dataclass

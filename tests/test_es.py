@@ -1,6 +1,7 @@
 """agent=es: reproducible by seed, saved as an SB3 model that the batch controller evaluates exactly."""
 
 import numpy as np
+import pytest
 
 from fipwc_cli.controllers.policy import controller_from_model, load_policy_controller
 from fipwc_cli.study import scenario_from_cfg
@@ -29,10 +30,12 @@ def test_es_run_is_reproducible_by_seed_and_writes_a_loadable_model(tmp_path):
     assert ctrl.features == ("state", "angles", "delta", "last_action", "time")
 
 
-def test_es_resume_equals_an_uninterrupted_run(tmp_path):
-    full = train(compose([*TINY_ES, "agent.es.generations=4", f"train.out_dir={tmp_path / 'full'}"]))
-    train(compose([*TINY_ES, "agent.es.generations=2", f"train.out_dir={tmp_path / 'part'}"]))
-    part = train(compose([*TINY_ES, "agent.es.generations=4", f"train.out_dir={tmp_path / 'part'}",
+@pytest.mark.parametrize("method", ["openai", "cma"])
+def test_es_resume_equals_an_uninterrupted_run(tmp_path, method):
+    m = [f"agent.es.method={method}"]
+    full = train(compose([*TINY_ES, *m, "agent.es.generations=4", f"train.out_dir={tmp_path / 'full'}"]))
+    train(compose([*TINY_ES, *m, "agent.es.generations=2", f"train.out_dir={tmp_path / 'part'}"]))
+    part = train(compose([*TINY_ES, *m, "agent.es.generations=4", f"train.out_dir={tmp_path / 'part'}",
                           "train.resume=true"]))
     assert (full / "theta.json").read_text() == (part / "theta.json").read_text()
     assert load_info(part)["resumed_from"] == 2

@@ -14,7 +14,7 @@ critic_layers: [256, 256]     # paper: 20 x 512
 activation: relu              # (paper: silent)
 learning_rate: 3.0e-4         # the critic's (paper: 1e-3 for both)
 actor_lr_scale: 0.33          # the actor learns at 1e-4: slower than its critic
-actor_warmup: 200000          # transitions during which only the critic learns (the value of PD first)
+actor_warmup: 100000          # transitions during which only the critic learns (the value of PD first)
 gamma: 0.98                   # per decision of 0.05 s: a 2.5 s horizon (paper: 0.99 per 0.01 s step)
 batch_size: 256               # paper: 512
 buffer_size: 1000000          # (paper: silent)
@@ -25,7 +25,7 @@ tau: 0.005                    # target-network soft update (paper: silent)
 final_layer_init: 3.0e-3      # actor output layer ~ U(±3e-3) (DDPG paper): the first policy is PD itself
 noise:
   kind: gaussian              # independent per decision: exploration, not a slow bias (see README)
-  sigma: 0.2                  # 0.2 x 10 N = 2 N per decision
+  sigma: 0.3                  # 0.3 x 10 N = 3 N per decision: the critic must see the action range
   sigma_min: 0.0              # (unused by gaussian noise)
   anneal_fraction: 1.0
   theta: 0.15
@@ -38,4 +38,5 @@ aids:                         # training only; evaluation always uses the paper'
   terminate_angle_deg: null
   terminate_penalty: 0.0
   action_repeat: 5            # one decision per 0.05 s in training
+  action_penalty: 0.05        # training reward - 0.05 a² per decision: the actor stays where its critic has data
 extra: {}

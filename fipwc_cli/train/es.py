@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import pickle
 import sys
 import time
 from pathlib import Path
@@ -40,6 +41,7 @@ from fipwc_cli.results.store import atomic_write, write_text
 from fipwc_cli.sim.batch import Scenario, rollout
 
 ES_DEFAULTS = {
+    "method": "openai",  # openai (antithetic ES + Adam) or cma (CMA-ES, for small policies)
     "generations": 150,  # updates
     "pairs": 16,  # antithetic pairs per generation (2·pairs candidates)
     "runs": 100,  # episodes per candidate per scenario per generation
@@ -68,6 +70,8 @@ def es_settings(cfg: DictConfig) -> dict:
             raise ConfigError(f"agent.es.{k} must be a positive number, got {s[k]!r}")
     if not (isinstance(s["weight_decay"], int | float) and s["weight_decay"] >= 0):
         raise ConfigError(f"agent.es.weight_decay must be a non-negative number, got {s['weight_decay']!r}")
+    if s["method"] not in ("openai", "cma"):
+        raise ConfigError(f"agent.es.method must be 'openai' or 'cma', got {s['method']!r}")
     if not s["scenarios"] or any(x not in ("paper", "no_zdot") for x in s["scenarios"]):
         raise ConfigError(f"agent.es.scenarios must list 'paper' and/or 'no_zdot', got {s['scenarios']!r}")
     if cfg.agent.activation not in ACTS:
@@ -193,6 +197,66 @@ def save_model(model, path: Path) -> None:
 
 
 # ------------------------------------------------------------------------------------------------
+# the search methods
+# ------------------------------------------------------------------------------------------------
+CHECKPOINT = "es_state.pkl"
+
+
+class OpenAIES:
+    """Antithetic pairs ±σε, centred ranks, Adam ascent with an L2 pull (module docstring, step 3)."""
+
+    def __init__(self, theta: np.ndarray, s: dict, seed: int) -> None:
+        self.theta = theta.copy()
+        self.pairs, self.sigma = int(s["pairs"]), float(s["sigma"])
+        self.lr, self.wd = float(s["lr"]), float(s["weight_decay"])
+        self.rng = np.random.default_rng([seed, 11])
+        self.m, self.v, self.t = np.zeros_like(theta), np.zeros_like(theta), 0
+        self.popsize = 2 * self.pairs
+
+    def ask(self) -> np.ndarray:
+        self.eps = self.rng.standard_normal((self.pairs, self.theta.size))
+        return np.concatenate([self.theta + self.sigma * self.eps, self.theta - self.sigma * self.eps])
+
+    def tell(self, fit: np.ndarray) -> None:
+        P = self.pairs
+        rk = centred_ranks(fit)
+        grad = ((rk[:P] - rk[P:]) @ self.eps) / (2 * P * self.sigma)
+        step = -grad + self.wd * self.theta
+        self.t += 1
+        self.m = 0.9 * self.m + 0.1 * step
+        self.v = 0.999 * self.v + 0.001 * step * step
+        mh, vh = self.m / (1 - 0.9 ** self.t), self.v / (1 - 0.999 ** self.t)
+        self.theta = self.theta - self.lr * mh / (np.sqrt(vh) + 1e-8)
+
+
+class CMAES:
+    """CMA-ES (the ``cma`` package) on the same fitness; θ is the distribution mean. Best for small policies
+    (a linear residual, ``actor_layers: []``), where it adapts a step size per direction."""
+
+    def __init__(self, theta: np.ndarray, s: dict, seed: int) -> None:
+        import cma
+
+        self.popsize = 2 * int(s["pairs"])
+        self.es = cma.CMAEvolutionStrategy(list(theta), float(s["sigma"]),
+                                           {"popsize": self.popsize, "seed": seed + 1, "verbose": -9})
+
+    @property
+    def theta(self) -> np.ndarray:
+        return np.asarray(self.es.mean, dtype=float)
+
+    def ask(self) -> np.ndarray:
+        self.cands = np.asarray(self.es.ask())
+        return self.cands
+
+    def tell(self, fit: np.ndarray) -> None:
+        self.es.tell(list(self.cands), list(-np.asarray(fit)))
+
+
+def make_optimizer(s: dict, theta: np.ndarray, seed: int):
+    return (CMAES if s["method"] == "cma" else OpenAIES)(theta, s, seed)
+
+
+# ------------------------------------------------------------------------------------------------
 # the training loop
 # ------------------------------------------------------------------------------------------------
 def train_es(cfg: DictConfig, d: Path, resume: bool, progress: bool = True) -> dict:
@@ -213,15 +277,15 @@ def train_es(cfg: DictConfig, d: Path, resume: bool, progress: bool = True) -> d
     u_map = action_map(cfg).build(sc.plant, sc.sim, sc.reward)
     scs = scenarios_for(sc, s["scenarios"])
     stream = TRAIN_STREAM_BASE + int(cfg.seed)
-    P, R, sigma = int(s["pairs"]), int(s["runs"]), float(s["sigma"])
-    ck = d / "checkpoints" / "es_state.npz"
-    rng = np.random.default_rng([int(cfg.seed), 7])
-    theta = init_theta(shapes, rng)
-    m, v, gen0 = np.zeros_like(theta), np.zeros_like(theta), 0
+    R = int(s["runs"])
+    ck = d / "checkpoints" / CHECKPOINT
+    opt = make_optimizer(s, init_theta(shapes, np.random.default_rng([int(cfg.seed), 7])), int(cfg.seed))
+    gen0 = 0
     if resume and ck.exists():
-        st = np.load(ck, allow_pickle=False)
-        theta, m, v, gen0 = st["theta"], st["m"], st["v"], int(st["generation"])
-        rng.bit_generator.state = json.loads(str(st["rng"]))
+        with ck.open("rb") as fh:
+            st = pickle.load(fh)
+        opt, gen0 = st["optimizer"], int(st["generation"])
+        np.random.set_state(st["numpy_global"])  # noqa: NPY002 - cma samples from numpy's global generator
         print(f"Resuming {d.name} from generation {gen0}.", file=sys.stderr)
     csv = d / "evaluations.csv"
     eval_runs = np.arange(int(cfg.train.eval_runs))
@@ -248,41 +312,34 @@ def train_es(cfg: DictConfig, d: Path, resume: bool, progress: bool = True) -> d
 
     with progress_bar(f"ES {d.name}: generations", gens - gen0, enabled=progress) as advance:
         for g in range(gen0, gens):
-            eps = rng.standard_normal((P, theta.size))
-            cands = np.concatenate([theta + sigma * eps, theta - sigma * eps])
+            cands = opt.ask()
+            C = len(cands)
             runs = np.arange(g * R, (g + 1) * R, dtype=np.int64)
             pxi, oxi = draw_runs(stream, runs, steps)
-            draws = (np.tile(pxi, (2 * P, 1)), np.tile(oxi, (2 * P, 1, 1)))
-            fit = np.zeros(2 * P)
+            draws = (np.tile(pxi, (C, 1)), np.tile(oxi, (C, 1, 1)))
+            fit = np.zeros(C)
             for scn in scs:
                 ctrl = PopulationMLP(cands, shapes, a.activation, names, u_map, steps, R)
-                res = rollout(ctrl, scn, stream, np.tile(runs, 2 * P), draws=draws)
-                fit += res.reward.reshape(2 * P, R).mean(axis=1) / len(scs)
-            rk = centred_ranks(fit)
-            grad = ((rk[:P] - rk[P:]) @ eps) / (2 * P * sigma)
-            # Adam ascent on the fitness, with an L2 pull on θ.
-            step = -grad + float(s["weight_decay"]) * theta
-            m = 0.9 * m + 0.1 * step
-            v = 0.999 * v + 0.001 * step * step
-            t = g + 1
-            theta = theta - float(s["lr"]) * (m / (1 - 0.9 ** t)) / (np.sqrt(v / (1 - 0.999 ** t)) + 1e-8)
+                res = rollout(ctrl, scn, stream, np.tile(runs, C), draws=draws)
+                fit += res.reward.reshape(C, R).mean(axis=1) / len(scs)
+            opt.tell(fit)
             with (d / "es_log.csv").open("a") as f:
                 if f.tell() == 0:
                     f.write("generation,fit_mean,fit_best,seconds\n")
                 f.write(f"{g + 1},{fit.mean():.4f},{fit.max():.4f},{time.perf_counter() - t0:.1f}\n")
             if (g + 1) % int(s["eval_every"]) == 0 or g + 1 == gens:
-                val = evaluate(theta, g + 1)
-                ck.parent.mkdir(parents=True, exist_ok=True)
+                val = evaluate(opt.theta, g + 1)
 
-                def _w(p, th=theta, mm=m, vv=v, gg=g + 1):
+                def _w(p, gg=g + 1):
                     with open(p, "wb") as fh:
-                        np.savez(fh, theta=th, m=mm, v=vv, generation=gg,
-                                 rng=json.dumps(rng.bit_generator.state))
+                        state = np.random.get_state()  # noqa: NPY002 - cma's sampler state, for --resume
+                        pickle.dump({"optimizer": opt, "generation": gg, "numpy_global": state}, fh)
 
                 atomic_write(ck, _w)
                 print(f"generation {g + 1}/{gens}: training fitness {fit.mean():.1f}, "
                       f"validation mean {val:.1f} (best {best:.1f})", file=sys.stderr, flush=True)
             advance(1)
+    theta = opt.theta
     write_text(d / "theta.json", json.dumps({"shapes": shapes, "theta": theta.tolist()}))
     return {"generations": gens, "resumed_from": gen0, "wall_seconds": round(time.perf_counter() - t0, 2),
-            "episodes": 2 * P * R * len(scs) * (gens - gen0)}
+            "episodes": opt.popsize * R * len(scs) * (gens - gen0), "method": s["method"]}

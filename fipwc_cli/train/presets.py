@@ -39,6 +39,8 @@ def check_train_config(cfg: DictConfig) -> None:
     if not (0 < float(a.gamma) <= 1):
         raise ConfigError(f"agent.gamma must be in (0, 1], got {a.gamma}")
     for key in ("actor_layers", "critic_layers"):
+        if a.algo == "es" and key == "actor_layers" and len(a[key]) == 0:
+            continue  # ES may search a linear policy (no hidden layer)
         if not a[key] or any(int(n) <= 0 for n in a[key]):
             raise ConfigError(f"agent.{key} must be a non-empty list of positive sizes, got {list(a[key])}")
     for key in ("sigma", "sigma_min", "theta", "dt"):
@@ -60,6 +62,11 @@ def check_train_config(cfg: DictConfig) -> None:
     if names != ("raw",) and a.aids.obs_scale is not None:
         raise ConfigError("agent.aids.obs_scale applies to raw observations only; the feature groups in "
                           "agent.features are already scaled: set agent.aids.obs_scale=null")
+    ap = float(a.aids.action_penalty)
+    if not (math.isfinite(ap) and ap >= 0):
+        raise ConfigError(f"agent.aids.action_penalty must be a non-negative number, got {a.aids.action_penalty}")
+    if ap > 0 and not uses_batched_env(cfg):
+        raise ConfigError("agent.aids.action_penalty needs the batched env (train.n_envs > 1 or agent.features)")
     if uses_batched_env(cfg) and a.aids.terminate_angle_deg is not None:
         raise ConfigError("agent.aids.terminate_angle_deg needs the single Gymnasium env (train.n_envs=1, "
                           "agent.features=[raw], no residual); set it to null")

@@ -76,7 +76,7 @@ def make_vec_env(cfg: DictConfig, d: Path):
                            features=list(cfg.agent.features), action_map=action_map(cfg),
                            action_repeat=int(aids.action_repeat), reward_scale=float(aids.reward_scale),
                            reward_clip=None if aids.reward_clip is None else float(aids.reward_clip),
-                           monitor=d / "monitor-0.csv")
+                           action_penalty=float(aids.action_penalty), monitor=d / "monitor-0.csv")
     return DummyVecEnv([make_env(cfg, d, i) for i in range(int(cfg.train.n_envs))])
 
 
@@ -169,7 +169,9 @@ def train(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
     total = int(cfg.agent.total_timesteps)
     n_envs = int(cfg.train.n_envs)
     if cfg.agent.algo == "es":
-        es_state = d / "checkpoints" / "es_state.npz"
+        from fipwc_cli.train.es import CHECKPOINT
+
+        es_state = d / "checkpoints" / CHECKPOINT
         ckpt = (es_state, 0) if cfg.train.resume and es_state.is_file() else None
     else:
         ckpt = latest_checkpoint(d) if cfg.train.resume else None

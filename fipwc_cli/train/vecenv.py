@@ -11,7 +11,8 @@ Per decision, with action ``a`` (N, 1) in [−1, 1]:
 1. ``u = ActionMap(x, a)`` (plain ``a·F_max`` or residual ``base(x) + scale·a``), ``F = clip(u, ±F_max)``;
 2. ``action_repeat`` simulation steps with that force held (the OU sample drawn and added per step);
 3. reward ``reward_scale · Σ r_k`` (the paper's per-step reward summed over the repeat), floored at
-   ``−reward_clip`` only when that aid is set;
+   ``−reward_clip`` only when that aid is set, minus ``action_penalty · a²`` (keeps a residual small
+   where the critic has not seen larger actions; 0 by default);
 4. observation: the policy inputs of :mod:`fipwc_cli.features` at the new state.
 
 Episodes end on divergence (``dones`` with no truncation flag) or after ``sim.steps`` simulation
@@ -47,7 +48,7 @@ class FIPWCVecEnv(VecEnv):
 
     def __init__(self, sc: Scenario, n_envs: int, stream_seed: int, features=feats.RAW,
                  action_map: ActionMap | None = None, action_repeat: int = 1, reward_scale: float = 1.0,
-                 reward_clip: float | None = None, monitor: str | Path | None = None) -> None:
+                 reward_clip: float | None = None, action_penalty: float = 0.0, monitor: str | Path | None = None) -> None:
         if int(n_envs) < 1:
             raise ValueError(f"train.n_envs must be a positive integer, got {n_envs}")
         if int(action_repeat) < 1:
@@ -60,6 +61,7 @@ class FIPWCVecEnv(VecEnv):
         self.repeat = int(action_repeat)
         self.reward_scale = float(reward_scale)
         self.reward_clip = reward_clip
+        self.action_penalty = float(action_penalty)
         n = int(n_envs)
         d = feats.dim(self.features)
         obs_space = gym.spaces.Box(-np.inf, np.inf, shape=(d,), dtype=np.float32)
@@ -158,7 +160,7 @@ class FIPWCVecEnv(VecEnv):
         if len(ended):
             self._start(ended)
             obs[ended] = self._obs(ended)
-        shaped = self.reward_scale * rew
+        shaped = self.reward_scale * rew - self.action_penalty * a * a
         if self.reward_clip is not None:
             shaped = np.maximum(shaped, -self.reward_clip)
         return obs, shaped.astype(np.float32), done, infos
