@@ -74,6 +74,8 @@ def es_settings(cfg: DictConfig) -> dict:
         raise ConfigError(f"agent.es.method must be 'openai' or 'cma', got {s['method']!r}")
     if not s["scenarios"] or any(x not in ("paper", "no_zdot") for x in s["scenarios"]):
         raise ConfigError(f"agent.es.scenarios must list 'paper' and/or 'no_zdot', got {s['scenarios']!r}")
+    if list(cfg.agent.features) == list(feats.RAW):
+        raise ConfigError("agent=es needs agent.features (e.g. [state, angles, delta, last_action, time]), not raw")
     if cfg.agent.activation not in ACTS:
         raise ConfigError(f"agent.activation must be one of {sorted(ACTS)}, got {cfg.agent.activation!r}")
     return s
@@ -271,8 +273,6 @@ def train_es(cfg: DictConfig, d: Path, resume: bool, progress: bool = True) -> d
     a = cfg.agent
     sc = scenario_from_cfg(cfg)
     names = feats.check(list(a.features))
-    if names == feats.RAW:
-        raise ConfigError("agent=es needs agent.features (e.g. [state, angles, delta, last_action, time]), not raw")
     shapes = layer_shapes(feats.dim(names), [int(h) for h in a.actor_layers])
     u_map = action_map(cfg).build(sc.plant, sc.sim, sc.reward)
     scs = scenarios_for(sc, s["scenarios"])

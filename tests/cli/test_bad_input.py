@@ -51,6 +51,14 @@ CASES = [
     (["train", "agent.learning_rate=nan"], "agent.learning_rate must be a positive number"),
     (["train", "+agent.extra.bogus_kw=1"], "['bogus_kw'] that DDPG does not accept"),
     (["train", f"train.out_dir={FILE}/models"], "is a file, not a folder"),
+    (["train", "agent.features=[state,angels]"], "unknown feature 'angels' in agent.features (did you mean 'angles'?)"),
+    (["train", "train.n_envs=0"], "train.n_envs must be a positive integer, got 0"),
+    (["train", "agent.residual.base=bogus"], "unknown controller preset 'bogus'"),
+    (["train", "agent.residual.scale=-1"], "agent.residual.scale must be a positive number of newtons"),
+    (["train", "agent=es", "agent.es.method=adam"], "agent.es.method must be 'openai' or 'cma'"),
+    (["train", "agent=es", "+agent.es.bogus=1"], "unknown key(s) ['bogus'] in agent.es"),
+    (["train", "agent=es", "agent.features=[raw]"], "agent=es needs agent.features"),
+    (["evaluate", "pendulum.zip"], "does not match its feature set"),
     # evaluate: bad model files
     (["evaluate", "missing.zip"], "model file 'missing.zip' not found"),
     (["evaluate", "empty.zip"], "not a readable stable-baselines3 model"),
@@ -76,6 +84,10 @@ def workdir(tmp_path_factory):
     (d / "empty.zip").write_bytes(b"")
     (d / "truncated.zip").write_bytes(b"PK\x03\x04" + b"\x00" * 40)
     (d / "empty_dir").mkdir()
+    import gymnasium as gym
+    from stable_baselines3 import TD3
+
+    TD3("MlpPolicy", gym.make("Pendulum-v1"), policy_kwargs={"net_arch": [8]}, buffer_size=10).save(d / "pendulum.zip")
     for name in ("report_corrupt", "report_missing_study"):
         s = d / name / "studies" / "pd-paper-000000000000"
         s.mkdir(parents=True)
