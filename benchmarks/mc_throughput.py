@@ -28,11 +28,12 @@ from fipwc_cli.transition import RewardSpec
 
 def default_pd():
     """The shipped PD gains, read from conf/controller/pd.yaml."""
-    from pathlib import Path
 
     from omegaconf import OmegaConf
 
-    g = OmegaConf.load(Path(fipwc_cli.__file__).parent.parent / "conf" / "controller" / "pd.yaml").gains
+    from fipwc_cli.paths import conf_dir
+
+    g = OmegaConf.load(conf_dir() / "controller" / "pd.yaml").gains
     return pd(PDGains(**{k: float(v) for k, v in g.items()}))
 
 

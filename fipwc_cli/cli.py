@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import os
 import sys
-from pathlib import Path
 
 import typer
 
-CONF_DIR = Path(os.environ.get("FIPWC_CONF_DIR", Path(__file__).resolve().parent.parent / "conf"))
+from fipwc_cli.paths import conf_dir
+
+CONF_DIR = conf_dir()
 
 
 def _groups_help() -> str:
@@ -35,7 +36,8 @@ app = typer.Typer(
     add_completion=False, no_args_is_help=True, rich_markup_mode=None,
     help="fipwc: robust control versus reinforcement learning on a flexible inverted pendulum on a cart.\n\n"
          "Every command takes Hydra overrides as arguments (key=value, group=option); "
-         "-m/--multirun sweeps comma-separated values; `fipwc CMD --help` lists a command's options.\n\n"
+         "-m/--multirun sweeps comma-separated values; `fipwc CMD --help` lists a command's options; "
+         "`fipwc --version` prints the version.\n\n"
          + _groups_help(),
 )
 
@@ -248,6 +250,14 @@ def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     if not argv:
         argv = ["--help"]
+    if argv in (["--version"], ["-V"]):
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            typer.echo(f"fipwc {version('fipwc')}")
+        except PackageNotFoundError:  # a source tree that was never installed
+            typer.echo("fipwc (not installed)")
+        return
     try:
         rv = app(args=argv, prog_name="fipwc", standalone_mode=False)
         # Without standalone mode an Exit(code) inside a command comes back as the return value.

@@ -195,16 +195,10 @@ class Config:
     compare: CompareConf = field(default_factory=CompareConf)
 
 
-def conf_dir():
-    """The Hydra config folder (``FIPWC_CONF_DIR`` overrides it)."""
-    import os
-    from pathlib import Path
-
-    return Path(os.environ.get("FIPWC_CONF_DIR", Path(__file__).resolve().parent.parent / "conf"))
-
-
 def controller_preset(name: str) -> dict:
     """The controller config of preset ``name`` (``conf/controller/<name>.yaml``) as a plain dict."""
+    from fipwc_cli.paths import conf_dir
+
     path = conf_dir() / "controller" / f"{name}.yaml"
     if not path.is_file():
         avail = sorted(p.stem for p in (conf_dir() / "controller").glob("*.yaml"))

@@ -48,7 +48,8 @@ class FIPWCVecEnv(VecEnv):
 
     def __init__(self, sc: Scenario, n_envs: int, stream_seed: int, features=feats.RAW,
                  action_map: ActionMap | None = None, action_repeat: int = 1, reward_scale: float = 1.0,
-                 reward_clip: float | None = None, action_penalty: float = 0.0, monitor: str | Path | None = None) -> None:
+                 reward_clip: float | None = None, action_penalty: float = 0.0,
+                 monitor: str | Path | None = None) -> None:
         if int(n_envs) < 1:
             raise ValueError(f"train.n_envs must be a positive integer, got {n_envs}")
         if int(action_repeat) < 1:
