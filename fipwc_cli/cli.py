@@ -155,12 +155,13 @@ def simulate(
 @app.command()
 def train(
     overrides: list[str] | None = OVERRIDES,
-    agent: str | None = typer.Option(None, "--agent", "-a", help="ddpg | ddpg_paper | td3 | sac (agent=...)."),
+    agent: str | None = typer.Option(None, "--agent", "-a", help="ddpg | ddpg_paper | td3 | sac | es (agent=...)."),
     steps: int | None = typer.Option(None, "--steps", help="Training steps (agent.total_timesteps)."),
     seed: int | None = typer.Option(None, "--seed", help="Training seed (seed)."),
     device: str | None = typer.Option(None, "--device", help="cpu | cuda | auto (train.device)."),
     n_envs: int | None = typer.Option(None, "--n-envs", help="Envs stepped together (train.n_envs)."),
     resume: bool = typer.Option(False, "--resume", help="Continue from the last checkpoint."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing run of the same agent and seed."),
     progress: bool = PROGRESS,
     multirun: bool = MULTIRUN,
 ) -> None:
@@ -172,7 +173,8 @@ def train(
     _positive("n_envs", n_envs)
     ovs = [*(overrides or []), *_ov({"agent": agent, "agent.total_timesteps": steps, "seed": seed,
                                      "train.device": device, "train.n_envs": n_envs,
-                                     "train.resume": resume or None, "train.progress": None if progress else False})]
+                                     "train.resume": resume or None, "train.overwrite": overwrite or None,
+                                     "train.progress": None if progress else False})]
     launch("train", ovs, multirun)
 
 

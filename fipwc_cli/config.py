@@ -164,6 +164,7 @@ class TrainConf:
     eval_seed: int = 10_000  # evaluation study seed, disjoint from training and from `fipwc mc`'s
     checkpoint_freq: int = 20_000  # env steps between checkpoints
     resume: bool = False
+    overwrite: bool = False  # replace an existing run folder (otherwise an existing run is refused)
     progress: bool = True
     tensorboard: bool = True
     torch_threads: int = 1  # 0: leave torch's default

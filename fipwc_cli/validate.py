@@ -94,8 +94,10 @@ def check_config(command: str, cfg: DictConfig) -> None:
         build(OmegaConf.to_container(cfg.controller, resolve=True), sc_parts[0], sc_parts[3], sc_parts[4])
     if command == "train":
         from fipwc_cli.train.presets import check_train_config
+        from fipwc_cli.train.run import check_run_folder
 
         check_train_config(cfg)
+        check_run_folder(cfg)
     if command == "compare":
         from fipwc_cli.report.compare import check_compare_config
 

@@ -207,3 +207,27 @@ def test_policy_study_does_not_depend_on_chunking():
     whole = rollout(ctrl, sc, 0, np.arange(12)).reward
     parts = np.concatenate([rollout(ctrl, sc, 0, np.arange(a, b)).reward for a, b in ((0, 1), (1, 5), (5, 12))])
     np.testing.assert_array_equal(whole, parts)
+
+
+def test_an_existing_run_is_never_replaced_without_asking(tmp_path):
+    from fipwc_cli.config import ConfigError
+
+    d = train(compose([*TINY, f"train.out_dir={tmp_path}"]))
+    before = (d / "model.zip").read_bytes()
+    with pytest.raises(ConfigError, match="exists: use --resume to continue it or --overwrite to replace it"):
+        train(compose([*TINY, f"train.out_dir={tmp_path}"]))
+    assert (d / "model.zip").read_bytes() == before
+    train(compose([*TINY, f"train.out_dir={tmp_path}", "train.overwrite=true", "seed=0"]))
+    assert (d / "model.zip").exists()
+
+
+def test_a_missing_device_fails_before_the_run_folder_is_touched(tmp_path):
+    from fipwc_cli.config import ConfigError
+
+    d = train(compose([*TINY, f"train.out_dir={tmp_path}"]))
+    files = sorted(p.name for p in d.iterdir())
+    if torch.cuda.is_available():
+        pytest.skip("this machine has a GPU")
+    with pytest.raises(ConfigError, match="no CUDA device"):
+        train(compose([*TINY, f"train.out_dir={tmp_path}", "train.device=cuda", "train.overwrite=true"]))
+    assert sorted(p.name for p in d.iterdir()) == files

@@ -6,6 +6,7 @@ eval_runs: 200            # MC runs per evaluation (batch engine, all disturbanc
 eval_seed: 10000          # evaluation seed, disjoint from training episodes and from `fipwc mc`
 checkpoint_freq: 1000000  # transitions between checkpoints (model + replay buffer)
 resume: false             # continue from the last checkpoint in the run folder
+overwrite: false          # replace an existing run of the same agent and seed (otherwise it is refused)
 progress: true
 tensorboard: true
 torch_threads: 1          # small nets train fastest on 1 thread (2 threads spin-wait); 0: torch's default

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from fipwc_cli.config import ConfigError
 from fipwc_cli.results.store import atomic_write, write_json, write_text
 from fipwc_cli.train.presets import algo_class, check_train_config, make_model, resolve_device
 
@@ -129,6 +130,15 @@ def mc_eval_callback(cfg: DictConfig, d: Path, total: int):
     return _CB()
 
 
+def check_run_folder(cfg: DictConfig) -> None:
+    """Refuse, before anything is written, a device that is not there or an existing run that was not
+    meant to be replaced (one-line :class:`ConfigError`)."""
+    resolve_device(cfg.train.device)
+    d = run_dir(cfg)
+    if d.exists() and any(d.iterdir()) and not (cfg.train.overwrite or cfg.train.resume):
+        raise ConfigError(f"run folder {d} exists: use --resume to continue it or --overwrite to replace it")
+
+
 def latest_checkpoint(d: Path) -> tuple[Path, int] | None:
     found = [(p, int(m.group(1))) for p in (d / "checkpoints").glob("ckpt_*_steps.zip")
              if (m := CKPT.search(p.name))]
@@ -175,10 +185,11 @@ def train(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
         ckpt = (es_state, 0) if cfg.train.resume and es_state.is_file() else None
     else:
         ckpt = latest_checkpoint(d) if cfg.train.resume else None
+    check_run_folder(cfg)
     if cfg.train.resume and ckpt is None:
         print(f"No checkpoint in {d}/checkpoints; starting a fresh run.", file=sys.stderr)
-    if ckpt is None and d.exists():
-        shutil.rmtree(d)  # a fresh run replaces an earlier run of the same agent and seed
+    if ckpt is None and d.exists() and any(d.iterdir()):
+        shutil.rmtree(d)  # asked for (--overwrite, or --resume with nothing to resume from)
     d.mkdir(parents=True, exist_ok=True)
     write_text(d / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
     if cfg.agent.algo == "es":
