@@ -57,7 +57,9 @@ def es_generation_seconds() -> float:
     runs = np.arange(s["runs"])
     pxi, oxi = draw_runs(1, runs, sc.sim.steps)
     draws = (np.tile(pxi, (len(cands), 1)), np.tile(oxi, (len(cands), 1, 1)))
-    for scn in es.scenarios_for(sc, s["scenarios"]):
+    from fipwc_cli.sim.batch import variant
+
+    for scn in [variant(sc, n) for n in cfg.agent.scenarios]:
         ctrl = es.PopulationMLP(cands, shapes, cfg.agent.activation, cfg.agent.features, u, sc.sim.steps, len(runs))
         rollout(ctrl, scn, 1, np.tile(runs, len(cands)), draws=draws)
     return time.perf_counter() - t0

@@ -149,6 +149,7 @@ class AgentConf:
     noise: NoiseConf = field(default_factory=NoiseConf)
     aids: AidsConf = field(default_factory=AidsConf)
     features: list[str] = field(default_factory=lambda: ["raw"])  # policy inputs (fipwc_cli/features.py)
+    scenarios: list[str] = field(default_factory=lambda: ["paper"])  # training (and validation) scenarios
     residual: ResidualConf = field(default_factory=ResidualConf)
     es: dict[str, Any] = field(default_factory=dict)  # agent=es only: evolution-strategy settings
     extra: dict[str, Any] = field(default_factory=dict)  # algorithm-specific SB3 kwargs (e.g. ent_coef)

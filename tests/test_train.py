@@ -83,7 +83,8 @@ def test_train_writes_model_logs_curve_and_config(tiny_run):
         assert (d / f).stat().st_size > 0, f
     assert latest_checkpoint(d)[1] == 320
     ev = (d / "evaluations.csv").read_text().splitlines()
-    assert ev[0] == "timesteps,mean,median,std,diverged" and [r.split(",")[0] for r in ev[1:]] == ["160", "320"]
+    assert ev[0] == "timesteps,mean,median,std,diverged,mean_paper,mean_no_zdot"
+    assert [r.split(",")[0] for r in ev[1:]] == ["160", "320"]
     assert load_info(d)["steps_per_second"] > 0
 
 

@@ -7,6 +7,7 @@ features: [state, angles, delta, last_action, time]
 residual:
   base: nonlinear
   scale: 20.0                 # full authority: the base's gains are large, a small correction is overridden
+scenarios: [paper, no_zdot]   # fitness: the mean over both of the paper's scenarios
 actor_layers: []              # a linear residual on the 18 inputs (19 weights), tanh-bounded
 activation: tanh
 es:
@@ -17,7 +18,6 @@ es:
   sigma: 0.03
   lr: 0.02
   weight_decay: 0.005
-  scenarios: [paper, no_zdot]
   eval_every: 5
 # Unused by ES (kept so the shared schema validates):
 total_timesteps: 150

@@ -35,6 +35,24 @@ class Scenario:
     reward: RewardSpec
 
 
+VARIANTS = ("paper", "no_zdot")
+"""Scenario variants a learner trains and is validated on: the configured disturbances, or the same with
+the ż channel off (the paper's "no d_ż" rows)."""
+
+
+def variant(sc: Scenario, name: str) -> Scenario:
+    """``sc`` itself for ``paper``; ``sc`` with the ż disturbance switched off for ``no_zdot``."""
+    import dataclasses
+
+    if name == "paper":
+        return sc
+    if name == "no_zdot":
+        d = sc.disturbance
+        return dataclasses.replace(sc, disturbance=dataclasses.replace(d, zdot=dataclasses.replace(d.zdot,
+                                                                                                 enabled=False)))
+    raise ValueError(f"unknown scenario variant {name!r}; choose from {list(VARIANTS)}")
+
+
 @dataclass
 class BatchResult:
     """Per-run outcomes of a batch (arrays of shape (N,)), plus optional trajectories."""

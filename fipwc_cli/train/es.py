@@ -8,7 +8,7 @@ Each generation g:
 
 1. draw ``pairs`` antithetic perturbations ±εᵢ, εᵢ ~ N(0, I), from the run's own generator;
 2. score every candidate θ ± σ εᵢ on the same ``runs`` episodes (common random numbers within a
-   generation), in every scenario of ``es.scenarios`` (the paper's, and d_ż off): fitness is the
+   generation), in every scenario of ``agent.scenarios`` (the paper's, and d_ż off): fitness is the
    mean paper reward over scenarios and runs. Generation g uses runs ``g·runs … (g+1)·runs − 1`` of
    the training stream seed (``TRAIN_STREAM_BASE + seed``), so every generation meets new plants
    and gusts, and none of them are the validation (10000) or evaluation (0) seeds;
@@ -24,7 +24,6 @@ on the validation seed with the batch engine; the best is ``best_model.zip``.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import pickle
 import sys
@@ -38,7 +37,7 @@ from fipwc_cli import features as feats
 from fipwc_cli.config import ConfigError
 from fipwc_cli.disturbances import draw_runs
 from fipwc_cli.results.store import atomic_write, write_text
-from fipwc_cli.sim.batch import Scenario, rollout
+from fipwc_cli.sim.batch import Scenario, rollout, variant
 
 ES_DEFAULTS = {
     "method": "openai",  # openai (antithetic ES + Adam) or cma (CMA-ES, for small policies)
@@ -48,7 +47,6 @@ ES_DEFAULTS = {
     "sigma": 0.05,  # perturbation std in weight space
     "lr": 0.02,  # Adam step size
     "weight_decay": 0.005,  # L2 pull on θ, per update (× lr)
-    "scenarios": ["paper", "no_zdot"],  # fitness averages these (no_zdot: the ż channel off)
     "eval_every": 5,  # generations between validation evaluations and checkpoints
 }
 
@@ -72,8 +70,6 @@ def es_settings(cfg: DictConfig) -> dict:
         raise ConfigError(f"agent.es.weight_decay must be a non-negative number, got {s['weight_decay']!r}")
     if s["method"] not in ("openai", "cma"):
         raise ConfigError(f"agent.es.method must be 'openai' or 'cma', got {s['method']!r}")
-    if not s["scenarios"] or any(x not in ("paper", "no_zdot") for x in s["scenarios"]):
-        raise ConfigError(f"agent.es.scenarios must list 'paper' and/or 'no_zdot', got {s['scenarios']!r}")
     if list(cfg.agent.features) == list(feats.RAW):
         raise ConfigError("agent=es needs agent.features (e.g. [state, angles, delta, last_action, time]), not raw")
     if cfg.agent.activation not in ACTS:
@@ -149,15 +145,6 @@ def centred_ranks(v: np.ndarray) -> np.ndarray:
     r = np.empty(v.size)
     r[np.argsort(v.ravel(), kind="stable")] = np.arange(v.size)
     return (r / (v.size - 1) - 0.5).reshape(v.shape)
-
-
-def scenarios_for(sc: Scenario, names) -> list[Scenario]:
-    d = sc.disturbance
-    out = []
-    for n in names:
-        dist = d if n == "paper" else dataclasses.replace(d, zdot=dataclasses.replace(d.zdot, enabled=False))
-        out.append(dataclasses.replace(sc, disturbance=dist))
-    return out
 
 
 # ------------------------------------------------------------------------------------------------
@@ -265,7 +252,7 @@ def train_es(cfg: DictConfig, d: Path, resume: bool, progress: bool = True) -> d
     """Run the ES of ``cfg`` in run folder ``d`` (created by the caller); returns train_info fields."""
     from fipwc_cli.controllers.policy import controller_from_model
     from fipwc_cli.study import scenario_from_cfg
-    from fipwc_cli.train.evaluation import append_evaluation, best_so_far, write_baselines
+    from fipwc_cli.train.evaluation import append_evaluation, best_so_far, score, write_baselines
     from fipwc_cli.train.presets import action_map
     from fipwc_cli.train.vecenv import TRAIN_STREAM_BASE
 
@@ -275,7 +262,7 @@ def train_es(cfg: DictConfig, d: Path, resume: bool, progress: bool = True) -> d
     names = feats.check(list(a.features))
     shapes = layer_shapes(feats.dim(names), [int(h) for h in a.actor_layers])
     u_map = action_map(cfg).build(sc.plant, sc.sim, sc.reward)
-    scs = scenarios_for(sc, s["scenarios"])
+    scs = [variant(sc, n) for n in a.scenarios]
     stream = TRAIN_STREAM_BASE + int(cfg.seed)
     R = int(s["runs"])
     ck = d / "checkpoints" / CHECKPOINT
@@ -288,8 +275,6 @@ def train_es(cfg: DictConfig, d: Path, resume: bool, progress: bool = True) -> d
         np.random.set_state(st["numpy_global"])  # noqa: NPY002 - cma samples from numpy's global generator
         print(f"Resuming {d.name} from generation {gen0}.", file=sys.stderr)
     csv = d / "evaluations.csv"
-    eval_runs = np.arange(int(cfg.train.eval_runs))
-    eval_seed = int(cfg.train.eval_seed)
     best = best_so_far(csv)
     if gen0 == 0:
         write_baselines(cfg, sc, d)
@@ -298,8 +283,8 @@ def train_es(cfg: DictConfig, d: Path, resume: bool, progress: bool = True) -> d
     def evaluate(th: np.ndarray, gen: int) -> float:
         nonlocal best
         model = to_sb3(th, cfg, sc, shapes)
-        res = rollout(controller_from_model(model, sc.sim, sc.reward, plant=sc.plant), sc, eval_seed, eval_runs)
-        mean, _ = append_evaluation(csv, gen, res.reward, res.diverged)
+        reward, div, means = score(controller_from_model(model, sc.sim, sc.reward, plant=sc.plant), cfg, sc)
+        mean, _ = append_evaluation(csv, gen, reward, div, means)
         save_model(model, d / "model.zip")
         if mean > best:
             best = mean

@@ -1,8 +1,14 @@
 """Periodic evaluation during training: the batch MC engine on the validation seed, shared by every learner.
 
-``evaluations.csv`` has one row per evaluation (``timesteps,mean,median,std,diverged``; the first column
-counts transitions for SB3 learners and generations for ES). ``eval_baselines.json`` holds zero force,
-the configured classical controller and, for residual policies, the base law on the same runs.
+Each evaluation scores ``train.eval_runs`` runs of ``train.eval_seed`` in every scenario of
+``agent.scenarios`` (the paper's, and d_ż off). ``evaluations.csv`` has one row per evaluation::
+
+    timesteps,mean,median,std,diverged[,mean_<scenario>...]
+
+(the first column counts transitions for SB3 learners and generations for ES; ``mean``, ``median`` and
+``std`` pool the runs of all scenarios, so ``mean`` is the average of the scenario means, the
+number checkpoints are selected on). ``eval_baselines.json`` holds zero force, the configured classical
+controller and, for residual policies, the base law, on the same runs.
 """
 
 from __future__ import annotations
@@ -14,12 +20,23 @@ from omegaconf import DictConfig
 
 from fipwc_cli.results.store import write_json
 
-HEADER = "timesteps,mean,median,std,diverged"
+
+def score(ctrl, cfg: DictConfig, sc) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
+    """Pooled rewards and divergence flags over the validation runs of every scenario, and each one's mean."""
+    from fipwc_cli.sim.batch import rollout, variant
+
+    runs = np.arange(int(cfg.train.eval_runs))
+    rewards, div, means = [], [], {}
+    for name in cfg.agent.scenarios:
+        res = rollout(ctrl, variant(sc, name), int(cfg.train.eval_seed), runs)
+        rewards.append(res.reward)
+        div.append(res.diverged)
+        means[name] = float(res.reward.mean())
+    return np.concatenate(rewards), np.concatenate(div), means
 
 
 def write_baselines(cfg: DictConfig, sc, d: Path) -> None:
     from fipwc_cli.controllers.linear import zero
-    from fipwc_cli.sim.batch import rollout
     from fipwc_cli.study import controller_from_cfg
     from fipwc_cli.train.presets import action_map
 
@@ -29,22 +46,25 @@ def write_baselines(cfg: DictConfig, sc, d: Path) -> None:
         from fipwc_cli.controllers import build
 
         ctrls.append(build(dict(amap.base), sc.plant, sc.sim, sc.reward))
-    runs = np.arange(int(cfg.train.eval_runs))
     out = {}
     for ctrl in ctrls:
-        r = rollout(ctrl, sc, int(cfg.train.eval_seed), runs).reward
-        out[ctrl.name] = {"mean": float(r.mean()), "median": float(np.median(r))}
+        r, _, means = score(ctrl, cfg, sc)
+        out[ctrl.name] = {"mean": float(r.mean()), "median": float(np.median(r)),
+                          **{f"mean_{k}": v for k, v in means.items()}}
     write_json(d / "eval_baselines.json", out)
 
 
-def append_evaluation(csv: Path, step: int, reward: np.ndarray, diverged: np.ndarray) -> tuple[float, float]:
-    """Append one evaluation row; returns (mean, median)."""
+def append_evaluation(csv: Path, step: int, reward: np.ndarray, diverged: np.ndarray,
+                      means: dict[str, float] | None = None) -> tuple[float, float]:
+    """Append one evaluation row; returns (mean, median) of the pooled rewards."""
     mean, med = float(reward.mean()), float(np.median(reward))
+    means = means or {}
     new = not csv.exists()
     with csv.open("a") as f:
         if new:
-            f.write(HEADER + "\n")
-        f.write(f"{step},{mean:.6f},{med:.6f},{float(reward.std()):.6f},{int(diverged.sum())}\n")
+            f.write(",".join(["timesteps", "mean", "median", "std", "diverged", *[f"mean_{k}" for k in means]]) + "\n")
+        extra = "".join(f",{v:.6f}" for v in means.values())
+        f.write(f"{step},{mean:.6f},{med:.6f},{float(reward.std()):.6f},{int(diverged.sum())}{extra}\n")
     return mean, med
 
 

@@ -62,6 +62,11 @@ def check_train_config(cfg: DictConfig) -> None:
     if names != ("raw",) and a.aids.obs_scale is not None:
         raise ConfigError("agent.aids.obs_scale applies to raw observations only; the feature groups in "
                           "agent.features are already scaled: set agent.aids.obs_scale=null")
+    scen = list(a.scenarios)
+    if not scen or len(set(scen)) != len(scen) or any(x not in ("paper", "no_zdot") for x in scen):
+        raise ConfigError(f"agent.scenarios must list 'paper' and/or 'no_zdot' once each, got {scen}")
+    if scen != ["paper"] and not uses_batched_env(cfg):
+        raise ConfigError("agent.scenarios other than [paper] need the batched env (train.n_envs > 1)")
     ap = float(a.aids.action_penalty)
     if not (math.isfinite(ap) and ap >= 0):
         raise ConfigError(f"agent.aids.action_penalty must be a non-negative number, got {a.aids.action_penalty}")

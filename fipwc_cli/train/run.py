@@ -24,7 +24,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from fipwc_cli.config import ConfigError
@@ -77,7 +76,8 @@ def make_vec_env(cfg: DictConfig, d: Path):
                            features=list(cfg.agent.features), action_map=action_map(cfg),
                            action_repeat=int(aids.action_repeat), reward_scale=float(aids.reward_scale),
                            reward_clip=None if aids.reward_clip is None else float(aids.reward_clip),
-                           action_penalty=float(aids.action_penalty), monitor=d / "monitor-0.csv")
+                           action_penalty=float(aids.action_penalty), variants=list(cfg.agent.scenarios),
+                           monitor=d / "monitor-0.csv")
     return DummyVecEnv([make_env(cfg, d, i) for i in range(int(cfg.train.n_envs))])
 
 
@@ -86,13 +86,10 @@ def mc_eval_callback(cfg: DictConfig, d: Path, total: int):
     from stable_baselines3.common.callbacks import BaseCallback
 
     from fipwc_cli.controllers.policy import controller_from_model
-    from fipwc_cli.sim.batch import rollout
     from fipwc_cli.study import scenario_from_cfg
-    from fipwc_cli.train.evaluation import append_evaluation, best_so_far, write_baselines
+    from fipwc_cli.train.evaluation import append_evaluation, best_so_far, score, write_baselines
 
     sc = scenario_from_cfg(cfg)
-    runs = np.arange(int(cfg.train.eval_runs))
-    seed = int(cfg.train.eval_seed)
     freq = int(cfg.train.eval_freq)
     csv = d / "evaluations.csv"
 
@@ -115,12 +112,12 @@ def mc_eval_callback(cfg: DictConfig, d: Path, total: int):
 
         def evaluate(self) -> float:
             ctrl = controller_from_model(self.model, sc.sim, sc.reward, plant=sc.plant)
-            res = rollout(ctrl, sc, seed, runs)
+            reward, div, means = score(ctrl, cfg, sc)
             self.model.policy.set_training_mode(False)
-            mean, med = append_evaluation(csv, self.num_timesteps, res.reward, res.diverged)
+            mean, med = append_evaluation(csv, self.num_timesteps, reward, div, means)
             self.logger.record("eval/mean_reward", mean)
             self.logger.record("eval/median_reward", med)
-            self.logger.record("eval/diverged", int(res.diverged.sum()))
+            self.logger.record("eval/diverged", int(div.sum()))
             if mean > self.best:
                 self.best = mean
                 self.model.save(d / "best_model.tmp.zip")

@@ -4,7 +4,9 @@ All N episodes advance as one (N, 6) call of :func:`fipwc_cli.transition.transit
 simulation step, instead of N Python env objects. Each env j runs its own episodes; its e-th
 episode replays run ``e·N + j`` of the training stream seed ``stream_seed`` (plant draw and OU
 gusts exactly as ``fipwc/FIPWC-v0`` with ``reset(seed=stream_seed, options={"run": e·N + j})``,
-tested bit for bit), so training is reproducible and never touches the evaluation seeds.
+tested bit for bit), so training is reproducible and never touches the evaluation seeds. With
+``variants=("paper", "no_zdot")`` (``agent.scenarios``) env j runs ``variants[j % len(variants)]``: half
+the envs then train without the ż drift, as the paper's "no d_ż" rows are scored.
 
 Per decision, with action ``a`` (N, 1) in [−1, 1]:
 
@@ -35,7 +37,7 @@ from fipwc_cli import features as feats
 from fipwc_cli.controllers.action import ActionMap
 from fipwc_cli.controllers.base import saturate
 from fipwc_cli.disturbances import draw_runs
-from fipwc_cli.sim.batch import Scenario
+from fipwc_cli.sim.batch import Scenario, variant
 from fipwc_cli.transition import transition
 
 TRAIN_STREAM_BASE = 1_000_000
@@ -49,7 +51,7 @@ class FIPWCVecEnv(VecEnv):
     def __init__(self, sc: Scenario, n_envs: int, stream_seed: int, features=feats.RAW,
                  action_map: ActionMap | None = None, action_repeat: int = 1, reward_scale: float = 1.0,
                  reward_clip: float | None = None, action_penalty: float = 0.0,
-                 monitor: str | Path | None = None) -> None:
+                 variants=("paper",), monitor: str | Path | None = None) -> None:
         if int(n_envs) < 1:
             raise ValueError(f"train.n_envs must be a positive integer, got {n_envs}")
         if int(action_repeat) < 1:
@@ -70,7 +72,14 @@ class FIPWCVecEnv(VecEnv):
         self.render_mode = None
         super().__init__(n, obs_space, act_space)
         self.steps = sc.sim.steps
-        self._ou = sc.disturbance.coefficients(sc.sim.dt)
+        # Env j runs scenario variants[j % len(variants)]: only the OU channels' on/off mask differs.
+        self.variants = tuple(variants)
+        a_, c_, s_, _ = sc.disturbance.coefficients(sc.sim.dt)
+        on = np.stack([variant(sc, self.variants[j % len(self.variants)]).disturbance.coefficients(sc.sim.dt)[3]
+                       for j in range(n)])
+        self._ou = (a_, c_, s_, on)
+        self._y0 = np.stack([variant(sc, self.variants[j % len(self.variants)]).disturbance.initial(1)[0]
+                             for j in range(n)])
         self.episode = np.zeros(n, dtype=np.int64)  # episodes started per env
         self._pxi = np.zeros((n, 5))
         self._oxi = np.zeros((n, self.steps, 3))
@@ -105,7 +114,7 @@ class FIPWCVecEnv(VecEnv):
         self.x[idx] = 0.0
         self.x_prev[idx] = 0.0
         self.a_prev[idx] = 0.0
-        self.y[idx] = self.sc.disturbance.initial(len(idx))
+        self.y[idx] = self._y0[idx]
         self.k[idx] = 0
         self.ret[idx] = 0.0
         self.decisions[idx] = 0
