@@ -43,7 +43,70 @@ def compose(overrides: list[str]) -> DictConfig:
     register_configs()
     GlobalHydra.instance().clear()
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return hcompose(config_name="config", overrides=overrides)
+        try:
+            return hcompose(config_name="config", overrides=overrides)
+        except Exception as e:
+            msg = _explain(e, overrides, lambda ovs: hcompose(config_name="config", overrides=ovs))
+            if msg is None:
+                raise
+            from fipwc_cli.config import ConfigError
+
+            raise ConfigError(msg) from e
+
+
+_EXPECTED = (("to Float", "a number"), ("to Integer", "an integer"), ("valid bool", "true or false"),
+             ("ListConfig", "a list"))
+
+
+def _explain(e: Exception, overrides: list[str], compose_fn) -> str | None:
+    """One line naming the fix for Hydra's commonest composition errors (unknown preset, unknown key, a value
+    of the wrong type); None keeps Hydra's own message. ``compose_fn`` composes the config without the bad
+    override, for the keys and values the message suggests."""
+    from hydra.errors import ConfigCompositionException, MissingConfigException
+    from omegaconf import OmegaConf
+
+    def base_without(ov: str):
+        try:
+            return compose_fn([o for o in overrides if o != ov])
+        except Exception:
+            return None
+
+    text = str(e)
+    if isinstance(e, MissingConfigException) and e.options and "/" in (e.missing_cfg_file or ""):
+        group, name = e.missing_cfg_file.rsplit("/", 1)
+        return f"unknown {group} preset {name!r} ({group}={name}); choose one of {', '.join(e.options)}"
+    if not isinstance(e, ConfigCompositionException):
+        return None
+    if text.startswith("Could not override '"):
+        key = text.split("'")[1]
+        ov = next((o for o in overrides if o.lstrip("+~").split("=")[0] == key), key)
+        parent, _, leaf = key.rpartition(".")
+        base = base_without(ov)
+        node = (OmegaConf.select(base, parent) if parent else base) if base is not None else None
+        if not OmegaConf.is_dict(node):
+            return f"unknown config key {key!r}; check its spelling"
+        keys = [str(k) for k in node]
+        import difflib
+
+        close = difflib.get_close_matches(leaf, keys, n=1)
+        hint = f"did you mean {(parent + '.' if parent else '') + close[0]!r}?" if close else "check its spelling:"
+        return f"unknown config key {key!r}; {hint} {parent or 'the config'} has keys {', '.join(keys)}"
+    if text.startswith("Error merging override ") and e.__cause__ is not None:
+        ov = text[len("Error merging override "):]
+        key, _, value = ov.lstrip("+~").partition("=")
+        cause = str(e.__cause__).splitlines()[0]
+        expected = next((want for sign, want in _EXPECTED if sign in cause), None)
+        if expected is None:
+            return None
+        base = base_without(ov)
+        example = OmegaConf.select(base, key) if base is not None else None
+        if isinstance(example, bool):
+            example = str(example).lower()
+        elif OmegaConf.is_list(example):
+            example = "[" + ",".join(str(v) for v in example) + "]"
+        eg = f"; pass e.g. {key}={example}" if example is not None else f"; pass {expected}"
+        return f"{key} must be {expected}, got {value!r}{eg}"
+    return None
 
 
 MIN_FREE_BYTES = 50 * 2**20

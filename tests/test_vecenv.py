@@ -83,3 +83,26 @@ def test_bad_vecenv_arguments():
         FIPWCVecEnv(scenario(), 2, 1, action_repeat=0)
     with pytest.raises(ValueError, match=r"unknown feature 'angels'.*did you mean 'angles'"):
         FIPWCVecEnv(scenario(), 2, 1, features=["state", "angels"])
+
+
+def test_mixed_scenarios_alternate_envs_and_match_the_gym_env_without_zdot():
+    from fipwc_cli.sim.batch import variant
+
+    sc = scenario(duration=0.5)
+    v = FIPWCVecEnv(sc, 4, 9, variants=("paper", "no_zdot"))
+    v.reset()
+    act = np.random.default_rng(1).uniform(-1, 1, (50, 4, 1))
+    envs = []
+    for j in range(4):
+        s = variant(sc, "paper" if j % 2 == 0 else "no_zdot")
+        e = FIPWCEnv(s.plant, s.disturbance, s.uncertainty, s.sim, s.reward)
+        e.reset(seed=9, options={"run": j})
+        envs.append(e)
+    for t in range(49):
+        _, r, _, _ = v.step(act[t])
+        for j, e in enumerate(envs):
+            _, re_, _, _, info = e.step(act[t, j])
+            assert np.float32(re_) == r[j]
+            np.testing.assert_array_equal(e.state, v.x[j])
+            if j % 2:
+                assert info["disturbance"][0] == 0.0  # no ż drift in the no_zdot envs

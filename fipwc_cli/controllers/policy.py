@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import zipfile
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -86,18 +87,28 @@ def _inspect(p: Path) -> str:
 
 
 def load_sb3_model(path: str | Path, device: str = "cpu"):
-    """Load the SB3 model at ``path`` (DDPG and TD3 share TD3's policy class)."""
+    """Load the SB3 model at ``path`` (DDPG and TD3 share TD3's policy class).
+
+    A file is loaded once per process (keyed by its path, size and modification time): the CLI checks a
+    policy before the run and then runs it, and loading costs seconds.
+    """
     p = resolve_path(None if path is None else str(path))
+    st = p.stat()
+    return _load(str(p.resolve()), st.st_size, st.st_mtime_ns, device), p
+
+
+@lru_cache(maxsize=4)
+def _load(path: str, size: int, mtime_ns: int, device: str):
+    p = Path(path)
     kind = _inspect(p)
     from stable_baselines3 import SAC, TD3
 
     cls = TD3 if kind == "td3" else SAC
     try:
-        model = cls.load(p, device=device)
+        return cls.load(p, device=device)
     except Exception as e:
         raise PolicyError(f"could not load {str(p)!r} as a stable-baselines3 model "
                           f"({type(e).__name__}: {str(e).splitlines()[0][:120]})") from None
-    return model, p
 
 
 BLOCK = 1024

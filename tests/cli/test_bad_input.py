@@ -1,5 +1,5 @@
 """The bad-input matrix: every case gives one line naming the value and the fix, no traceback,
-a non-zero exit, and no new files."""
+exit code 2 (the README's promise for bad input), and no new files."""
 
 import os
 import textwrap
@@ -13,66 +13,74 @@ FILE = "a_regular_file"  # created in the working directory; a folder "inside" i
 
 CASES = [
     # mc: types, signs, unknowns, NaN/inf
-    (["mc", "--runs", "-1"], "runs must be a positive integer, got -1"),
-    (["mc", "--runs", "abc"], "'abc'"),
-    (["mc", "mc.runs=0"], "runs must be a positive integer, got 0"),
-    (["mc", "--seed", "-1"], "seed must be a non-negative integer, got -1"),
+    (["mc", "--runs", "-1"], "runs must be a positive integer, got -1; pass e.g. --runs 1000"),
+    (["mc", "--runs", "abc"], "Input should be a valid integer, unable to parse string as an integer (got 'abc'); "
+                              "see `fipwc mc --help`"),
+    (["mc", "mc.runs=0"], "runs must be a positive integer, got 0; pass e.g. --runs 1000"),
+    (["mc", "--seed", "-1"], "seed must be a non-negative integer, got -1; pass e.g. --seed 0"),
     (["mc", "mc.chunk_size=0"], "mc.chunk_size must be a positive integer, got 0"),
-    (["mc", "mc.workers=0"], "mc.workers must be a positive integer, got 0"),
-    (["mc", "foo=1"], "foo"),
-    (["mc", "sim.dt=0"], "sim.dt must be a positive finite number, got 0.0"),
-    (["mc", "sim.F_max=-5"], "sim.F_max must be a positive finite number, got -5.0"),
+    (["mc", "mc.workers=0"], "mc.workers must be a positive integer, got 0; pass e.g. --workers 2"),
+    (["mc", "foo=1"], "unknown config key 'foo'; check its spelling: the config has keys seed, threads, plant,"),
+    (["mc", "sim.Fmax=3"], "unknown config key 'sim.Fmax'; did you mean 'sim.F_max'? sim has keys dt, duration, F_max"),
+    (["mc", "sim.dt=0"], "sim.dt must be a positive finite number, got 0.0; pass e.g. sim.dt=0.01"),
+    (["mc", "sim.F_max=-5"], "sim.F_max must be a positive finite number, got -5.0; pass e.g. sim.F_max=20.0"),
     (["mc", "sim.F_max=inf"], "sim.F_max must be a positive finite number, got inf"),
     (["mc", "sim.reward.weights=[1,2]"], "reward.weights must be 6 non-negative numbers"),
-    (["mc", "controller=bogus"], "bogus"),
+    (["mc", "controller=bogus"], "unknown controller preset 'bogus' (controller=bogus); choose one of "),
     (["mc", "controller.gains.kp_phi=nan"], "kp_phi must be a finite number"),
     (["mc", "controller.gains.kd_theta=inf"], "kd_theta must be a finite number"),
-    (["mc", "+controller.gainz=1"], "unknown key(s) ['gainz']"),
-    (["mc", "plant.k1=-1"], "k1 must be non-negative"),
-    (["mc", "plant.m_c=nan"], "m_c must be finite"),
-    (["mc", "plant.L=inf"], "L must be finite"),
-    (["mc", "plant.m_t=abc"], "m_t"),
+    (["mc", "+controller.gainz=1"], "unknown key(s) ['gainz'] for controller 'pd'; allowed: ['gains', 'label']"),
+    (["mc", "plant.k1=-1"], "k1 must be non-negative, got -1.0; set plant.k1 to a non-negative number"),
+    (["mc", "plant.m_c=nan"], "m_c must be finite, got nan; set plant.m_c to a finite number"),
+    (["mc", "plant.L=inf"], "L must be finite, got inf; set plant.L to a finite number"),
+    (["mc", "plant.m_t=abc"], "plant.m_t must be a number, got 'abc'; pass e.g. plant.m_t=0.019"),
+    (["mc", "plant.tip_phi_gravity=maybe"], "plant.tip_phi_gravity must be true or false, got 'maybe'; pass e.g. "
+                                            "plant.tip_phi_gravity=false"),
     (["mc", "disturbance.sigma_is=bogus"], "sigma_is must be 'diffusion' or 'stationary_std'"),
     (["mc", "disturbance.zdot.kappa=0"], "kappa must be positive"),
     (["mc", "uncertainty.spread=bogus"], "uncertainty.spread must be 'std' or 'variance'"),
-    (["mc", "-m", "controller=pd,nope"], "nope"),
-    (["mc", f"mc.studies_dir={FILE}/studies"], "is a file, not a folder"),
-    (["mc", "--bogus-option"], "No such option: --bogus-option"),
+    (["mc", "-m", "controller=pd,nope"], "unknown controller preset 'nope' (controller=nope); choose one of "),
+    (["mc", f"mc.studies_dir={FILE}/studies"], "is a file, not a folder; choose another mc.studies_dir"),
+    (["mc", "--bogus-option"], "No such option: --bogus-option; see `fipwc mc --help`"),
     # simulate
-    (["simulate", "--run", "-1"], "run must be a non-negative integer"),
-    (["simulate", "simulate.run=abc"], "simulate.run"),
-    (["simulate", "sim.duration=-1"], "sim.duration must be a positive finite number"),
+    (["simulate", "--run", "-1"], "run must be a non-negative integer, got -1; pass e.g. --run 0"),
+    (["simulate", "simulate.run=abc"], "simulate.run must be an integer, got 'abc'; pass e.g. simulate.run=0"),
+    (["simulate", "sim.duration=-1"], "sim.duration must be a positive finite number, got -1.0; pass e.g. "
+                                     "sim.duration=10.0"),
     # train
-    (["train", "agent=bogus"], "bogus"),
-    (["train", "--steps", "0"], "steps must be a positive integer, got 0"),
+    (["train", "agent=bogus"], "unknown agent preset 'bogus' (agent=bogus); choose one of "),
+    (["train", "--steps", "0"], "steps must be a positive integer, got 0; pass e.g. --steps 100000"),
     (["train", "agent.gamma=1.5"], "agent.gamma must be in (0, 1], got 1.5"),
     (["train", "train.device=tpu"], "train.device must be one of ['cpu', 'cuda', 'auto'], got 'tpu'"),
     (["train", "agent.actor_layers=[]"], "agent.actor_layers must be a non-empty list"),
     (["train", "agent.learning_rate=nan"], "agent.learning_rate must be a positive number"),
     (["train", "+agent.extra.bogus_kw=1"], "['bogus_kw'] that DDPG does not accept"),
-    (["train", f"train.out_dir={FILE}/models"], "is a file, not a folder"),
+    (["train", f"train.out_dir={FILE}/models"], "is a file, not a folder; choose another train.out_dir"),
     (["train", "agent.features=[state,angels]"], "unknown feature 'angels' in agent.features (did you mean 'angles'?)"),
     (["train", "train.n_envs=0"], "train.n_envs must be a positive integer, got 0"),
-    (["train", "agent.residual.base=bogus"], "unknown controller preset 'bogus'"),
+    (["train", "agent.residual.base=bogus"], "unknown controller preset 'bogus'; choose one of "),
     (["train", "agent.residual.scale=-1"], "agent.residual.scale must be a positive number of newtons"),
     (["train", "agent=es", "agent.es.method=adam"], "agent.es.method must be 'openai' or 'cma'"),
     (["train", "agent=es", "+agent.es.bogus=1"], "unknown key(s) ['bogus'] in agent.es"),
     (["train", "agent=es", "agent.features=[raw]"], "agent=es needs agent.features"),
     (["evaluate", "pendulum.zip"], "does not match its feature set"),
     # evaluate: bad model files
-    (["evaluate", "missing.zip"], "model file 'missing.zip' not found"),
+    (["evaluate", "missing.zip"], "model file 'missing.zip' not found; train one with `fipwc train` or pass "
+                                 "controller.path=PATH"),
     (["evaluate", "empty.zip"], "not a readable stable-baselines3 model"),
     (["evaluate", "truncated.zip"], "not a readable stable-baselines3 model"),
     (["evaluate", FILE], "not a readable stable-baselines3 model"),
-    (["evaluate", "shipped:nope"], "no shipped policy 'nope'"),
-    (["evaluate", "truncated.zip", "--runs", "0"], "runs must be a positive integer, got 0"),
+    (["evaluate", "shipped:nope"], "no shipped policy 'nope'; available: "),
+    (["evaluate", "truncated.zip", "--runs", "0"], "runs must be a positive integer, got 0; pass e.g. --runs 1000"),
     # compare
-    (["compare", "--from", "no_such_dir"], "does not exist"),
-    (["compare", "--from", "report_corrupt"], "corrupt Parquet file"),
-    (["compare", "--from", "report_missing_study"], "has no results.parquet"),
-    (["compare", "--from", "empty_dir"], "no studies (results.parquet)"),
-    (["compare", "--controllers", "pd,bogus"], "bogus"),
-    (["compare", "--runs", "-5"], "runs must be a positive integer, got -5"),
+    (["compare", "--from", "no_such_dir"], "does not exist; pass a report folder"),
+    (["compare", "--from", "report_corrupt"], "delete it and rerun with --resume to recompute it"),
+    (["compare", "--from", "report_missing_study"], "has no results.parquet (missing or unfinished); rerun "
+                                                   "`fipwc compare` without --from, or remove that folder"),
+    (["compare", "--from", "empty_dir"], "no studies (results.parquet) under empty_dir; run `fipwc compare` or "
+                                        "`fipwc mc` first"),
+    (["compare", "--controllers", "pd,bogus"], "unknown controller preset 'bogus' (controller=bogus); choose one of "),
+    (["compare", "--runs", "-5"], "runs must be a positive integer, got -5; pass e.g. --runs 1000"),
 ]
 
 
@@ -110,7 +118,7 @@ def test_bad_input(workdir, args, fragment):
     before = _snapshot(workdir)
     r = run_cli(args, workdir)
     err = r.stderr.strip()
-    assert r.returncode != 0, r.stdout
+    assert r.returncode == 2, (r.returncode, r.stdout, err)
     assert fragment in err, err
     assert "Traceback" not in err, err
     assert len(err.splitlines()) == 1, err
@@ -120,7 +128,7 @@ def test_bad_input(workdir, args, fragment):
 
 def test_full_traceback_with_hydra_full_error(workdir):
     r = run_cli(["mc", "sim.dt=0"], workdir, env={"HYDRA_FULL_ERROR": "1"})
-    assert r.returncode != 0 and "Traceback" in r.stderr
+    assert r.returncode != 0 and "Traceback" in r.stderr  # a raw traceback: Python's exit code 1, not 2
 
 
 def test_disk_full_while_writing_is_one_line_and_leaves_no_partial_file(tmp_path):

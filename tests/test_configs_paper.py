@@ -1,0 +1,158 @@
+"""The shipped configs are the paper (issue 13, item 2).
+
+The real Hydra config (``conf/``, composed as the CLI composes it) is checked value by value against the
+paper's appendix table "Simulation Parameter Values" and its eq. 12 (reward), as transcribed below from
+``seed/000_cf5bd6762f4d158a.txt``, and the built dataclasses are checked to carry the values in SI units
+(1 deg/s converted to rad/s). Every interpretation switch of the README's "Choices the paper leaves open"
+table is pinned to its documented default.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fipwc_cli import config as C
+from fipwc_cli.disturbances import OUDisturbance, Uncertainty
+from fipwc_cli.model.params import PlantParams, SimParams
+from fipwc_cli.transition import RewardSpec
+from fipwc_cli.validate import compose
+
+PAPER_OVERRIDES = ["plant=paper", "disturbance=paper", "uncertainty=paper", "sim=paper"]
+
+# The paper's appendix table, as printed: (value, unit).
+APPENDIX = {
+    "m_t": (0.019, "kg"), "m_c": (0.18, "kg"), "m_b": (0.0215, "kg"), "L": (0.32, "m"), "l": (0.16, "m"),
+    "b1": (0.001, "N-s/m"), "b2": (0.001, "N-s/m"), "b3": (12.0, "N-s/m"), "k1": (2.0, "N/m"), "k2": (8.0, "N/m"),
+    "dt": (0.01, "sec"), "g": (9.81, "m/s^2"),
+    "kappa_zdot": (0.01, "1/s"), "kappa_phidot": (10.0, "1/s"), "kappa_thetadot": (10.0, "1/s"),
+    "mu_zdot": (0.0, "m/s"), "mu_phidot": (0.0, "deg/s"), "mu_thetadot": (0.0, "deg/s"),
+    "sigma_zdot": (0.1, "m/s"), "sigma_phidot": (1.0, "deg/s"), "sigma_thetadot": (1.0, "deg/s"),
+}
+# Eq. 12: r = −Δt (Σ wᵢ xᵢ² + 0.1 F²), w = [0.1 0.5 1 1 1.2 1]; the observation limit ±1e9 returns −1e7.
+PAPER_WEIGHTS = [0.1, 0.5, 1.0, 1.0, 1.2, 1.0]
+PAPER_FORCE_WEIGHT = 0.1
+PAPER_BOUND = 1e9
+PAPER_DIVERGED_REWARD = -1e7
+DEG = math.pi / 180.0
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return compose(PAPER_OVERRIDES)
+
+
+def test_plant_is_the_appendix(cfg):
+    for key in ("m_t", "m_b", "m_c", "L", "k1", "k2", "b1", "b2", "b3", "g"):
+        assert cfg.plant[key] == APPENDIX[key][0], key
+    p = C.build_plant(cfg)
+    assert isinstance(p, PlantParams)
+    for key in ("m_t", "m_b", "m_c", "L", "k1", "k2", "b1", "b2", "b3", "g"):
+        assert getattr(p, key) == APPENDIX[key][0], key
+    assert p.l == APPENDIX["l"][0]  # l = L/2 = 0.16 m, derived, as the table lists it
+
+
+@pytest.mark.parametrize("channel", ["zdot", "phidot", "thetadot"])
+def test_disturbance_is_the_appendix_with_units(cfg, channel):
+    c = cfg.disturbance[channel]
+    unit = APPENDIX[f"sigma_{channel}"][1]
+    assert c.units == unit  # m/s for ż, deg/s for φ̇ and θ̇, as printed
+    assert c.enabled is True
+    assert c.kappa == APPENDIX[f"kappa_{channel}"][0]
+    assert c.mu == APPENDIX[f"mu_{channel}"][0]
+    assert c.sigma == APPENDIX[f"sigma_{channel}"][0]
+    assert c.y0 == 0.0
+    # Built: SI units, deg/s converted to rad/s.
+    built = getattr(C.build_disturbance(cfg), channel)
+    scale = DEG if unit == "deg/s" else 1.0
+    assert built.kappa == APPENDIX[f"kappa_{channel}"][0]
+    assert built.mu == APPENDIX[f"mu_{channel}"][0] * scale
+    assert built.sigma == pytest.approx(APPENDIX[f"sigma_{channel}"][0] * scale, rel=1e-15)
+    assert built.enabled and built.y0 == 0.0
+
+
+def test_angular_sigma_is_one_degree_per_second_in_rad_per_second(cfg):
+    d = C.build_disturbance(cfg)
+    assert d.zdot.sigma == 0.1  # m/s, no conversion
+    assert d.phidot.sigma == pytest.approx(0.017453292519943295, rel=1e-15)  # 1 deg/s
+    assert d.thetadot.sigma == pytest.approx(0.017453292519943295, rel=1e-15)
+
+
+def test_sim_and_reward_are_the_paper(cfg):
+    assert cfg.sim.dt == APPENDIX["dt"][0]
+    assert cfg.sim.duration == 10.0  # 10 s = 1000 steps (DESIGN.md)
+    assert list(cfg.sim.reward.weights) == PAPER_WEIGHTS
+    assert cfg.sim.reward.force_weight == PAPER_FORCE_WEIGHT
+    assert cfg.sim.reward.bound == PAPER_BOUND
+    assert cfg.sim.reward.diverged_reward == PAPER_DIVERGED_REWARD
+    s = C.build_sim(cfg)
+    assert isinstance(s, SimParams) and s.dt == 0.01 and s.steps == 1000
+    r = C.build_reward(cfg)
+    assert list(r.weights) == PAPER_WEIGHTS
+    assert r.force_weight == PAPER_FORCE_WEIGHT
+    assert r.bound == PAPER_BOUND
+    assert r.diverged_reward == PAPER_DIVERGED_REWARD
+
+
+def test_monte_carlo_size_is_the_papers(cfg):
+    assert cfg.mc.runs == 10_000  # "10,000 simulations" per control system
+
+
+def test_interpretation_switches_are_the_documented_defaults(cfg):
+    """README "Choices the paper leaves open": each default pinned (the config value and the built object)."""
+    d, u = cfg.disturbance, cfg.uncertainty
+    assert d.sigma_is == "diffusion"
+    assert d.discretization == "exact"
+    assert u.enabled is True and u.spread == "std" and u.scale == 0.5
+    assert cfg.plant.tip_phi_gravity is False
+    assert cfg.sim.F_max == 20.0
+    built = C.build_disturbance(cfg)
+    assert built.sigma_is == "diffusion" and built.discretization == "exact"
+    unc = C.build_uncertainty(cfg)
+    assert unc == Uncertainty(enabled=True, spread="std", scale=0.5)
+    assert unc.std(2.0) == 1.0  # std = 0.5·nominal, not √(0.5·nominal)
+    assert C.build_plant(cfg).tip_phi_gravity is False
+    assert C.build_sim(cfg).F_max == 20.0
+    assert C.scenario_name(cfg) == "paper"  # the label of a study with no non-default reading
+
+
+def test_ou_update_is_the_exact_discretisation_of_the_diffusion_reading(cfg):
+    """The meaning of the switches, not only their strings: y ← e^{−κΔt} y + σ √((1 − e^{−2κΔt}) / 2κ) ξ."""
+    a, c, s, on = C.build_disturbance(cfg).coefficients(0.01)
+    kappa = np.array([0.01, 10.0, 10.0])
+    sigma = np.array([0.1, DEG, DEG])
+    np.testing.assert_allclose(a, np.exp(-kappa * 0.01), rtol=1e-15)
+    np.testing.assert_allclose(s, sigma * np.sqrt((1 - np.exp(-2 * kappa * 0.01)) / (2 * kappa)), rtol=1e-12)
+    np.testing.assert_array_equal(c, 0.0)  # μ = 0
+    np.testing.assert_array_equal(on, 1.0)
+
+
+def test_default_config_is_the_paper_config(cfg):
+    """``fipwc mc`` with no overrides runs the paper (the groups' defaults are the paper presets)."""
+    default = compose([])
+    for group in ("plant", "disturbance", "uncertainty", "sim"):
+        assert default[group] == cfg[group], group
+
+
+def test_no_zdot_switches_off_only_the_cart_channel(cfg):
+    """The paper's "no d_ż" rows: ż off, φ̇ and θ̇ kept with the paper's values."""
+    nz = compose([*PAPER_OVERRIDES[:1], "disturbance=no_zdot", *PAPER_OVERRIDES[2:]])
+    assert nz.disturbance.zdot.enabled is False
+    for ch in ("phidot", "thetadot"):
+        assert nz.disturbance[ch] == cfg.disturbance[ch], ch
+    assert nz.disturbance.sigma_is == cfg.disturbance.sigma_is
+    assert nz.disturbance.discretization == cfg.disturbance.discretization
+    built = C.build_disturbance(nz)
+    assert not built.zdot.enabled and built.phidot.enabled and built.thetadot.enabled
+    assert C.scenario_name(nz) == "no_zdot"
+
+
+def test_model_dataclass_defaults_are_the_paper_too(cfg):
+    """The dataclasses' own defaults (used by library callers and tests) equal the built paper config."""
+    assert PlantParams() == C.build_plant(cfg)
+    assert OUDisturbance() == C.build_disturbance(cfg)
+    assert Uncertainty() == C.build_uncertainty(cfg)
+    assert SimParams() == C.build_sim(cfg)
+    assert RewardSpec() == C.build_reward(cfg)

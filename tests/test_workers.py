@@ -1,0 +1,108 @@
+"""Workers and threads do not change a number (issue 13, item 4).
+
+* ``mc.workers=2`` (two spawned worker processes) and ``mc.workers=1`` (in process) write identical Parquet
+  rows, part by part, and identical summaries (the README: "results do not depend on it").
+* The numba parallel step kernel equals the serial one bit for bit on ≥ 512 runs with 2 threads, and
+  ``transition()`` (which picks the parallel kernel for such batches) gives the same bits with 1 thread.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+
+from fipwc_cli.results import store
+from fipwc_cli.study import run_study
+from fipwc_cli.validate import compose
+from tests.conftest import REPO
+
+N_PARALLEL = 1024  # ≥ PARALLEL_MIN_RUNS (512)
+
+
+def _study(tmp_path, workers: int):
+    cfg = compose([f"mc.studies_dir={tmp_path / f'workers{workers}'}", "mc.runs=40", "mc.chunk_size=10",
+                   f"mc.workers={workers}", "sim.duration=0.5", "mc.progress=false", "mc.bootstrap=100"])
+    return run_study(cfg)
+
+
+def test_two_workers_write_the_same_rows_as_one(tmp_path):
+    d1, d2 = _study(tmp_path, 1), _study(tmp_path, 2)
+    assert d1.name == d2.name  # the same study identity
+    a, b = store.read_results(d1), store.read_results(d2)
+    assert len(a) == 40 and a["run"].tolist() == list(range(40))
+    pd.testing.assert_frame_equal(a, b, check_exact=True)
+    for c in range(4):
+        pd.testing.assert_frame_equal(store.read_part(store.part_path(d1, c)),
+                                      store.read_part(store.part_path(d2, c)), check_exact=True)
+    assert json.loads((d1 / store.SUMMARY_JSON).read_text()) == json.loads((d2 / store.SUMMARY_JSON).read_text())
+    assert a["reward"].nunique() == 40  # the runs differ from each other: a shifted stream would show
+
+
+def _parallel_equals_serial() -> None:
+    """The check itself; needs numba's pool to allow 2 threads (NUMBA_NUM_THREADS ≥ 2)."""
+    import numba
+
+    from fipwc_cli.model.dynamics import m_phi_of
+    from fipwc_cli.model.params import PlantParams
+    from fipwc_cli.transition import PARALLEL_MIN_RUNS, RewardSpec, _step_parallel, _step_serial, transition
+
+    assert N_PARALLEL >= PARALLEL_MIN_RUNS
+    rng = np.random.default_rng(512)
+    n = N_PARALLEL
+    x = np.empty((n, 6))
+    x[:, 0] = rng.normal(0, 1, n)
+    x[:, [1, 3, 5]] = rng.normal(0, 3, (n, 3))
+    x[:, [2, 4]] = rng.uniform(-np.pi, np.pi, (n, 2))
+    x[:8, 1] = 5e8  # a few runs that diverge (2e9 after the sample) and a non-finite one
+    x[8, 3] = np.nan
+    y = rng.normal(0, 0.3, (n, 3))
+    y[:8, 0] = 2e9
+    F = rng.normal(0, 10, n)
+    nom = PlantParams()
+    p = nom.replace(**{k: np.abs(getattr(nom, k) * (1 + 0.5 * rng.standard_normal(n)))
+                       for k in ("k1", "k2", "b1", "b2", "b3")})
+    spec = RewardSpec()
+    args = (x, F, p.k1, p.k2, p.b1, p.b2, p.b3, p.m_t, p.m_b, p.m_c, p.L, p.g, m_phi_of(p), 0.01, y,
+            np.asarray(spec.weights), spec.force_weight, spec.bound, spec.diverged_reward)
+
+    def run(kernel):
+        xn, r, div = np.empty_like(x), np.empty(n), np.empty(n, dtype=np.bool_)
+        kernel(*args, xn, r, div)
+        return xn, r, div
+
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(2)
+        assert numba.get_num_threads() == 2
+        par = run(_step_parallel)
+        assert numba.threading_layer()  # the parallel pool really ran (raises if it never started)
+        via_transition_2 = transition(x, F, p, y, 0.01, spec)
+        numba.set_num_threads(1)
+        ser = run(_step_serial)
+        via_transition_1 = transition(x, F, p, y, 0.01, spec)
+    finally:
+        numba.set_num_threads(before)
+    assert ser[2][:9].all() and not ser[2][9:].any()
+    for got in (par, via_transition_2, via_transition_1):
+        np.testing.assert_array_equal(got[0].view(np.uint64), ser[0].view(np.uint64))  # bit for bit, NaN too
+        np.testing.assert_array_equal(got[1].view(np.uint64), ser[1].view(np.uint64))
+        np.testing.assert_array_equal(got[2], ser[2])
+
+
+def test_parallel_kernel_equals_serial_bit_for_bit_with_two_threads():
+    import numba
+
+    if numba.config.NUMBA_NUM_THREADS >= 2:
+        _parallel_equals_serial()
+        return
+    # This process's numba pool was capped at 1 thread (NUMBA_NUM_THREADS=1): check in a child with 2.
+    env = {**os.environ, "NUMBA_NUM_THREADS": "2"}
+    code = "from tests.test_workers import _parallel_equals_serial; _parallel_equals_serial(); print('ok')"
+    r = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0 and r.stdout.strip().endswith("ok"), r.stdout + r.stderr
