@@ -122,7 +122,8 @@ def action_map(cfg: DictConfig):
 
     r = cfg.agent.residual
     if r.base is None:
-        return ActionMap()
+        # The policy's own bound travels with it: evaluating under another sim.F_max (or none) keeps it.
+        return ActionMap(scale=float(cfg.sim.F_max))
     base = controller_preset(str(r.base))
     base.setdefault("label", str(r.base))
     return ActionMap(base=base, scale=float(r.scale))

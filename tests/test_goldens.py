@@ -1,0 +1,27 @@
+"""The golden numbers (tests/golden/goldens.py): a change to physics, configs, streams or policies fails here."""
+
+import json
+
+import pytest
+
+from tests.golden.goldens import CONTROLLERS, PATH, SCENARIOS, compute
+
+
+@pytest.fixture(scope="module")
+def numbers():
+    return compute()
+
+
+def test_goldens_cover_every_controller_and_scenario():
+    stored = json.loads(PATH.read_text())
+    assert set(stored) == {f"{c}/{s}" for c in CONTROLLERS for s in SCENARIOS}
+
+
+@pytest.mark.parametrize("key", [f"{c}/{s}" for c in CONTROLLERS for s in SCENARIOS])
+def test_study_mean_equals_its_golden(numbers, key):
+    stored = json.loads(PATH.read_text())[key]
+    if key.split("/")[0] in ("ddpg", "best"):
+        # torch's float32 kernels may round differently on another CPU; any real change moves far more.
+        assert numbers[key] == pytest.approx(stored, rel=1e-6), "run `python -m tests.golden.goldens --update`"
+    else:
+        assert numbers[key] == stored, "a deliberate change? run `python -m tests.golden.goldens --update`"
