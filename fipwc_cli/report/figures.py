@@ -103,41 +103,69 @@ def gif(traj: pd.DataFrame, plant: PlantParams, path: Path, stride: int = 5, dt:
     return path
 
 
+def _reward_axis(ax, values) -> None:
+    """A linear reward axis when the values span less than a decade, else symlog with readable ticks."""
+    v = np.abs(np.asarray([x for x in values if np.isfinite(x)], dtype=float))
+    if len(v) and v.max() <= 10 * max(v.min(), 1e-9):
+        return
+    ax.set_yscale("symlog", linthresh=10)
+    from matplotlib.ticker import SymmetricalLogLocator
+
+    ax.yaxis.set_major_locator(SymmetricalLogLocator(base=10, linthresh=10, subs=[1.0, 2.0, 5.0]))
+
+
 def learning_curve(run_dir: Path, path: Path, x_label: str = "training transitions (agent decisions, all envs)"
                    ) -> Path:
-    """Evaluation reward (batch MC on fixed seeds, paper reward) and training episode reward vs steps."""
+    """Left: validation reward (batch MC on fixed seeds, paper reward) with the baselines on the same runs.
+    Right: the training signal (episodes of SB3 learners, or each ES generation's fitness)."""
     import glob
+    import json
 
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(PAPER_SIZE[0] * 1.6, PAPER_SIZE[1]))
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(PAPER_SIZE[0] * 1.8, PAPER_SIZE[1] * 1.1))
     ev = run_dir / "evaluations.csv"
+    seen = []
     if ev.exists():
         e = pd.read_csv(ev)
         a1.plot(e["timesteps"], e["mean"], "-o", ms=3, color="tab:blue", label="policy mean")
         a1.plot(e["timesteps"], e["median"], "-s", ms=3, color="tab:orange", label="policy median")
+        seen += [*e["mean"], *e["median"]]
+        best = e["mean"].idxmax()
+        a1.plot(e["timesteps"][best], e["mean"][best], "*", ms=12, color="tab:red", label="best (shipped)")
         bl = run_dir / "eval_baselines.json"
         if bl.exists():
-            import json
-
-            for (name, v), ls in zip(json.loads(bl.read_text()).items(), ("--", ":"), strict=False):
-                a1.axhline(v["mean"], color="tab:blue", ls=ls, lw=1, label=f"{name} mean")
-                a1.axhline(v["median"], color="tab:orange", ls=ls, lw=1, label=f"{name} median")
-        a1.set_yscale("symlog", linthresh=10)
-        a1.legend(fontsize=7)
-    a1.set(xlabel=x_label, ylabel="episode reward (paper's)",
-           title="evaluation on fixed seeds")
-    frames = [pd.read_csv(f, skiprows=1) for f in sorted(glob.glob(str(run_dir / "monitor-*.csv")))]
-    frames = [f for f in frames if len(f)]
-    if frames:
-        m = pd.concat(frames).sort_values("t")
-        steps = m["l"].cumsum()
-        a2.plot(steps, m["r"], lw=0.6, alpha=0.5, label="episode")
-        a2.plot(steps, m["r"].rolling(10, min_periods=1).mean(), lw=1.5, label="rolling mean (10)")
-        a2.set_yscale("symlog", linthresh=10)
-        a2.legend()
-    a2.set(xlabel="training steps (agent decisions)", ylabel="episode reward (with training aids)",
-           title="training episodes (with exploration noise)")
+            greys = ("0.15", "0.45", "tab:green", "tab:purple")
+            for (name, v), col in zip(json.loads(bl.read_text()).items(), greys, strict=False):
+                a1.axhline(v["mean"], color=col, ls="--", lw=1, label=f"{name} mean")
+                a1.axhline(v["median"], color=col, ls=":", lw=1, label=f"{name} median")
+                seen += [v["mean"], v["median"]]
+        _reward_axis(a1, seen)
+        a1.legend(fontsize=7, ncol=2)
+    a1.set(xlabel=x_label, ylabel="episode reward (paper's), validation runs",
+           title="validation: 200 runs of seed 10000 per scenario")
+    es_log = run_dir / "es_log.csv"
+    if es_log.exists():
+        g = pd.read_csv(es_log)
+        a2.plot(g["generation"], g["fit_mean"], lw=1, label="mean over candidates")
+        a2.plot(g["generation"], g["fit_best"], lw=1, label="best candidate")
+        _reward_axis(a2, [*g["fit_mean"], *g["fit_best"]])
+        a2.legend(fontsize=8)
+        a2.set(xlabel="ES generations", ylabel="fitness (mean paper reward, new runs each generation)",
+               title="search: each generation's candidates")
+    else:
+        frames = [pd.read_csv(f, skiprows=1) for f in sorted(glob.glob(str(run_dir / "monitor-*.csv")))]
+        frames = [f for f in frames if len(f)]
+        if frames:
+            m = pd.concat(frames).sort_values("t")
+            steps = m["l"].cumsum()
+            a2.plot(steps, m["r"], lw=0.4, alpha=0.4, label="episode")
+            a2.plot(steps, m["r"].rolling(64, min_periods=1).mean(), lw=1.5, label="rolling mean (64 episodes)")
+            _reward_axis(a2, m["r"])
+            a2.legend(fontsize=8)
+        a2.set(xlabel="training decisions (all envs)", ylabel="episode reward (paper's, with exploration)",
+               title="training episodes")
     for a in (a1, a2):
         a.grid(alpha=0.3)
+    fig.tight_layout()
     return _save(fig, path)
 
 

@@ -326,5 +326,9 @@ def train_es(cfg: DictConfig, d: Path, resume: bool, progress: bool = True) -> d
             advance(1)
     theta = opt.theta
     write_text(d / "theta.json", json.dumps({"shapes": shapes, "theta": theta.tolist()}))
-    return {"generations": gens, "resumed_from": gen0, "wall_seconds": round(time.perf_counter() - t0, 2),
-            "episodes": opt.popsize * R * len(scs) * (gens - gen0), "method": s["method"]}
+    # Totals over the whole run: a resumed run adds to what the earlier sessions recorded.
+    prev = json.loads((d / "train_info.json").read_text()) if resume and (d / "train_info.json").exists() else {}
+    ran = max(0, gens - gen0)
+    return {"generations": max(gens, gen0), "resumed_from": gen0,
+            "wall_seconds": round(float(prev.get("wall_seconds") or 0.0) + time.perf_counter() - t0, 2),
+            "episodes": int(prev.get("episodes") or 0) + opt.popsize * R * len(scs) * ran, "method": s["method"]}
