@@ -4,7 +4,7 @@
 # marked (paper: silent); each departure from the earlier preset is explained in the README ("Training").
 name: ddpg
 algo: ddpg
-total_timesteps: 3000000      # transitions (decisions summed over all envs) = 15,000 episodes (paper: 100,000 steps)
+total_timesteps: 4000000      # transitions (decisions summed over all envs) = 20,000 episodes (paper: 100,000 steps)
 features: [state, angles, delta, last_action, time]   # fipwc_cli/features.py: wide fixed scales, never clipped
 scenarios: [paper, no_zdot]   # half the envs train without the ż drift; checkpoints are chosen on both
 residual:

@@ -104,9 +104,9 @@ def gif(traj: pd.DataFrame, plant: PlantParams, path: Path, stride: int = 5, dt:
 
 
 def _reward_axis(ax, values) -> None:
-    """A linear reward axis when the values span less than a decade, else symlog with readable ticks."""
+    """A linear reward axis when the values span less than two decades, else symlog with readable ticks."""
     v = np.abs(np.asarray([x for x in values if np.isfinite(x)], dtype=float))
-    if len(v) and v.max() <= 10 * max(v.min(), 1e-9):
+    if len(v) and v.max() <= 100 * max(v.min(), 1e-9):
         return
     ax.set_yscale("symlog", linthresh=10)
     from matplotlib.ticker import SymmetricalLogLocator

@@ -230,8 +230,11 @@ def train(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
     (d / "model.tmp.zip").replace(d / "model.zip")
     if not (d / "best_model.zip").exists():
         shutil.copyfile(d / "model.zip", d / "best_model.zip")
+    # A resumed run adds its wall time to the earlier sessions' (the file is rewritten at every end).
+    prev = load_info(d) if done and (d / "train_info.json").exists() else {}
     info = {"agent": cfg.agent.name, "algo": cfg.agent.algo, "seed": int(cfg.seed), "total_timesteps": total,
-            "resumed_from": done, "wall_seconds": round(wall, 2),
+            "resumed_from": done, "wall_seconds": round(float(prev.get("wall_seconds") or 0.0) + wall, 2),
+            "wall_seconds_this_session": round(wall, 2),
             "steps_per_second": round(remaining / wall, 1) if remaining and wall > 0 else None,
             "n_envs": n_envs, "device": str(model.device), "torch": torch.__version__,
             "torch_threads": torch.get_num_threads()}
