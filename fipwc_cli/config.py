@@ -76,7 +76,7 @@ class RewardConf:
 class SimConf:
     dt: float = 0.01  # s
     duration: float = 10.0  # s
-    F_max: float = 20.0  # N
+    F_max: float | None = 20.0  # N; null: no actuator limit (sim=unbounded)
     reward: RewardConf = field(default_factory=RewardConf)
 
 
@@ -242,7 +242,8 @@ def build_sim(cfg: DictConfig):
     from fipwc_cli.model.params import SimParams
 
     s = cfg.sim
-    return _wrap("sim", SimParams, dt=float(s.dt), duration=float(s.duration), F_max=float(s.F_max))
+    return _wrap("sim", SimParams, dt=float(s.dt), duration=float(s.duration),
+                 F_max=None if s.F_max is None else float(s.F_max))
 
 
 def build_reward(cfg: DictConfig):
@@ -296,8 +297,9 @@ def check_mc(cfg: DictConfig) -> None:
 def scenario_name(cfg: DictConfig) -> str:
     """A short scenario label: the disturbance preset, plus every interpretation that is not the default.
 
-    E.g. ``paper``, ``no_zdot``, ``paper+stationary_std+spread_variance``. Studies that differ only in
-    these choices can sit in one table, each row naming its reading of the paper.
+    E.g. ``paper``, ``no_zdot``, ``paper+stationary_std+spread_variance``, ``paper+unbounded`` (no force
+    limit, ``sim.F_max=null``). Studies that differ only in these choices can sit in one table, each row
+    naming its reading of the paper.
     """
     d, u = cfg.disturbance, cfg.uncertainty
     parts = [str(d.name)]
@@ -316,6 +318,8 @@ def scenario_name(cfg: DictConfig) -> str:
             parts.append(f"scale_{float(u.scale):g}")
     if cfg.plant.tip_phi_gravity:
         parts.append("tip_phi_gravity")
+    if cfg.sim.F_max is None:
+        parts.append("unbounded")
     return "+".join(parts)
 
 

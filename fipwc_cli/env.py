@@ -29,6 +29,12 @@ class FIPWCEnv(gym.Env):
     ``Box(-1, 1, (1,), float32)``: the normalised cart force. The applied force is
     ``F = clip(a, -1, 1) · F_max`` newtons, positive towards +z.
 
+    With no force limit (``SimParams(F_max=None)``, ``sim=unbounded``) the space stays ``Box(-1, 1)``
+    (SB3 actors squash into it) and keeps a scale: ``F = a · 20 N``
+    (:data:`~fipwc_cli.model.params.DEFAULT_ACTION_SCALE`, ``sim.action_scale``), with ``a`` *not* clipped,
+    so any finite action is applied (``a = 3`` gives 60 N) and no step counts as saturated. An agent
+    whose actor ends in tanh therefore commands at most ±20 N, the bound it records in its model file.
+
     ## Observation Space
     ``Box(-1e9, 1e9, (6,), float32)``, the full state:
 
@@ -68,7 +74,8 @@ class FIPWCEnv(gym.Env):
     ``saturated``.
 
     ## Version History
-    * v0: initial version.
+    * v0: initial version; ``F_max=None`` (no limit, ``F = a · 20 N`` unclipped) added without a
+      version bump, since bounded behaviour is unchanged.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
@@ -120,14 +127,17 @@ class FIPWCEnv(gym.Env):
         a = float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
         if not math.isfinite(a):
             raise ValueError(f"action must be finite, got {a!r}")
-        F = min(max(a, -1.0), 1.0) * self.sim.F_max
+        if self.sim.F_max is None:
+            F, saturated = a * self.sim.action_scale, False
+        else:
+            F, saturated = min(max(a, -1.0), 1.0) * self.sim.F_max, abs(a) >= 1.0
         self._y = self.disturbance.step(self._y, self._rng.standard_normal((1, 3)), self.sim.dt)
         self._x, r, div = transition(self._x, F, self.params, self._y, self.sim.dt, self.reward_spec)
         self._t += 1
         terminated = bool(div[0])
         truncated = not terminated and self._t >= self.sim.steps
         info = {"params": self._param_info(), "disturbance": self._y[0].copy(), "force": F,
-                "saturated": abs(a) >= 1.0}
+                "saturated": saturated}
         return self._obs(), float(r[0]), terminated, truncated, info
 
     @property

@@ -4,7 +4,9 @@ One batched forward pass per step serves every run of a chunk: the actor is
 called directly on a float32 tensor under ``torch.inference_mode()``, with no SB3
 per-sample overhead (no ``predict`` bookkeeping, no numpy ↔ torch round trips
 per run). Its output is the normalised action a ∈ [−1, 1]; the force is
-``a · F_max`` [N]. Observations are built by :func:`fipwc_cli.transition.observe`,
+``a · F_max`` [N] (in general the model's recorded action map, :mod:`fipwc_cli.controllers.action`: a plain
+policy keeps the bound it trained with; a model without one uses ``sim.F_max``, or 20 N when
+``sim.F_max`` is null). Observations are built by :func:`fipwc_cli.transition.observe`,
 as the env builds them.
 
 ``path`` may be a file, or ``shipped:NAME`` for a policy that ships with the
@@ -23,6 +25,7 @@ import numpy as np
 from fipwc_cli import features as feats
 from fipwc_cli.controllers import ControllerError
 from fipwc_cli.controllers.action import ActionMap
+from fipwc_cli.model.params import DEFAULT_ACTION_SCALE
 from fipwc_cli.transition import observe
 
 SHIPPED_DIR = Path(__file__).resolve().parent.parent / "policies"
@@ -122,7 +125,7 @@ def model_inputs(model) -> tuple[tuple[str, ...], ActionMap]:
     """The policy inputs and action map a model was trained with (recorded in its policy kwargs).
 
     Models without that record (plain SB3 models, or ``obs_scale`` ones) see the raw observation
-    and act as ``a · F_max``.
+    and act as ``a · F_max`` (``a · 20 N`` when ``sim.F_max`` is null).
     """
     kw = (getattr(model, "policy_kwargs", None) or {}).get("features_extractor_kwargs") or {}
     if "features" not in kw:
@@ -138,7 +141,7 @@ class PolicyController:
     before each rollout.
     """
 
-    def __init__(self, actor, F_max: float, bound: float, name: str = "policy", deterministic_kw: bool = False,
+    def __init__(self, actor, F_max: float | None, bound: float, name: str = "policy", deterministic_kw: bool = False,
                  source: str = "", features=feats.RAW, action_map=None, steps: int = 1000) -> None:
         import torch
 
@@ -152,7 +155,8 @@ class PolicyController:
         self._kw = {"deterministic": True} if deterministic_kw else {}
         self.features = feats.check(features)
         self.history = feats.History(self.features, steps)
-        self._u = action_map or (lambda x, a: a * F_max)
+        scale = DEFAULT_ACTION_SCALE if F_max is None else F_max
+        self._u = action_map or (lambda x, a: a * scale)
 
     def actions(self, obs: np.ndarray) -> np.ndarray:
         """Normalised actions (N,) for float32 inputs (N, d): one forward pass per block of BLOCK rows."""

@@ -126,6 +126,12 @@ class PlantParams:
         return float(v)
 
 
+DEFAULT_ACTION_SCALE = 20.0
+"""Newtons per unit normalised action when there is no force limit (``F_max = None``): the Gymnasium
+env's ``F = a · 20 N`` and the fallback of a trained policy whose model records no bound (old models).
+It is the project's default limit, so such a policy commands exactly the forces it was trained with."""
+
+
 @dataclass(frozen=True)
 class SimParams:
     """Time discretisation and actuator limit.
@@ -133,21 +139,37 @@ class SimParams:
     Attributes:
         dt: integration and control step [s] (paper: 0.01).
         duration: episode length [s] (paper: 10 s, i.e. 1000 steps).
-        F_max: actuator force limit [N], applied to every controller alike.
+        F_max: actuator force limit [N], applied to every controller alike: ``F = clip(u, −F_max, F_max)``.
+            ``None`` means no limit, ``F = u`` (the paper's action space is ℝ); then no step counts as
+            saturated.
     """
 
     dt: float = 0.01  # s
     duration: float = 10.0  # s
-    F_max: float = 20.0  # N
+    F_max: float | None = 20.0  # N; None: no limit
 
     def __post_init__(self) -> None:
         for name in ("dt", "duration", "F_max"):
             v = getattr(self, name)
+            if name == "F_max" and v is None:
+                continue
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                hint = ", or sim.F_max=null (sim=unbounded) for no limit" if name == "F_max" else ""
                 raise ValueError(f"sim.{name} must be a positive finite number, got {v!r}; "
-                                 f"pass e.g. sim.{name}={getattr(SimParams, name)}")
+                                 f"pass e.g. sim.{name}={getattr(SimParams, name)}{hint}")
 
     @property
     def steps(self) -> int:
         """Number of steps per episode, ``round(duration / dt)``."""
         return max(1, round(self.duration / self.dt))
+
+    @property
+    def bounded(self) -> bool:
+        """True when there is a force limit (``F_max`` is a number)."""
+        return self.F_max is not None
+
+    @property
+    def action_scale(self) -> float:
+        """Newtons per unit normalised action ``a ∈ [−1, 1]``: ``F_max``, or :data:`DEFAULT_ACTION_SCALE`
+        (20 N) when there is no limit."""
+        return float(self.F_max) if self.F_max is not None else DEFAULT_ACTION_SCALE

@@ -77,7 +77,8 @@ def render(src: Path, out: Path, allow_mixed: bool = False, figures: bool = True
     store.write_text(out / "paired.md", tables.markdown(tables.paired_display(pr)) if len(pr) else "none\n")
     store.atomic_write(out / "paired.csv", lambda p: pr.to_csv(p, index=False))
     figs = render_figures(df, out, out / "trajectories") if figures else []
-    store.write_text(out / "README.md", readme(df, shown, pr, figs, studies))
+    limits = {(i.get("sim") or {}).get("F_max") for i in load_identities(studies).values()}
+    store.write_text(out / "README.md", readme(df, shown, pr, figs, studies, limits))
     _print(shown)
 
 
@@ -122,13 +123,20 @@ def render_figures(df: pd.DataFrame, out: Path, tdir: Path) -> list[tuple[str, s
     return made
 
 
-def readme(df, shown, pr, figs, studies) -> str:
+def _limit_text(limits: set) -> str:
+    """The actuator limit(s) of the studies: ``F_max = 20 N``, or none (``sim.F_max=null``)."""
+    shown = sorted(("none (sim.F_max=null)" if v is None else f"{float(v):g} N") for v in limits)
+    return f"Actuator limit F_max: {', '.join(shown)}." if shown else ""
+
+
+def readme(df, shown, pr, figs, studies, limits: set | None = None) -> str:
     runs = sorted(df.groupby("study")["run"].count().unique())
     seeds = sorted(df["seed"].unique())
     lines = ["# fipwc comparison report", "",
              f"{len(studies)} studies, {', '.join(map(str, runs))} runs each, seed {', '.join(map(str, seeds))}. "
              "Rewards are the paper's (eq. 12, divergence scored −1e7). Every study meets the same plants and "
-             "disturbances run for run, so the paired differences below compare like with like.", "",
+             "disturbances run for run, so the paired differences below compare like with like. "
+             + _limit_text(limits or set()), "",
              "## Table 1", "", tables.markdown(shown),
              "Files: [table1.md](table1.md), [table1.csv](table1.csv) (full precision), "
              "[table1.tex](table1.tex).", "",

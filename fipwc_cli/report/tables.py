@@ -22,13 +22,17 @@ PAPER_TABLE1 = {  # (kind, scenario) -> (average, standard deviation), the paper
     ("drl", "paper"): (-212.35, 105.79),
 }
 PAPER_ORDER = [("pd", "no_zdot"), ("drl", "no_zdot"), ("pd", "paper"), ("drl", "paper")]
-CLASSICAL = ("zero", "pd", "lqr", "nonlinear")
-NAMES = {"pd": "PD", "lqr": "LQR", "zero": "Zero force", "nonlinear": "Nonlinear feedback"}
+CLASSICAL = ("zero", "pd", "pd_paper_fit", "pd_textbook", "lqr", "nonlinear")
+NAMES = {"pd": "PD", "pd_paper_fit": "PD (fitted to the paper)", "pd_textbook": "PD (textbook)", "lqr": "LQR",
+         "zero": "Zero force", "nonlinear": "Nonlinear feedback"}
+KINDS = {"pd_paper_fit": "pd", "pd_textbook": "pd"}
+"""Classical labels that are a PD law: the paper's PD numbers are shown beside them."""
 SCENARIO_TEXT = {"paper": "", "no_zdot": " no d_ż", "none": " no disturbance"}
 
 
 def kind(controller: str) -> str:
-    return controller if controller in CLASSICAL else "drl"
+    """``pd`` (any PD preset), ``zero``, ``lqr``, ``nonlinear``, or ``drl`` for a learned policy."""
+    return KINDS.get(controller, controller) if controller in CLASSICAL else "drl"
 
 
 def base_scenario(scenario: str) -> str:

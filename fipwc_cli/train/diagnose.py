@@ -40,6 +40,10 @@ def diagnose(run_dir: Path, model_path: Path | None = None, runs: int = 100) -> 
     env = FIPWCVecEnv(sc, runs, int(cfg.train.eval_seed), features=list(features), action_map=amap,
                       action_repeat=repeat, reward_scale=scale)
     u_map = amap.build(sc.plant, sc.sim, sc.reward)
+    from fipwc_cli.controllers.base import saturate
+    from fipwc_cli.model.params import DEFAULT_ACTION_SCALE
+
+    unit = float(amap.scale or sc.sim.F_max or DEFAULT_ACTION_SCALE)  # newtons per unit action
     obs = env.reset()
     O, A, R, U, RES = [], [], [], [], []
     n_dec = sc.sim.steps // repeat
@@ -47,8 +51,8 @@ def diagnose(run_dir: Path, model_path: Path | None = None, runs: int = 100) -> 
         act, _ = model.predict(obs, deterministic=True)
         O.append(obs)
         A.append(act)
-        U.append(np.clip(u_map(env.x, act[:, 0].astype(np.float64)), -sc.sim.F_max, sc.sim.F_max))
-        RES.append(act[:, 0] * (amap.scale or sc.sim.F_max))
+        U.append(saturate(u_map(env.x, act[:, 0].astype(np.float64)), sc.sim.F_max)[0])
+        RES.append(act[:, 0] * unit)
         obs, r, _, _ = env.step(act)
         R.append(r)
     O, A, R = np.array(O), np.array(A), np.array(R)
@@ -79,7 +83,7 @@ def diagnose(run_dir: Path, model_path: Path | None = None, runs: int = 100) -> 
                   f"Q mean {q[t].mean():9.2f}; corr {c:5.2f}; RMSE {np.sqrt(np.mean((q[t] - G[t]) ** 2)):8.2f}")
     print(f"3. training reward per decision: mean {R.mean():.3f}, 1st percentile {np.percentile(R, 1):.2f}, "
           f"min {R.min():.2f}")
-    noise = float(a.noise.sigma) * float(amap.scale or sc.sim.F_max) if a.noise.kind != "none" else 0.0
+    noise = float(a.noise.sigma) * unit if a.noise.kind != "none" else 0.0
     print(f"4. exploration noise {noise:.2f} N ({a.noise.kind}); applied force RMS "
           f"{np.sqrt(np.mean(np.square(U))):.2f} N; learned part RMS {np.sqrt(np.mean(np.square(RES))):.2f} N")
 

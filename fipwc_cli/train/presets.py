@@ -123,7 +123,10 @@ def action_map(cfg: DictConfig):
     r = cfg.agent.residual
     if r.base is None:
         # The policy's own bound travels with it: evaluating under another sim.F_max (or none) keeps it.
-        return ActionMap(scale=float(cfg.sim.F_max))
+        # Trained with no limit (sim.F_max=null), a plain policy's unit action is DEFAULT_ACTION_SCALE (20 N).
+        from fipwc_cli.model.params import DEFAULT_ACTION_SCALE
+
+        return ActionMap(scale=float(DEFAULT_ACTION_SCALE if cfg.sim.F_max is None else cfg.sim.F_max))
     base = controller_preset(str(r.base))
     base.setdefault("label", str(r.base))
     return ActionMap(base=base, scale=float(r.scale))

@@ -25,6 +25,17 @@ CASES = [
     (["mc", "sim.dt=0"], "sim.dt must be a positive finite number, got 0.0; pass e.g. sim.dt=0.01"),
     (["mc", "sim.F_max=-5"], "sim.F_max must be a positive finite number, got -5.0; pass e.g. sim.F_max=20.0"),
     (["mc", "sim.F_max=inf"], "sim.F_max must be a positive finite number, got inf"),
+    # sim.F_max: null is no limit (sim=unbounded); zero, negative, NaN and strings are refused everywhere
+    (["mc", "sim.F_max=0"], "sim.F_max must be a positive finite number, got 0.0; pass e.g. sim.F_max=20.0, "
+                            "or sim.F_max=null (sim=unbounded) for no limit"),
+    (["mc", "sim.F_max=nan"], "sim.F_max must be a positive finite number, got nan; pass e.g. sim.F_max=20.0"),
+    (["mc", "sim.F_max=abc"], "sim.F_max must be a number, got 'abc'; pass e.g. sim.F_max=20.0"),
+    (["mc", "sim=unbounded", "sim.F_max=-inf"], "sim.F_max must be a positive finite number, got -inf"),
+    (["simulate", "sim.F_max=-1"], "sim.F_max must be a positive finite number, got -1.0"),
+    (["evaluate", "shipped:ddpg", "sim.F_max=nan"], "sim.F_max must be a positive finite number, got nan"),
+    (["compare", "sim.F_max=0"], "sim.F_max must be a positive finite number, got 0.0"),
+    (["train", "sim.F_max=abc"], "sim.F_max must be a number, got 'abc'; pass e.g. sim.F_max=20.0"),
+    (["train", "sim.F_max=-2"], "sim.F_max must be a positive finite number, got -2.0"),
     (["mc", "sim.reward.weights=[1,2]"], "reward.weights must be 6 non-negative numbers"),
     (["mc", "controller=bogus"], "unknown controller preset 'bogus' (controller=bogus); choose one of "),
     (["mc", "controller.gains.kp_phi=nan"], "kp_phi must be a finite number"),
