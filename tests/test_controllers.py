@@ -86,4 +86,4 @@ def test_bad_controller_configs_fail_with_a_named_value(conf, fragment):
 
 
 def test_every_shipped_controller_kind_is_known():
-    assert set(KEYS) == {"zero", "pd", "lqr", "policy"}
+    assert set(KEYS) == {"zero", "pd", "lqr", "nonlinear", "policy"}

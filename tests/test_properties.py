@@ -31,8 +31,9 @@ def test_energy_never_increases_with_damping_and_no_force(x, p):
     for _ in range(50):
         y = rk4_step(y, 0.0, p, dt)
         e1 = energy(y[None], p)[0]
-        # RK4's own error is far below this slack at dt = 1e-3 (tests/test_integrators.py)
-        assert e1 <= e0 + 1e-9 * max(1.0, abs(e0))
+        # RK4 itself may add energy of order (ω dt)^5 per step: with springs up to 30 N/m on these small
+        # masses ω reaches ~100 rad/s, ω dt ~ 0.1, a relative 1e-7 at most; any dissipation sign error is larger
+        assert e1 <= e0 + 1e-7 * max(1.0, abs(e0))
         e0 = e1
 
 

@@ -186,13 +186,17 @@ def test_the_shipped_policy_loads_and_matches_its_own_predict():
     model, path = load_sb3_model("shipped:ddpg")
     assert path.name == "model.zip" and path.stat().st_size < 3 * 2**20
     ctrl = load_policy_controller("shipped:ddpg", SimParams(), RewardSpec())
-    obs = observe(np.random.default_rng(3).normal(size=(32, 6)), 1e9)
+    assert ctrl.features == ("state", "angles", "delta", "last_action", "time")
+    rng = np.random.default_rng(3)
+    ctrl.reset(32)
+    ctrl(rng.normal(size=(32, 6)))
+    obs = ctrl.inputs(rng.normal(size=(32, 6)))
     np.testing.assert_allclose(ctrl.actions(obs), model.predict(obs, deterministic=True)[0][:, 0], atol=1e-6)
 
 
 def test_policy_actions_do_not_depend_on_the_batch():
     ctrl = load_policy_controller("shipped:ddpg", SimParams(), RewardSpec())
-    obs = observe(np.random.default_rng(5).normal(size=(2500, 6)), 1e9)
+    obs = np.random.default_rng(5).normal(size=(2500, 18)).astype(np.float32)
     full = ctrl.actions(obs)
     for start, size in ((0, 1), (3, 1), (7, 993), (100, 2400)):
         np.testing.assert_array_equal(ctrl.actions(obs[start:start + size]), full[start:start + size])

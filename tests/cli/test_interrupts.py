@@ -70,13 +70,14 @@ def test_sigint_stops_after_the_chunk_and_prints_the_resume_command(cli):
 
 
 def test_sigint_in_training_saves_a_checkpoint_and_resume_continues(cli):
-    args = ["train", "agent.total_timesteps=4000", "agent.learning_starts=100", "agent.actor_layers=[8]",
-            "agent.critic_layers=[8]", "agent.batch_size=16", "train.eval_freq=100000", "train.eval_runs=2",
-            "train.checkpoint_freq=100000", "sim.duration=0.5", "train.tensorboard=false", "--no-progress"]
+    args = ["train", "agent.total_timesteps=20000", "agent.learning_starts=100", "agent.actor_layers=[8]",
+            "agent.critic_layers=[8]", "agent.batch_size=16", "agent.gradient_steps=1", "agent.actor_warmup=0",
+            "train.n_envs=4", "train.eval_freq=100000", "train.eval_runs=2", "train.checkpoint_freq=100000",
+            "sim.duration=0.5", "train.tensorboard=false", "--no-progress"]
     p = _popen(args, cli.cwd)
     run = cli.cwd / "outputs" / "models" / "ddpg-seed0"
-    _wait_for(lambda: (run / "monitor-0.monitor.csv").exists()
-              and len((run / "monitor-0.monitor.csv").read_text().splitlines()) > 6, p)
+    monitor = run / "monitor-0.csv"  # the batched env's episode log
+    _wait_for(lambda: monitor.exists() and len(monitor.read_text().splitlines()) > 6, p)
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=120)
     assert p.returncode != 0
@@ -84,7 +85,7 @@ def test_sigint_in_training_saves_a_checkpoint_and_resume_continues(cli):
     ckpts = list((run / "checkpoints").glob("ckpt_*_steps.zip"))
     assert len(ckpts) == 1 and not (run / "model.zip").exists()
     steps = int(ckpts[0].name.split("_")[1])
-    assert 0 < steps < 4000
+    assert 0 < steps < 20000
     r = cli(*args, "--resume")
     assert r.returncode == 0, r.stderr
     import json
