@@ -9,7 +9,7 @@ from fipwc_cli.model.params import SimParams
 from fipwc_cli.train.features import ScaledObs
 from fipwc_cli.train.noise import AnnealedOUActionNoise
 from fipwc_cli.train.run import latest_checkpoint, load_info, train
-from fipwc_cli.transition import RewardSpec, observe
+from fipwc_cli.transition import RewardSpec
 from fipwc_cli.validate import compose
 
 TINY = ["agent.total_timesteps=320", "agent.learning_starts=100", "agent.actor_layers=[8]",
