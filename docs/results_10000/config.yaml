@@ -82,54 +82,65 @@ simulate:
 agent:
   name: ddpg
   algo: ddpg
-  total_timesteps: 40000
+  total_timesteps: 4000000
   actor_layers:
   - 64
   - 64
   critic_layers:
-  - 64
-  - 64
+  - 256
+  - 256
   activation: relu
-  learning_rate: 0.0001
+  learning_rate: 0.0003
+  actor_lr_scale: 0.33
+  actor_warmup: 100000
   gamma: 0.98
   batch_size: 256
-  buffer_size: 200000
-  learning_starts: 2000
+  buffer_size: 1000000
+  learning_starts: 20000
   train_freq: 1
-  gradient_steps: 1
+  gradient_steps: 8
   tau: 0.005
   final_layer_init: 0.003
   noise:
-    kind: annealed_ou
-    sigma: 0.1
-    sigma_min: 0.02
-    anneal_fraction: 0.8
+    kind: gaussian
+    sigma: 0.3
+    sigma_min: 0.0
+    anneal_fraction: 1.0
     theta: 0.15
     dt: 0.01
   aids:
-    obs_scale:
-    - 1.0
-    - 1.0
-    - 0.2
-    - 2.0
-    - 0.2
-    - 2.0
+    obs_scale: null
     obs_clip: 10.0
-    reward_scale: 1.0
-    reward_clip: 10.0
+    reward_scale: 0.1
+    reward_clip: null
     terminate_angle_deg: null
     terminate_penalty: 0.0
     action_repeat: 5
+    action_penalty: 0.05
+  features:
+  - state
+  - angles
+  - delta
+  - last_action
+  - time
+  scenarios:
+  - paper
+  - no_zdot
+  residual:
+    base: pd
+    scale: 10.0
+  es: {}
   extra: {}
 train:
   out_dir: outputs/models
   device: cpu
-  n_envs: 1
-  eval_freq: 10000
+  n_envs: 64
+  eval_freq: 100000
   eval_runs: 200
   eval_seed: 10000
-  checkpoint_freq: 20000
+  checkpoint_freq: 1000000
   resume: false
+  overwrite: false
   progress: true
   tensorboard: true
   torch_threads: 1
@@ -137,6 +148,8 @@ compare:
   controllers:
   - pd
   - ddpg
+  - best
+  - nonlinear
   - zero
   - lqr
   scenarios:

@@ -176,13 +176,15 @@ def reward_ecdf(results: pd.DataFrame, path: Path) -> Path:
                              squeeze=False, sharey=True)
     for ax, s in zip(axes[0], scen, strict=True):
         g = results[results["scenario"] == s]
-        for c, gc in g.groupby("controller", sort=True):
+        styles = ("-", "--", "-.", ":")  # curves that coincide (a residual on its base law) stay visible
+        for j, (c, gc) in enumerate(g.groupby("controller", sort=True)):
             r = np.sort(gc["reward"].to_numpy())
-            ax.step(r, np.arange(1, len(r) + 1) / len(r), where="post", label=f"{c} (div {int(gc['diverged'].sum())})")
+            ax.step(r, np.arange(1, len(r) + 1) / len(r), where="post", ls=styles[j % len(styles)],
+                    label=f"{c} ({int(gc['diverged'].sum())} diverged)")
         ax.set_xscale("symlog", linthresh=1.0)
         ax.set(xlabel="episode reward (symlog)", title=f"scenario: {s}")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="upper left")
+        ax.legend(fontsize=7, loc="upper left", title="controller (runs that diverged)", title_fontsize=7)
     axes[0][0].set_ylabel("share of runs with reward ≤ x")
     return _save(fig, path)
 
