@@ -359,3 +359,14 @@ def test_rollout_of_the_shipped_config_equals_the_reference_study():
     assert saturated.any()  # the force limit was exercised
     np.testing.assert_array_equal(res.steps, np.full(n, steps))
     np.testing.assert_allclose(res.reward, total, rtol=1e-10, atol=0)
+
+
+@pytest.mark.parametrize("weights", [(0.1, 0.5, 1.0, 1.0, 1.2), (0.1, 0.5, 1.0, 1.0, 1.2, 1.0, 1.0),
+                                     (0.1, 0.5, 1.0, 1.0, 1.2, float("inf")), (0.1, 0.5, -0.5, 1.0, 1.2, 1.0),
+                                     (0.1, 0.5, float("nan"), 1.0, 1.2, 1.0)])
+def test_reward_weights_must_be_six_finite_non_negative_numbers(weights):
+    """Killed mutants of RewardSpec's check (found by cosmic-ray): a count other than 6, inf, a negative or
+    NaN weight is refused; zero weights are allowed."""
+    with pytest.raises(ValueError, match="reward.weights must be 6 non-negative numbers"):
+        RewardSpec(weights=weights)
+    assert RewardSpec(weights=(0.0,) * 6).weights == (0.0,) * 6
