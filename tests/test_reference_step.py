@@ -367,6 +367,6 @@ def test_rollout_of_the_shipped_config_equals_the_reference_study():
 def test_reward_weights_must_be_six_finite_non_negative_numbers(weights):
     """Killed mutants of RewardSpec's check (found by cosmic-ray): a count other than 6, inf, a negative or
     NaN weight is refused; zero weights are allowed."""
-    with pytest.raises(ValueError, match="reward.weights must be 6 non-negative numbers"):
+    with pytest.raises(ValueError, match=r"reward\.weights must be 6 non-negative numbers"):
         RewardSpec(weights=weights)
     assert RewardSpec(weights=(0.0,) * 6).weights == (0.0,) * 6
