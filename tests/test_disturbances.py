@@ -328,3 +328,20 @@ def test_disabled_uncertainty_gives_nominal():
     p0 = Uncertainty(scale=0.0).apply(nominal, xi)
     for name in UNCERTAIN:
         np.testing.assert_array_equal(getattr(p0, name), nominal.nominal_of(name))
+
+
+def test_validation_edges_found_by_mutation_testing():
+    """Survivors of a cosmic-ray run, killed: σ = 0 is a valid (silent) channel, a negative seed or run is
+    refused on its own, and the uncertainty spec is immutable like the other specs."""
+    import dataclasses
+
+    from fipwc_cli.disturbances import OUChannel, Uncertainty, run_rng
+
+    assert OUChannel(kappa=1.0, sigma=0.0).sigma == 0.0
+    with pytest.raises(ValueError, match="sigma must be non-negative"):
+        OUChannel(kappa=1.0, sigma=-1e-12)
+    for seed, run in ((-1, 0), (0, -1)):
+        with pytest.raises(ValueError, match="non-negative"):
+            run_rng(seed, run)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        Uncertainty().scale = 1.0
