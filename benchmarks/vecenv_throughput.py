@@ -50,18 +50,14 @@ def es_generation_seconds() -> float:
     theta = es.init_theta(shapes, np.random.default_rng(0))
     cands = theta + 0.1 * np.random.default_rng(1).standard_normal((2 * s["pairs"], theta.size))
     u = action_map(cfg).build(sc.plant, sc.sim, sc.reward)
-    from fipwc_cli.disturbances import draw_runs
-    from fipwc_cli.sim.batch import rollout
+    from fipwc_cli.search.population import evaluate
+    from fipwc_cli.sim.batch import variant
 
     t0 = time.perf_counter()
     runs = np.arange(s["runs"])
-    pxi, oxi = draw_runs(1, runs, sc.sim.steps)
-    draws = (np.tile(pxi, (len(cands), 1)), np.tile(oxi, (len(cands), 1, 1)))
-    from fipwc_cli.sim.batch import variant
-
-    for scn in [variant(sc, n) for n in cfg.agent.scenarios]:
-        ctrl = es.PopulationMLP(cands, shapes, cfg.agent.activation, cfg.agent.features, u, sc.sim.steps, len(runs))
-        rollout(ctrl, scn, 1, np.tile(runs, len(cands)), draws=draws)
+    evaluate(lambda rows: es.PopulationMLP(rows[::len(runs)], shapes, cfg.agent.activation, cfg.agent.features, u,
+                                           sc.sim.steps, len(runs)),
+             cands, [variant(sc, n) for n in cfg.agent.scenarios], 1, runs)
     return time.perf_counter() - t0
 
 

@@ -35,9 +35,9 @@ from omegaconf import DictConfig, OmegaConf
 
 from fipwc_cli import features as feats
 from fipwc_cli.config import ConfigError
-from fipwc_cli.disturbances import draw_runs
 from fipwc_cli.results.store import atomic_write, write_text
-from fipwc_cli.sim.batch import Scenario, rollout, variant
+from fipwc_cli.search.population import evaluate as evaluate_population
+from fipwc_cli.sim.batch import Scenario, variant
 
 ES_DEFAULTS = {
     "method": "openai",  # openai (antithetic ES + Adam) or cma (CMA-ES, for small policies)
@@ -298,15 +298,15 @@ def train_es(cfg: DictConfig, d: Path, resume: bool, progress: bool = True) -> d
     with progress_bar(f"ES {d.name}: generations", gens - gen0, enabled=progress) as advance:
         for g in range(gen0, gens):
             cands = opt.ask()
-            C = len(cands)
             runs = np.arange(g * R, (g + 1) * R, dtype=np.int64)
-            pxi, oxi = draw_runs(stream, runs, steps)
-            draws = (np.tile(pxi, (C, 1)), np.tile(oxi, (C, 1, 1)))
-            fit = np.zeros(C)
-            for scn in scs:
-                ctrl = PopulationMLP(cands, shapes, a.activation, names, u_map, steps, R)
-                res = rollout(ctrl, scn, stream, np.tile(runs, C), draws=draws)
-                fit += res.reward.reshape(C, R).mean(axis=1) / len(scs)
+            # The population evaluator hands over per-row weights: candidate c on rows c·R … c·R + R − 1.
+            def make(rows):
+                return PopulationMLP(rows[::R], shapes, a.activation, names, u_map, steps, R)
+
+            rewards = evaluate_population(make, cands, scs, stream, runs)
+            fit = np.zeros(len(cands))
+            for s_ in range(len(scs)):
+                fit += rewards[:, s_].mean(axis=1) / len(scs)
             opt.tell(fit)
             with (d / "es_log.csv").open("a") as f:
                 if f.tell() == 0:
