@@ -204,4 +204,5 @@ def reward_vs_stiffness(results: pd.DataFrame, path: Path) -> Path:
             ax.grid(alpha=0.3)
         row[0].set_ylabel("episode reward (symlog)")
         row[1].legend(fontsize=7, markerscale=3, loc="lower right")
+    fig.tight_layout()  # keeps the top row's x labels off the bottom row's titles
     return _save(fig, path)
