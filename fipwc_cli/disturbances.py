@@ -192,6 +192,6 @@ def draw_runs(seed: int, runs: np.ndarray, steps: int) -> tuple[np.ndarray, np.n
     oxi = np.empty((n, steps, 3))
     for j, r in enumerate(runs):
         g = run_rng(seed, int(r))
-        pxi[j] = g.standard_normal(len(UNCERTAIN))
-        oxi[j] = g.standard_normal((steps, 3))
+        g.standard_normal(out=pxi[j])  # in place: the same numbers as a fresh array, without the copy
+        g.standard_normal(out=oxi[j])
     return pxi, oxi

@@ -57,22 +57,33 @@ def observe(x: np.ndarray, bound: float) -> np.ndarray:
     return np.nan_to_num(np.clip(x, -bound, bound), nan=bound).astype(np.float32)
 
 
-@register_jitable(inline="always")  # array arguments: avoid a call with refcounting per run
-def _step_one(i, x, F, k1, k2, b1, b2, b3, m_t, m_b, m_c, L, g, m_phi, dt, y, w, fw, bound, div_r, xn, r, div):
-    """Run i: RK4, add the OU sample to the rates, score; written into xn[i], r[i], div[i]."""
-    s0, s1, s2, s3, s4, s5 = rk4_one(x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], F[i], k1[i], k2[i],
-                                     b1[i], b2[i], b3[i], m_t, m_b, m_c, L, g, m_phi, dt)
+@register_jitable(inline="always")  # scalars in registers: the compiler sees one straight-line step
+def step_scalar(x0, x1, x2, x3, x4, x5, F, k1, k2, b1, b2, b3, m_t, m_b, m_c, L, g, m_phi, dt, y0, y1, y2, w, fw,
+                bound, div_r):
+    """One run's transition (module docstring, 1-4): returns ``(x_{k+1} as 6 scalars, r_k, diverged)``.
+
+    The only copy of the step rule: the per-step kernels below and the fused chunk kernel of
+    :mod:`fipwc_cli.sim.kernel` all call it, so the env and every batch path give the same bits.
+    """
+    s0, s1, s2, s3, s4, s5 = rk4_one(x0, x1, x2, x3, x4, x5, F, k1, k2, b1, b2, b3, m_t, m_b, m_c, L, g, m_phi, dt)
     # Written out (no loop over a tuple): numba compiles this to straight-line code.
-    s1 += y[i, 0]
-    s3 += y[i, 1]
-    s5 += y[i, 2]
-    xn[i, 0], xn[i, 1], xn[i, 2], xn[i, 3], xn[i, 4], xn[i, 5] = s0, s1, s2, s3, s4, s5
+    s1 += y0
+    s3 += y1
+    s5 += y2
     bad = not (abs(s0) <= bound and abs(s1) <= bound and abs(s2) <= bound and abs(s3) <= bound
                and abs(s4) <= bound and abs(s5) <= bound)  # also catches NaN
     cost = ((((w[0] * (s0 * s0) + w[1] * (s1 * s1)) + w[2] * (s2 * s2)) + w[3] * (s3 * s3)) + w[4] * (s4 * s4)) \
         + w[5] * (s5 * s5)
-    div[i] = bad
-    r[i] = div_r if bad else -dt * (cost + fw * (F[i] * F[i]))
+    r = div_r if bad else -dt * (cost + fw * (F * F))
+    return s0, s1, s2, s3, s4, s5, r, bad
+
+
+@register_jitable(inline="always")  # array arguments: avoid a call with refcounting per run
+def _step_one(i, x, F, k1, k2, b1, b2, b3, m_t, m_b, m_c, L, g, m_phi, dt, y, w, fw, bound, div_r, xn, r, div):
+    """Run i of a batch: :func:`step_scalar`, written into xn[i], r[i], div[i]."""
+    xn[i, 0], xn[i, 1], xn[i, 2], xn[i, 3], xn[i, 4], xn[i, 5], r[i], div[i] = step_scalar(
+        x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], F[i], k1[i], k2[i], b1[i], b2[i], b3[i],
+        m_t, m_b, m_c, L, g, m_phi, dt, y[i, 0], y[i, 1], y[i, 2], w, fw, bound, div_r)
 
 
 @njit(cache=True)

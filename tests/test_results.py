@@ -105,6 +105,19 @@ def test_bootstrap_is_seeded():
     assert bootstrap_mean_ci(r, 300, seed=3) == bootstrap_mean_ci(r, 300, seed=3)
 
 
+@pytest.mark.parametrize("n, resamples, level", [(100, 300, 0.95), (1000, 700, 0.9)])
+def test_bootstrap_matches_scipy(n, resamples, level):
+    """The written-out percentile bootstrap is scipy.stats.bootstrap's, to round-off (same generator calls)."""
+    from scipy import stats
+
+    r = np.random.default_rng(n).exponential(size=n)
+    ref = stats.bootstrap((r,), np.mean, n_resamples=resamples, confidence_level=level, method="percentile",
+                          random_state=np.random.default_rng(5), vectorized=True).confidence_interval
+    lo, hi = bootstrap_mean_ci(r, resamples, seed=5, level=level)
+    assert lo == pytest.approx(ref.low, rel=1e-12) and hi == pytest.approx(ref.high, rel=1e-12)
+    assert lo != pytest.approx(bootstrap_mean_ci(r, resamples, seed=6, level=level)[0], rel=1e-12)
+
+
 def test_parquet_types_match_schema(tmp_path):
     d = run_study(cfg_for(tmp_path))
     schema = pq.read_schema(d / "results.parquet")

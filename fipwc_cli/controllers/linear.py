@@ -19,14 +19,20 @@ from fipwc_cli.numerics import rowdot
 
 
 class LinearFeedback:
-    """``u = −K x`` for a gain row K (6,) [N per state unit]."""
+    """``u = −K x`` for a gain row K (6,) [N per state unit], or one row per run (N, 6) (a population)."""
 
     def __init__(self, K: np.ndarray, name: str) -> None:
-        K = np.asarray(K, dtype=float).reshape(6)
+        K = np.asarray(K, dtype=float)
+        K = K.reshape(6) if K.size == 6 else K.reshape(-1, 6)
         if not np.all(np.isfinite(K)):
             raise ValueError(f"controller gains must be finite, got {K.tolist()}")
         self.K = K
         self.name = name
+
+    @property
+    def kernel_gains(self) -> np.ndarray:
+        """K for the batch engine's fused kernel, which computes the same ``−Σ_j x_j K_j`` in the same order."""
+        return self.K
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         return -rowdot(x, self.K)

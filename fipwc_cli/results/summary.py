@@ -14,16 +14,25 @@ STAT_KEYS = ("runs", "mean", "std", "median", "p05", "p95", "diverged", "ci95_lo
 
 def bootstrap_mean_ci(x: np.ndarray, resamples: int, seed: int = 0, level: float = 0.95
                       ) -> tuple[float, float]:
-    """Percentile bootstrap CI of the mean (scipy.stats.bootstrap); (nan, nan) if undefined."""
-    from scipy import stats
+    """Percentile bootstrap CI of the mean; (mean, mean) when undefined (fewer than 2 runs, or all equal).
 
+    The same procedure as ``scipy.stats.bootstrap(method="percentile")`` with the same generator calls
+    (``resamples`` index rows drawn at once), which a test checks to round-off. Written out because
+    scipy's generic version took 1.8 s of a 7 s ``fipwc mc --runs 10000`` (0.8 s of it importing
+    scipy.stats); this takes 0.16 s.
+    """
     x = np.asarray(x, dtype=float)
     if resamples <= 0 or len(x) < 2 or np.all(x == x[0]):
         m = float(np.mean(x)) if len(x) else float("nan")
         return m, m
-    res = stats.bootstrap((x,), np.mean, n_resamples=resamples, confidence_level=level,
-                          method="percentile", random_state=np.random.default_rng(seed), vectorized=True)
-    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+    rng = np.random.default_rng(seed)
+    means = np.empty(resamples)
+    idx = rng.integers(0, len(x), (resamples, len(x)))
+    for s in range(0, resamples, 256):  # blocks of rows keep the resampled copy small
+        means[s:s + 256] = x[idx[s:s + 256]].mean(axis=-1)
+    alpha = (1.0 - level) / 2.0
+    lo, hi = np.percentile(means, [100 * alpha, 100 * (1 - alpha)])
+    return float(lo), float(hi)
 
 
 def reward_stats(reward: np.ndarray, diverged: np.ndarray, resamples: int = 2000, seed: int = 0) -> dict:

@@ -1,9 +1,9 @@
 """The batch rollout engine: every run of a chunk advanced together as (N, 6) arrays.
 
-It uses :func:`fipwc_cli.transition.transition` (the same step as the Gymnasium
-env) and per-run random streams (:func:`fipwc_cli.disturbances.draw_runs`), so run
-``i`` gives the same result whatever chunk it is in and whichever controller is
-tested (common random numbers).
+It uses :func:`fipwc_cli.transition.step_scalar` (the same step as the Gymnasium
+env) through the kernels of :mod:`fipwc_cli.sim.kernel`, and per-run random streams
+(:func:`fipwc_cli.disturbances.draw_runs`), so run ``i`` gives the same result whatever chunk it is
+in and whichever controller is tested (common random numbers).
 
 A run that diverges (any |xᵢ| > bound or non-finite) is frozen: its reward is
 the sum up to that step plus the diverged reward of that step, ``steps`` counts
@@ -17,11 +17,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fipwc_cli.controllers.base import Controller, saturate
+from fipwc_cli.controllers.base import Controller
 from fipwc_cli.disturbances import OUDisturbance, Uncertainty, draw_runs
 from fipwc_cli.model.params import UNCERTAIN, PlantParams, SimParams
 from fipwc_cli.numerics import RAD2DEG
-from fipwc_cli.transition import RewardSpec, transition
+from fipwc_cli.transition import RewardSpec
 
 
 @dataclass(frozen=True)
@@ -72,75 +72,75 @@ class BatchResult:
 
 
 def rollout(controller: Controller, sc: Scenario, seed: int, runs: np.ndarray, record: bool = False,
-            on_step=None, draws: tuple[np.ndarray, np.ndarray] | None = None) -> BatchResult:
+            on_step=None, draws: tuple[np.ndarray, np.ndarray] | None = None, fused: bool | None = None
+            ) -> BatchResult:
     """Simulate the given run indices of study ``seed`` under ``controller``.
 
     ``record=True`` keeps full trajectories: ``t`` (steps+1,), ``x`` (N, steps+1, 6),
     ``force`` (N, steps), ``disturbance`` (N, steps, 3), ``reward`` (N, steps), ``alive`` (N, steps).
-    ``on_step(k)`` is called after each step (progress reporting). ``draws`` may pass the runs'
-    standard normals ``(param_xi (N, 5), ou_xi (N, steps, 3))`` as :func:`draw_runs` returns them
-    (a population search reuses one draw for every candidate).
+    ``on_step(k)`` is called after each step (progress reporting; after the chunk's last step when the
+    chunk runs in the fused kernel). ``draws`` may pass the runs' standard normals
+    ``(param_xi (N, 5), ou_xi (N, steps, 3))`` as :func:`draw_runs` returns them (a population search
+    reuses one draw for every candidate).
 
-    A controller with a ``reset(n)`` method (one that remembers earlier steps, such as a policy
-    with ``delta`` or ``last_action`` inputs) is reset before the first step.
+    A linear law (one that exposes ``kernel_gains``: zero, PD, LQR) runs the whole chunk in the fused
+    kernel (:meth:`fipwc_cli.sim.kernel.Chunk.run_linear`); ``fused=False`` forces the step-by-step path
+    (the benchmark's baseline; both give the same bits, tested). Any other controller is called once per
+    step with the states (N, 6). A controller with a ``reset(n)`` method (one that remembers earlier steps,
+    such as a policy with ``delta`` or ``last_action`` inputs) is reset before the first step.
     """
+    from fipwc_cli.sim.kernel import Chunk
+
     runs = np.asarray(runs, dtype=np.int64)
-    n, steps, dt, spec = len(runs), sc.sim.steps, sc.sim.dt, sc.reward
+    steps, dt = sc.sim.steps, sc.sim.dt
     pxi, oxi = draw_runs(seed, runs, steps) if draws is None else draws
-    oxi = np.ascontiguousarray(oxi.transpose(1, 0, 2))  # (steps, n, 3): each step's draws contiguous
-    ou = sc.disturbance.coefficients(dt)
     p = sc.uncertainty.apply(sc.plant, pxi)
-    x = np.zeros((n, 6))
-    y = sc.disturbance.initial(n)
-    alive = np.ones(n, dtype=bool)
-    total = np.zeros(n)
-    nsteps = np.zeros(n, dtype=np.int64)
-    max_abs = np.zeros((n, 6))
-    sumF2 = np.zeros(n)
-    maxF = np.zeros(n)
-    nsat = np.zeros(n, dtype=np.int64)
+    ch = Chunk(sc, p, oxi)
+    K = getattr(controller, "kernel_gains", None)
+    if K is not None and not record and fused is not False:
+        ch.run_linear(K)
+        if on_step is not None:
+            for k in range(steps):
+                on_step(k)
+    else:
+        _step_by_step(controller, ch, steps, record, on_step)
+    traj = ch.trajectory if record else None
     if record:
-        traj = {"x": np.zeros((n, steps + 1, 6)), "force": np.zeros((n, steps)),
-                "disturbance": np.zeros((n, steps, 3)), "reward": np.zeros((n, steps)),
-                "alive": np.zeros((n, steps), dtype=bool)}
+        traj["t"] = dt * np.arange(steps + 1)
+    nsteps = ch.nsteps
+    return BatchResult(
+        runs=runs, params={nm: np.asarray(getattr(p, nm), dtype=float) for nm in UNCERTAIN},
+        reward=ch.total, steps=nsteps, diverged=~ch.alive,
+        max_abs_phi_deg=ch.max_abs[:, 2] * RAD2DEG, max_abs_theta_deg=ch.max_abs[:, 4] * RAD2DEG,
+        max_abs_z=ch.max_abs[:, 0].copy(), rms_force=np.sqrt(ch.sumF2 / np.maximum(nsteps, 1)),
+        max_abs_force=ch.maxF, saturated_frac=ch.nsat / np.maximum(nsteps, 1),
+        trajectory=traj,
+    )
+
+
+def _step_by_step(controller: Controller, ch, steps: int, record: bool, on_step) -> None:
+    """Call the controller on every run's state once per step, and advance the chunk by one kernel call."""
+    n = ch.n
+    if record:
+        ch.trajectory = traj = {"x": np.zeros((n, steps + 1, 6)), "force": np.zeros((n, steps)),
+                                "disturbance": np.zeros((n, steps, 3)), "reward": np.zeros((n, steps)),
+                                "alive": np.zeros((n, steps), dtype=bool)}
     if hasattr(controller, "reset"):
         controller.reset(n)
     for k in range(steps):
-        u = controller(x)
-        F, sat = saturate(u, sc.sim.F_max)
-        y = sc.disturbance.step(y, oxi[k], dt, ou)
-        xn, r, div = transition(x, F, p, y, dt, spec)
-        total += np.where(alive, r, 0.0)
-        nsteps += alive
-        sumF2 += np.where(alive, F * F, 0.0)
-        maxF = np.where(alive, np.maximum(maxF, np.abs(F)), maxF)
-        nsat += alive & sat
-        ok = alive & ~div
-        max_abs = np.where(ok[:, None], np.maximum(max_abs, np.abs(xn)), max_abs)
         if record:
-            traj["force"][:, k] = np.where(alive, F, 0.0)
-            traj["disturbance"][:, k] = y
-            traj["reward"][:, k] = np.where(alive, r, 0.0)
-            traj["alive"][:, k] = alive
-        # Diverged runs keep their last good state so later arithmetic stays finite.
-        x = np.where(ok[:, None], xn, x)
-        alive = ok
+            traj["alive"][:, k] = ch.alive
+        u = controller(ch.x.copy())  # the kernel updates ch.x in place; a controller may keep its input
+        ch.advance(u, k)
         if record:
-            traj["x"][:, k + 1] = x
+            traj["force"][:, k] = ch.F
+            traj["disturbance"][:, k] = ch.y
+            traj["reward"][:, k] = ch.r
+            traj["x"][:, k + 1] = ch.x
         if on_step is not None:
             on_step(k)
-        if not alive.any():
+        if not ch.alive.any():
             if on_step is not None:
                 for kk in range(k + 1, steps):
                     on_step(kk)
             break
-    if record:
-        traj["t"] = dt * np.arange(steps + 1)
-    return BatchResult(
-        runs=runs, params={nm: np.asarray(getattr(p, nm), dtype=float) for nm in UNCERTAIN},
-        reward=total, steps=nsteps, diverged=~alive,
-        max_abs_phi_deg=max_abs[:, 2] * RAD2DEG, max_abs_theta_deg=max_abs[:, 4] * RAD2DEG,
-        max_abs_z=max_abs[:, 0], rms_force=np.sqrt(sumF2 / np.maximum(nsteps, 1)),
-        max_abs_force=maxF, saturated_frac=nsat / np.maximum(nsteps, 1),
-        trajectory=traj if record else None,
-    )

@@ -1,0 +1,202 @@
+r"""The batch engine's compiled kernels: a whole step per run, with its bookkeeping, in one place.
+
+Per run and step k, with requested force u_k [N] (positive towards +z):
+
+1. saturation: ``F_k = clip(u_k, −F_max, F_max)``, saturated when ``|u_k| ≥ F_max``
+   (no limit: ``F_k = u_k``, never saturated);
+2. the OU update of the three channels: ``y ← (a·y + c + s·ξ_k)·on`` (:func:`~fipwc_cli.disturbances.ou_update`);
+3. :func:`fipwc_cli.transition.step_scalar`: RK4, ``+ y`` on the rates, the reward r_k and the divergence test;
+4. the running statistics: Σ r, steps, Σ F², max |F|, saturated steps, and max |xᵢ| over the states
+   *before* a divergence. A diverged run is frozen (its last good state is kept).
+
+Two ways to drive it, with the same arithmetic in the same order, so they give the same bits:
+
+* :func:`run_linear` advances a whole chunk through all its steps for a linear law ``u = −K x``
+  (zero, PD, LQR; K may differ per run): one parallel region per chunk, each run's state in registers.
+  That is what makes a 10,000-run study fast, and what keeps it fast when another process takes a core
+  (a thread that loses its core delays one region per chunk, not one per step).
+* :func:`advance` does one step of every run for any controller that the engine calls in Python
+  (policies, the nonlinear law, populations), replacing a dozen numpy passes per step with one kernel.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numba import njit, prange
+from numba.extending import register_jitable
+
+from fipwc_cli.transition import PARALLEL_MIN_RUNS, step_scalar
+
+
+@register_jitable(inline="always")
+def _advance_one(u, x0, x1, x2, x3, x4, x5, y0, y1, y2, xi0, xi1, xi2, k1, k2, b1, b2, b3, pc, ou, w, fw, bound,
+                 div_r, fmax, bounded):
+    """Steps 1-3 of the module docstring for one run; returns ``(F, sat, y0, y1, y2, x⁺ (6), r, bad)``."""
+    if bounded:
+        F = min(max(u, -fmax), fmax)  # np.clip's order: lower bound first
+        sat = abs(u) >= fmax
+    else:
+        F = u
+        sat = False
+    # ou rows: a, c, s, on (DISTURBANCE.coefficients); the same operation order as ou_update.
+    y0 = (ou[0, 0] * y0 + ou[1, 0] + ou[2, 0] * xi0) * ou[3, 0]
+    y1 = (ou[0, 1] * y1 + ou[1, 1] + ou[2, 1] * xi1) * ou[3, 1]
+    y2 = (ou[0, 2] * y2 + ou[1, 2] + ou[2, 2] * xi2) * ou[3, 2]
+    s0, s1, s2, s3, s4, s5, r, bad = step_scalar(x0, x1, x2, x3, x4, x5, F, k1, k2, b1, b2, b3, pc[0], pc[1], pc[2],
+                                                 pc[3], pc[4], pc[5], pc[6], y0, y1, y2, w, fw, bound, div_r)
+    return F, sat, y0, y1, y2, s0, s1, s2, s3, s4, s5, r, bad
+
+
+@register_jitable(inline="always")
+def _linear_run(i, K, k1, k2, b1, b2, b3, pc, oxi, yinit, ou, w, fw, bound, div_r, fmax, bounded,
+                total, nsteps, diverged, max_abs, sumF2, maxF, nsat):
+    """Run i of a chunk under ``u = −K[i]·x`` through all steps (the statistics written at the end)."""
+    x0 = x1 = x2 = x3 = x4 = x5 = 0.0
+    m0 = m1 = m2 = m3 = m4 = m5 = 0.0
+    y0, y1, y2 = yinit[0], yinit[1], yinit[2]
+    tot = 0.0
+    f2 = 0.0
+    fm = 0.0
+    ns = 0
+    nk = 0
+    bad = False
+    g0, g1, g2, g3, g4, g5 = K[i, 0], K[i, 1], K[i, 2], K[i, 3], K[i, 4], K[i, 5]
+    for k in range(oxi.shape[1]):
+        # −(Σ_j x_j K_j) summed left to right, as numerics.rowdot does for the numpy path.
+        u = -(((((x0 * g0 + x1 * g1) + x2 * g2) + x3 * g3) + x4 * g4) + x5 * g5)
+        F, sat, y0, y1, y2, s0, s1, s2, s3, s4, s5, r, bad = _advance_one(
+            u, x0, x1, x2, x3, x4, x5, y0, y1, y2, oxi[i, k, 0], oxi[i, k, 1], oxi[i, k, 2], k1[i], k2[i], b1[i],
+            b2[i], b3[i], pc, ou, w, fw, bound, div_r, fmax, bounded)
+        tot += r
+        nk += 1
+        f2 += F * F
+        fm = max(fm, abs(F))
+        ns += sat
+        if bad:
+            break
+        m0, m1, m2 = max(m0, abs(s0)), max(m1, abs(s1)), max(m2, abs(s2))
+        m3, m4, m5 = max(m3, abs(s3)), max(m4, abs(s4)), max(m5, abs(s5))
+        x0, x1, x2, x3, x4, x5 = s0, s1, s2, s3, s4, s5
+    total[i], nsteps[i], diverged[i], sumF2[i], maxF[i], nsat[i] = tot, nk, bad, f2, fm, ns
+    max_abs[i, 0], max_abs[i, 1], max_abs[i, 2], max_abs[i, 3], max_abs[i, 4], max_abs[i, 5] = m0, m1, m2, m3, m4, m5
+
+
+@njit(cache=True)
+def _linear_serial(K, k1, k2, b1, b2, b3, pc, oxi, yinit, ou, w, fw, bound, div_r, fmax, bounded, total, nsteps,
+                   diverged, max_abs, sumF2, maxF, nsat):  # pragma: no cover - jit
+    for i in range(K.shape[0]):
+        _linear_run(i, K, k1, k2, b1, b2, b3, pc, oxi, yinit, ou, w, fw, bound, div_r, fmax, bounded, total, nsteps,
+                    diverged, max_abs, sumF2, maxF, nsat)
+
+
+@njit(cache=True, parallel=True)
+def _linear_parallel(K, k1, k2, b1, b2, b3, pc, oxi, yinit, ou, w, fw, bound, div_r, fmax, bounded, total, nsteps,
+                     diverged, max_abs, sumF2, maxF, nsat):  # pragma: no cover - jit; runs are independent
+    for i in prange(K.shape[0]):
+        _linear_run(i, K, k1, k2, b1, b2, b3, pc, oxi, yinit, ou, w, fw, bound, div_r, fmax, bounded, total, nsteps,
+                    diverged, max_abs, sumF2, maxF, nsat)
+
+
+@register_jitable(inline="always")
+def _step_run(i, u, x, y, oxi, k, alive, k1, k2, b1, b2, b3, pc, ou, w, fw, bound, div_r, fmax, bounded,
+              total, nsteps, max_abs, sumF2, maxF, nsat, F_out, r_out):
+    """Step k of run i in a batch (arrays updated in place). A frozen run still advances its OU state, as
+    the numpy engine did, so recorded disturbances do not depend on when a run diverged."""
+    F, sat, y0, y1, y2, s0, s1, s2, s3, s4, s5, r, bad = _advance_one(
+        u[i], x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], y[i, 0], y[i, 1], y[i, 2], oxi[i, k, 0],
+        oxi[i, k, 1], oxi[i, k, 2], k1[i], k2[i], b1[i], b2[i], b3[i], pc, ou, w, fw, bound, div_r, fmax, bounded)
+    y[i, 0], y[i, 1], y[i, 2] = y0, y1, y2
+    if not alive[i]:
+        F_out[i] = 0.0
+        r_out[i] = 0.0
+        return
+    F_out[i] = F
+    r_out[i] = r
+    total[i] += r
+    nsteps[i] += 1
+    sumF2[i] += F * F
+    maxF[i] = max(maxF[i], abs(F))
+    nsat[i] += sat
+    if bad:
+        alive[i] = False
+        return
+    max_abs[i, 0], max_abs[i, 1], max_abs[i, 2] = max(max_abs[i, 0], abs(s0)), max(max_abs[i, 1], abs(s1)), \
+        max(max_abs[i, 2], abs(s2))
+    max_abs[i, 3], max_abs[i, 4], max_abs[i, 5] = max(max_abs[i, 3], abs(s3)), max(max_abs[i, 4], abs(s4)), \
+        max(max_abs[i, 5], abs(s5))
+    x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5] = s0, s1, s2, s3, s4, s5
+
+
+@njit(cache=True)
+def _step_serial(u, x, y, oxi, k, alive, k1, k2, b1, b2, b3, pc, ou, w, fw, bound, div_r, fmax, bounded, total,
+                 nsteps, max_abs, sumF2, maxF, nsat, F_out, r_out):  # pragma: no cover - jit
+    for i in range(x.shape[0]):
+        _step_run(i, u, x, y, oxi, k, alive, k1, k2, b1, b2, b3, pc, ou, w, fw, bound, div_r, fmax, bounded, total,
+                  nsteps, max_abs, sumF2, maxF, nsat, F_out, r_out)
+
+
+@njit(cache=True, parallel=True)
+def _step_parallel(u, x, y, oxi, k, alive, k1, k2, b1, b2, b3, pc, ou, w, fw, bound, div_r, fmax, bounded, total,
+                   nsteps, max_abs, sumF2, maxF, nsat, F_out, r_out):  # pragma: no cover - jit
+    for i in prange(x.shape[0]):
+        _step_run(i, u, x, y, oxi, k, alive, k1, k2, b1, b2, b3, pc, ou, w, fw, bound, div_r, fmax, bounded, total,
+                  nsteps, max_abs, sumF2, maxF, nsat, F_out, r_out)
+
+
+class Chunk:
+    """The state and running statistics of N runs, and the constants every kernel call needs.
+
+    ``oxi`` (N, steps, 3) holds the runs' OU normals as :func:`~fipwc_cli.disturbances.draw_runs` returns
+    them (each run's draws contiguous: the fused kernel reads them in order).
+    """
+
+    def __init__(self, sc, p, oxi: np.ndarray) -> None:
+        from fipwc_cli.model.dynamics import m_phi_of
+        from fipwc_cli.model.integrators import per_run
+
+        n = oxi.shape[0]
+        self.n = n
+        self.oxi = np.ascontiguousarray(oxi, dtype=np.float64)
+        self.params = tuple(per_run(getattr(p, nm), n) for nm in ("k1", "k2", "b1", "b2", "b3"))
+        self.pc = np.array([p.m_t, p.m_b, p.m_c, p.L, p.g, m_phi_of(p), sc.sim.dt], dtype=np.float64)
+        self.ou = np.ascontiguousarray(np.stack(sc.disturbance.coefficients(sc.sim.dt)), dtype=np.float64)
+        self.yinit = np.ascontiguousarray(sc.disturbance.initial(1)[0])
+        spec = sc.reward
+        self.reward = (np.asarray(spec.weights, dtype=np.float64), float(spec.force_weight), float(spec.bound),
+                       float(spec.diverged_reward))
+        bounded = sc.sim.F_max is not None
+        self.limit = (float(sc.sim.F_max) if bounded else math.inf, bounded)
+        self.x = np.zeros((n, 6))
+        self.y = np.broadcast_to(self.yinit, (n, 3)).copy()
+        self.alive = np.ones(n, dtype=np.bool_)
+        self.total = np.zeros(n)
+        self.nsteps = np.zeros(n, dtype=np.int64)
+        self.max_abs = np.zeros((n, 6))
+        self.sumF2 = np.zeros(n)
+        self.maxF = np.zeros(n)
+        self.nsat = np.zeros(n, dtype=np.int64)
+        self.F = np.zeros(n)
+        self.r = np.zeros(n)
+
+    def _parallel(self) -> bool:
+        return self.n >= PARALLEL_MIN_RUNS and numba.get_num_threads() > 1
+
+    def run_linear(self, K: np.ndarray) -> None:
+        """All steps under ``u = −K x``; ``K`` (6,) for every run or (N, 6) per run."""
+        K = np.ascontiguousarray(np.broadcast_to(np.asarray(K, dtype=np.float64), (self.n, 6)))
+        diverged = np.zeros(self.n, dtype=np.bool_)
+        kern = _linear_parallel if self._parallel() else _linear_serial
+        kern(K, *self.params, self.pc, self.oxi, self.yinit, self.ou, *self.reward, *self.limit, self.total,
+             self.nsteps, diverged, self.max_abs, self.sumF2, self.maxF, self.nsat)
+        self.alive = ~diverged
+
+    def advance(self, u: np.ndarray, k: int) -> None:
+        """Step ``k`` of every run for requested forces ``u`` (N,); ``self.F``/``self.r`` get the step's
+        applied force and reward (0 for runs that diverged earlier)."""
+        u = np.ascontiguousarray(u, dtype=np.float64).reshape(self.n)
+        kern = _step_parallel if self._parallel() else _step_serial
+        kern(u, self.x, self.y, self.oxi, int(k), self.alive, *self.params, self.pc, self.ou, *self.reward,
+             *self.limit, self.total, self.nsteps, self.max_abs, self.sumF2, self.maxF, self.nsat, self.F, self.r)
