@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import sys
+from pathlib import Path
 
 import typer
 
@@ -49,17 +50,27 @@ SEED = typer.Option(None, "--seed", help="Study seed (seed): run i draws from th
 CHUNK = typer.Option(None, "--chunk-size", help="Runs per Parquet part (mc.chunk_size).")
 WORKERS = typer.Option(None, "--workers", help="Processes simulating chunks in parallel (mc.workers).")
 RESUME = typer.Option(False, "--resume", help="Skip chunks already written (mc.resume=true).")
+RERUN = typer.Option(False, "--rerun", help="Recompute a study even if a complete one is stored (mc.rerun=true).")
+OUT = typer.Option(None, "--out", help="Folder for every output: run folders, studies/, models/ (out_dir).")
 PROGRESS = typer.Option(True, "--progress/--no-progress", help="Show a progress bar.")
 CONTROLLER = typer.Option(None, "--controller", "-c", help="zero | pd | lqr | ddpg | policy (controller=...).")
 
 
-def _study_overrides(runs, seed, chunk_size, workers, resume, progress) -> list[str]:
+def _study_overrides(runs, seed, chunk_size, workers, resume, progress, rerun=False, out=None) -> list[str]:
     """The study options shared by ``mc`` and ``evaluate`` as Hydra overrides (after checking them)."""
     _positive("runs", runs)
     _positive("chunk_size", chunk_size)
     _positive("workers", workers)
     return _ov({"mc.runs": runs, "seed": seed, "mc.chunk_size": chunk_size, "mc.workers": workers,
-                "mc.resume": resume or None, "mc.progress": None if progress else False})
+                "mc.resume": resume or None, "mc.rerun": rerun or None,
+                "mc.progress": None if progress else False, **_out(out)})
+
+
+def _out(out: str | None) -> dict[str, str]:
+    """``--out DIR`` as the ``out_dir`` override (every output folder derives from it in conf/)."""
+    if out is not None and not out.strip():
+        fail("--out must name a folder, got an empty string; pass e.g. --out results/run1")
+    return {"out_dir": _quote(out)} if out else {}
 
 
 def fail(msg: str) -> None:
@@ -120,15 +131,19 @@ def mc(
     chunk_size: int | None = CHUNK,
     workers: int | None = WORKERS,
     resume: bool = RESUME,
+    rerun: bool = RERUN,
+    out: str | None = OUT,
     progress: bool = PROGRESS,
     multirun: bool = MULTIRUN,
 ) -> None:
     """Run a Monte Carlo study of one controller: results.parquet, _summary.json and _summary.md.
 
+    A complete stored study of the same config is reused (and says so); --rerun recomputes it.
+
     Example: fipwc mc --runs 10000 --controller pd disturbance=no_zdot
     """
     ovs = [*(overrides or []), *_ov({"controller": controller}),
-           *_study_overrides(runs, seed, chunk_size, workers, resume, progress)]
+           *_study_overrides(runs, seed, chunk_size, workers, resume, progress, rerun, out)]
     launch("mc", ovs, multirun)
 
 
@@ -139,6 +154,7 @@ def simulate(
     seed: int | None = SEED,
     run: int | None = typer.Option(None, "--run", help="Run index i: replays run i of study (seed, i)."),
     gif: bool = typer.Option(False, "--gif", help="Also write an animated GIF."),
+    out: str | None = OUT,
     multirun: bool = MULTIRUN,
 ) -> None:
     """Simulate one episode: trajectory Parquet plus angle, force, motion and disturbance figures.
@@ -148,7 +164,7 @@ def simulate(
     if run is not None and run < 0:
         fail(f"run must be a non-negative integer, got {run}; pass e.g. --run 0")
     ovs = [*(overrides or []), *_ov({"controller": controller, "seed": seed, "simulate.run": run,
-                                     "simulate.gif": gif or None})]
+                                     "simulate.gif": gif or None, **_out(out)})]
     launch("simulate", ovs, multirun)
 
 
@@ -162,6 +178,7 @@ def train(
     n_envs: int | None = typer.Option(None, "--n-envs", help="Envs stepped together (train.n_envs)."),
     resume: bool = typer.Option(False, "--resume", help="Continue from the last checkpoint."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing run of the same agent and seed."),
+    out: str | None = OUT,
     progress: bool = PROGRESS,
     multirun: bool = MULTIRUN,
 ) -> None:
@@ -174,7 +191,7 @@ def train(
     ovs = [*(overrides or []), *_ov({"agent": agent, "agent.total_timesteps": steps, "seed": seed,
                                      "train.device": device, "train.n_envs": n_envs,
                                      "train.resume": resume or None, "train.overwrite": overwrite or None,
-                                     "train.progress": None if progress else False})]
+                                     "train.progress": None if progress else False, **_out(out)})]
     launch("train", ovs, multirun)
 
 
@@ -188,6 +205,8 @@ def evaluate(
     chunk_size: int | None = CHUNK,
     workers: int | None = WORKERS,
     resume: bool = RESUME,
+    rerun: bool = RERUN,
+    out: str | None = OUT,
     progress: bool = PROGRESS,
     multirun: bool = MULTIRUN,
 ) -> None:
@@ -197,7 +216,7 @@ def evaluate(
     """
     ovs = ["controller=policy", f"controller.path={_quote(model_path)}",
            *([f"controller.label={label}"] if label else []), *(overrides or []),
-           *_study_overrides(runs, seed, chunk_size, workers, resume, progress)]
+           *_study_overrides(runs, seed, chunk_size, workers, resume, progress, rerun, out)]
     launch("evaluate", ovs, multirun)
 
 
@@ -211,6 +230,7 @@ def compare(
     scenarios: str | None = typer.Option(None, "--scenarios", help="Comma list of disturbance presets."),
     from_dir: str | None = typer.Option(None, "--from", help="Re-render from Parquet studies, no simulation."),
     allow_mixed: bool = typer.Option(False, "--allow-mixed", help="Allow studies with different configs."),
+    out: str | None = OUT,
     progress: bool = PROGRESS,
     multirun: bool = MULTIRUN,
 ) -> None:
@@ -224,8 +244,48 @@ def compare(
                  "compare.controllers": f"[{controllers}]" if controllers else None,
                  "compare.scenarios": f"[{scenarios}]" if scenarios else None,
                  "compare.from_dir": _quote(from_dir) if from_dir else None,
-                 "compare.allow_mixed": allow_mixed or None, "mc.progress": None if progress else False})]
+                 "compare.allow_mixed": allow_mixed or None, "mc.progress": None if progress else False,
+                 **_out(out)})]
     launch("compare", ovs, multirun)
+
+
+studies_app = typer.Typer(help="List the stored Monte Carlo studies (id, controller, scenario, runs, mean, date); "
+                               "`fipwc studies show ID` prints one summary.")
+app.add_typer(studies_app, name="studies")
+STUDIES_DIR = typer.Option(None, "--studies-dir", help="The studies folder (default: outputs/studies, or "
+                                                       "OUT/studies with --out).")
+
+
+def _studies_dir(studies_dir: str | None, out: str | None) -> Path:
+    return Path(studies_dir) if studies_dir else Path(out or "outputs") / "studies"
+
+
+@studies_app.callback(invoke_without_command=True)
+def studies(ctx: typer.Context, studies_dir: str | None = STUDIES_DIR, out: str | None = OUT) -> None:
+    """List the stored Monte Carlo studies, newest first (no Hydra run folder is made).
+
+    Example: fipwc studies          (fipwc studies show pd-paper-1a2b prints one)
+    """
+    ctx.obj = (studies_dir, out)
+    if ctx.invoked_subcommand is None:
+        from fipwc_cli.commands.studies import list_command
+
+        list_command(_studies_dir(studies_dir, out))
+
+
+@studies_app.command("show")
+def studies_show(ctx: typer.Context,
+                 study_id: str = typer.Argument(..., help="A study id from `fipwc studies` (or a unique prefix)."),
+                 studies_dir: str | None = STUDIES_DIR, out: str | None = OUT) -> None:
+    """Print one stored study's summary (mean, std, median, percentiles, diverged, CI) and its folder."""
+    from fipwc_cli.commands.studies import show_command
+    from fipwc_cli.results.store import StudyError
+
+    parent = ctx.obj or (None, None)
+    try:
+        show_command(_studies_dir(studies_dir or parent[0], out or parent[1]), study_id)
+    except StudyError as e:
+        fail(str(e))
 
 
 def _quote(v: str) -> str:
@@ -272,7 +332,8 @@ def main(argv: list[str] | None = None) -> None:
         raw = _raw_value(e, argv)
         if raw is not None and repr(raw) not in msg:
             msg += f" (got {raw!r})"
-        known = {c.name or c.callback.__name__ for c in app.registered_commands}
+        known = {c.name or c.callback.__name__ for c in app.registered_commands} | {
+            g.name for g in app.registered_groups}
         cmd = next((a for a in argv if not a.startswith("-")), "")
         where = f"fipwc {cmd} --help" if cmd in known else "fipwc --help"
         typer.echo(f"Error: {msg.rstrip('.')}; see `{where}`", err=True)

@@ -86,6 +86,7 @@ class MCConf:
     chunk_size: int = 1000
     workers: int = 1  # worker processes simulating chunks in parallel (numbers do not change)
     resume: bool = False
+    rerun: bool = False  # recompute even if a complete study with the same identity is stored
     studies_dir: str = "outputs/studies"
     record: bool = False  # keep full trajectories (memory: runs x steps x 6 x 8 bytes)
     bootstrap: int = 2000  # resamples for the CI of the mean
@@ -185,6 +186,7 @@ class CompareConf:
 class Config:
     seed: int = 0
     threads: int | None = None  # per job; null: cores // parallel jobs (fipwc_cli/threads.py)
+    out_dir: str = "outputs"  # root of every output (--out DIR); conf/ derives the others from it
     plant: PlantConf = field(default_factory=PlantConf)
     disturbance: DisturbanceConf = field(default_factory=DisturbanceConf)
     uncertainty: UncertaintyConf = field(default_factory=UncertaintyConf)

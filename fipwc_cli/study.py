@@ -26,6 +26,7 @@ from omegaconf import DictConfig, OmegaConf
 from fipwc_cli import config as C
 from fipwc_cli.controllers import build as build_controller
 from fipwc_cli.controllers import default_label
+from fipwc_cli.logs import info
 from fipwc_cli.model.linearize import open_loop_stable
 from fipwc_cli.results import store
 from fipwc_cli.results.summary import study_summary, summary_markdown
@@ -61,6 +62,10 @@ def identity(cfg: DictConfig) -> dict:
     ident = {k: OmegaConf.to_container(cfg[k], resolve=True) if OmegaConf.is_config(cfg[k]) else cfg[k]
              for k in IDENTITY_KEYS}
     ident["runs"] = int(cfg.mc.runs)
+    # The label names a study, it changes no number: `evaluate shipped:ddpg` (no label) and `mc -c ddpg`
+    # (label ddpg) are one policy, one hash. It still leads the study id, so two labels never share a folder.
+    # (Kept as None rather than dropped, so the hashes of unlabelled controllers did not change.)
+    ident["controller"]["label"] = None
     path = ident["controller"].get("path")
     if ident["controller"].get("name") == "policy" and path:
         from fipwc_cli.controllers.policy import resolve_path
@@ -166,8 +171,20 @@ def _run_chunk(cfg_yaml: str, c: int, threads: int) -> int:
     return c
 
 
+def stored_complete(d: Path, ident: dict) -> bool:
+    """A complete study of identity ``ident`` is stored in ``d`` (results and summary, same identity)."""
+    f = d / store.IDENTITY
+    if not ((d / store.RESULTS).is_file() and (d / store.SUMMARY_JSON).is_file() and f.is_file()):
+        return False
+    try:
+        return json.loads(f.read_text()) == json.loads(json.dumps(ident))  # compare as stored (JSON types)
+    except (OSError, ValueError):
+        return False
+
+
 def run_study(cfg: DictConfig, resume_hint: str = "rerun the same command with --resume") -> Path:
-    """Run (or continue, with ``mc.resume``) the study ``cfg`` describes; returns its folder.
+    """Run (or continue, with ``mc.resume``) the study ``cfg`` describes; returns its folder. A complete
+    stored study of the same identity is reused (``mc.rerun`` recomputes it).
 
     Chunks are simulated in this process, or with ``mc.workers > 1`` in that many worker processes;
     either way each chunk's part file is written atomically and the numbers are identical.
@@ -175,13 +192,22 @@ def run_study(cfg: DictConfig, resume_hint: str = "rerun the same command with -
     from fipwc_cli.progress import progress_bar
 
     spec = spec_from_cfg(cfg)
+    d = spec.directory
+    if stored_complete(d, identity(cfg)) and not cfg.mc.get("rerun", False):
+        # Safe to reuse: the folder is keyed by a hash of everything that changes a number, and
+        # results.parquet (written last) is there, so the study is complete.
+        info(f"Reusing the stored study {spec.study} ({spec.runs} runs, complete): {d}; "
+             f"pass --rerun (mc.rerun=true) to recompute it")
+        return d
     sc = scenario_from_cfg(cfg)
     ctrl = controller_from_cfg(cfg, sc)
-    d = spec.directory
     if not cfg.mc.resume and d.exists():
-        # A fresh run replaces an earlier study of the same identity.
-        for f in [*d.glob(f"{store.PARTS}/*.parquet"), d / store.RESULTS, d / store.SUMMARY_JSON,
-                  d / store.SUMMARY_MD]:
+        # A fresh run replaces an earlier study of the same identity (say so: --resume would keep its parts).
+        parts = list(d.glob(f"{store.PARTS}/*.parquet"))
+        if parts and not (d / store.RESULTS).exists():
+            info(f"Study {spec.study} has {len(parts)} chunk(s) stored from an unfinished run; starting over "
+                 f"(--resume would continue from them)")
+        for f in [*parts, d / store.RESULTS, d / store.SUMMARY_JSON, d / store.SUMMARY_MD]:
             f.unlink(missing_ok=True)
     d.mkdir(parents=True, exist_ok=True)
     store.clean_temporaries(d)

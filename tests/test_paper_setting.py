@@ -6,8 +6,8 @@ import pandas as pd
 import pytest
 from omegaconf import OmegaConf
 
+from fipwc_cli.commands.compare import study_overrides
 from fipwc_cli.report import tables
-from fipwc_cli.report.compare import study_overrides
 from fipwc_cli.validate import compose
 
 SETTING = ("disturbance.sigma_is", "uncertainty.spread", "sim.F_max")

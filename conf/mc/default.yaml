@@ -2,7 +2,8 @@ runs: 10000         # Monte Carlo runs per study (the paper: 10,000)
 chunk_size: 1000    # runs per Parquet part file; results do not depend on it
 workers: 1          # processes simulating chunks in parallel; results do not depend on it
 resume: false       # skip chunks already written
-studies_dir: outputs/studies  # studies are stored by config hash under here
+rerun: false        # recompute a study even if a complete one with the same identity is stored
+studies_dir: ${out_dir}/studies  # studies are stored by config hash under here
 record: false       # keep full trajectories (memory heavy)
 bootstrap: 2000     # bootstrap resamples for the 95% CI of the mean
 progress: true

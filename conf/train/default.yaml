@@ -1,4 +1,4 @@
-out_dir: outputs/models   # the run goes to <out_dir>/<agent.name>-seed<seed>
+out_dir: ${out_dir}/models   # the run goes to <out_dir>/<agent.name>-seed<seed>
 device: cpu               # cpu | cuda | auto (cuda for agent=ddpg_paper on a GPU machine)
 n_envs: 64                # envs stepped together: > 1 uses the batched FIPWCVecEnv (fipwc_cli/train/vecenv.py)
 eval_freq: 100000         # transitions between evaluations on fixed seeds (validation seed below)

@@ -114,6 +114,16 @@ def _reward_axis(ax, values) -> None:
     ax.yaxis.set_major_locator(SymmetricalLogLocator(base=10, linthresh=10, subs=[1.0, 2.0, 5.0]))
 
 
+def _session_times(m: pd.DataFrame) -> pd.DataFrame:
+    """Episode end times made increasing over a resumed run's sessions: each session's clock restarts at
+    0 in the appended monitor log, so a later session's times are offset by the earlier sessions' last."""
+    t = m["t"].to_numpy(dtype=float)
+    off = np.zeros_like(t)
+    for i in np.flatnonzero(np.diff(t) < 0) + 1:
+        off[i:] += t[i - 1]
+    return m.assign(t=t + off)
+
+
 def learning_curve(run_dir: Path, path: Path, x_label: str = "training transitions (agent decisions, all envs)"
                    ) -> Path:
     """Left: validation reward (batch MC on fixed seeds, paper reward) with the baselines on the same runs.
@@ -152,10 +162,11 @@ def learning_curve(run_dir: Path, path: Path, x_label: str = "training transitio
         a2.set(xlabel="ES generations", ylabel="fitness (mean paper reward, new runs each generation)",
                title="search: each generation's candidates")
     else:
-        frames = [pd.read_csv(f, skiprows=1) for f in sorted(glob.glob(str(run_dir / "monitor-*.csv")))]
+        frames = [_session_times(pd.read_csv(f, skiprows=1))
+                  for f in sorted(glob.glob(str(run_dir / "monitor-*.csv")))]
         frames = [f for f in frames if len(f)]
         if frames:
-            m = pd.concat(frames).sort_values("t")
+            m = pd.concat(frames).sort_values("t", kind="stable")
             steps = m["l"].cumsum()
             a2.plot(steps, m["r"], lw=0.4, alpha=0.4, label="episode")
             a2.plot(steps, m["r"].rolling(64, min_periods=1).mean(), lw=1.5, label="rolling mean (64 episodes)")

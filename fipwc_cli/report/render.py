@@ -15,8 +15,8 @@ import pandas as pd
 
 from fipwc_cli.config import LABEL_KEYS
 from fipwc_cli.report import tables
-from fipwc_cli.report.compare import load_identities, studies_in
 from fipwc_cli.results import store
+from fipwc_cli.results.catalog import load_identities, studies_in
 
 PAPER_FIGURES = {  # (controller kind, base scenario) -> the paper's figure numbers (angles, force, motion)
     ("pd", "no_zdot"): ("5", "6", "7"),

@@ -20,12 +20,12 @@ from __future__ import annotations
 import json
 import re
 import shutil
-import sys
 import time
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
+from fipwc_cli import logs
 from fipwc_cli.config import ConfigError
 from fipwc_cli.results.store import atomic_write, write_json, write_text
 from fipwc_cli.train.presets import algo_class, check_train_config, make_model, resolve_device
@@ -56,7 +56,10 @@ def make_env(cfg: DictConfig, d: Path, index: int):
                            else float(aids.terminate_angle_deg),
                            terminate_penalty=float(aids.terminate_penalty),
                            action_repeat=int(aids.action_repeat))
-        return Monitor(env, filename=str(d / f"monitor-{index}"))
+        # --resume continues the episode log instead of truncating it (SB3 writes no header when appending).
+        f = d / f"monitor-{index}.monitor.csv"
+        return Monitor(env, filename=str(d / f"monitor-{index}"),
+                       override_existing=not (cfg.train.resume and f.is_file() and f.stat().st_size > 0))
 
     return _make
 
@@ -127,6 +130,59 @@ def mc_eval_callback(cfg: DictConfig, d: Path, total: int):
     return _CB()
 
 
+def _appending_csv(filename: str):
+    """SB3's CSV log (``progress.csv``), continued rather than truncated by a resumed run."""
+    import os
+
+    from stable_baselines3.common.logger import CSVOutputFormat
+
+    class _AppendingCSV(CSVOutputFormat):
+        def __init__(self, filename: str) -> None:  # SB3's own __init__ truncates: not called
+            existed = os.path.isfile(filename) and os.path.getsize(filename) > 0
+            self.file = open(filename, "r+" if existed else "w+")  # closed by SB3's close()
+            self.separator, self.quotechar = ",", '"'
+            # SB3 rewrites the file from the top when a new key appears, so it must know the earlier keys.
+            self.keys = [k for k in self.file.readline().rstrip("\n").split(",") if k] if existed else []
+            self.file.seek(0, os.SEEK_END)
+
+    return _AppendingCSV(filename)
+
+
+def make_logger(d: Path, tensorboard: bool):
+    """The SB3 logger of a run: progress.csv (appended to on --resume) and TensorBoard events."""
+    from stable_baselines3.common.logger import Logger, make_output_format
+
+    formats = [_appending_csv(str(d / "progress.csv"))]
+    if tensorboard:
+        formats.append(make_output_format("tensorboard", str(d)))
+    return Logger(folder=str(d), output_formats=formats)
+
+
+def progress_callback(total: int, enabled: bool):
+    """A bar over the whole run's decisions (a resumed run starts where it stopped, not at 0), with the
+    same progress as log lines in Hydra's log file (and on the console when not on a terminal)."""
+    from contextlib import ExitStack
+
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from fipwc_cli.progress import progress_bar
+
+    class _Progress(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.stack = ExitStack()
+            self.advance = self.stack.enter_context(progress_bar("training", total, enabled, unit="decisions"))
+            self.advance(int(self.model.num_timesteps))
+
+        def _on_step(self) -> bool:
+            self.advance(int(self.training_env.num_envs))
+            return True
+
+        def _on_training_end(self) -> None:
+            self.stack.close()
+
+    return _Progress()
+
+
 def check_run_folder(cfg: DictConfig) -> None:
     """Refuse, before anything is written, a device that is not there or an existing run that was not
     meant to be replaced (one-line :class:`ConfigError`)."""
@@ -167,7 +223,6 @@ def train(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
     """Train ``cfg.agent`` and return the run folder (see module docstring)."""
     import torch
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
-    from stable_baselines3.common.logger import configure
 
     check_train_config(cfg)
     if int(cfg.train.torch_threads) > 0:
@@ -184,7 +239,7 @@ def train(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
         ckpt = latest_checkpoint(d) if cfg.train.resume else None
     check_run_folder(cfg)
     if cfg.train.resume and ckpt is None:
-        print(f"No checkpoint in {d}/checkpoints; starting a fresh run.", file=sys.stderr)
+        logs.info(f"No checkpoint in {d}/checkpoints; starting a fresh run.")
     if ckpt is None and d.exists() and any(d.iterdir()):
         shutil.rmtree(d)  # asked for (--overwrite, or --resume with nothing to resume from)
     d.mkdir(parents=True, exist_ok=True)
@@ -204,8 +259,8 @@ def train(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
         if buf.exists():
             model.load_replay_buffer(buf)
         _restore_noise(model, done, n_envs)
-        print(f"Resuming {d.name} from {done} steps.", file=sys.stderr)
-    model.set_logger(configure(str(d), ["csv", *(["tensorboard"] if tb else [])]))
+        logs.info(f"Resuming {d.name} from {done:,} of {total:,} decisions (logs are appended to).")
+    model.set_logger(make_logger(d, bool(tb)))
     evalcb = mc_eval_callback(cfg, d, total)
     ckcb = CheckpointCallback(save_freq=max(1, int(cfg.train.checkpoint_freq) // n_envs),
                               save_path=str(d / "checkpoints"), name_prefix="ckpt", save_replay_buffer=True)
@@ -214,14 +269,14 @@ def train(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
     try:
         if remaining:
             model.learn(total_timesteps=remaining, reset_num_timesteps=ckpt is None,
-                        callback=CallbackList([evalcb, ckcb]), progress_bar=bool(cfg.train.progress),
+                        callback=CallbackList([evalcb, ckcb, progress_callback(total, bool(cfg.train.progress))]),
                         tb_log_name="run")
     except KeyboardInterrupt:
         steps = int(model.num_timesteps)
         save_checkpoint(model, d, steps)
         from fipwc_cli.study import StudyInterrupted
 
-        raise StudyInterrupted(f"training interrupted at {steps} steps; checkpoint saved in {d / 'checkpoints'}; "
+        raise StudyInterrupted(f"training interrupted at {steps:,} decisions; checkpoint saved in {d / 'checkpoints'}; "
                                f"to continue, rerun the same command with --resume") from None
     wall = time.perf_counter() - t0
     if remaining:
@@ -242,7 +297,7 @@ def train(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
     from fipwc_cli.report.figures import learning_curve
 
     learning_curve(d, d / "learning_curve.png")
-    print(f"Model written to {d / 'model.zip'} (best evaluation: {d / 'best_model.zip'})")
+    logs.info(f"Model written to {d / 'model.zip'} (best evaluation: {d / 'best_model.zip'})")
     if hydra_dir is not None:
         atomic_write(hydra_dir / "model_dir.txt", lambda p: p.write_text(str(d.resolve()) + "\n"))
     return d
@@ -260,7 +315,7 @@ def _train_es(cfg: DictConfig, d: Path, hydra_dir: Path | None) -> Path:
     from fipwc_cli.report.figures import learning_curve
 
     learning_curve(d, d / "learning_curve.png", x_label="ES generations")
-    print(f"Model written to {d / 'model.zip'} (best evaluation: {d / 'best_model.zip'})")
+    logs.info(f"Model written to {d / 'model.zip'} (best evaluation: {d / 'best_model.zip'})")
     if hydra_dir is not None:
         atomic_write(hydra_dir / "model_dir.txt", lambda p: p.write_text(str(d.resolve()) + "\n"))
     return d

@@ -20,7 +20,7 @@ CASES = [
     (["mc", "--seed", "-1"], "seed must be a non-negative integer, got -1; pass e.g. --seed 0"),
     (["mc", "mc.chunk_size=0"], "mc.chunk_size must be a positive integer, got 0"),
     (["mc", "mc.workers=0"], "mc.workers must be a positive integer, got 0; pass e.g. --workers 2"),
-    (["mc", "foo=1"], "unknown config key 'foo'; check its spelling: the config has keys seed, threads, plant,"),
+    (["mc", "foo=1"], "unknown config key 'foo'; check its spelling: the config has keys seed, threads, out_dir, plant,"),
     (["mc", "sim.Fmax=3"], "unknown config key 'sim.Fmax'; did you mean 'sim.F_max'? sim has keys dt, duration, F_max"),
     (["mc", "sim.dt=0"], "sim.dt must be a positive finite number, got 0.0; pass e.g. sim.dt=0.01"),
     (["mc", "sim.F_max=-5"], "sim.F_max must be a positive finite number, got -5.0; pass e.g. sim.F_max=20.0"),
@@ -51,7 +51,15 @@ CASES = [
     (["mc", "disturbance.zdot.kappa=0"], "kappa must be positive"),
     (["mc", "uncertainty.spread=bogus"], "uncertainty.spread must be 'std' or 'variance'"),
     (["mc", "-m", "controller=pd,nope"], "unknown controller preset 'nope' (controller=nope); choose one of "),
-    (["mc", f"mc.studies_dir={FILE}/studies"], "is a file, not a folder; choose another mc.studies_dir"),
+    (["mc", f"mc.studies_dir={FILE}/studies"], "is a file, not a folder; pass --out DIR (or mc.studies_dir=DIR)"),
+    # a key added with + must exist in the schema (Hydra's + would add it and fipwc would ignore it)
+    (["mc", "+bogus=1"], "unknown config key 'bogus' in '+bogus=1'; check its spelling: the config has keys"),
+    (["mc", "+mc.rnus=100"], "unknown config key 'mc.rnus' in '+mc.rnus=100'; did you mean 'mc.runs'?"),
+    # every output folder: --out, and an explicit hydra.run.dir (Hydra would create it before any check)
+    (["simulate", "--out", f"{FILE}/x"], f"out_dir='{FILE}/x' cannot be created: "),
+    (["simulate", f"hydra.run.dir={FILE}/run"], f"hydra.run.dir='{FILE}/run' cannot be created"),
+    (["mc", "--out", ""], "--out must name a folder, got an empty string; pass e.g. --out results/run1"),
+    (["studies", "show", "no-such-study"], "no study 'no-such-study' in outputs/studies; `fipwc studies` lists"),
     (["mc", "--bogus-option"], "No such option: --bogus-option; see `fipwc mc --help`"),
     # simulate
     (["simulate", "--run", "-1"], "run must be a non-negative integer, got -1; pass e.g. --run 0"),
@@ -66,7 +74,7 @@ CASES = [
     (["train", "agent.actor_layers=[]"], "agent.actor_layers must be a non-empty list"),
     (["train", "agent.learning_rate=nan"], "agent.learning_rate must be a positive number"),
     (["train", "+agent.extra.bogus_kw=1"], "['bogus_kw'] that DDPG does not accept"),
-    (["train", f"train.out_dir={FILE}/models"], "is a file, not a folder; choose another train.out_dir"),
+    (["train", f"train.out_dir={FILE}/models"], "is a file, not a folder; pass --out DIR (or train.out_dir=DIR)"),
     (["train", "agent.features=[state,angels]"], "unknown feature 'angels' in agent.features (did you mean 'angles'?)"),
     (["train", "train.n_envs=0"], "train.n_envs must be a positive integer, got 0"),
     (["train", "agent.residual.base=bogus"], "unknown controller preset 'bogus'; choose one of "),
@@ -121,7 +129,35 @@ def _snapshot(d: Path) -> set[str]:
 
 def test_there_are_at_least_30_cases():
     assert len(CASES) >= 30
-    assert {c[0][0] for c in CASES} == {"mc", "simulate", "train", "evaluate", "compare"}
+    assert {c[0][0] for c in CASES} == {"mc", "simulate", "train", "evaluate", "compare", "studies"}
+
+
+def _read_only_folder() -> Path | None:
+    """A folder no process can create files in, root included (sysfs), or None where there is none."""
+    import tempfile
+
+    d = Path("/sys")
+    try:
+        with tempfile.TemporaryFile(dir=d):
+            return None
+    except OSError:
+        return d if d.is_dir() else None
+
+
+@pytest.mark.parametrize("args", [["simulate", "--out", "{ro}/fipwc"], ["simulate", "hydra.run.dir={ro}/run"],
+                                  ["mc", "--runs", "3", "mc.studies_dir={ro}/studies"]])
+def test_an_unwritable_place_is_one_line_naming_the_path_and_the_fix(workdir, args):
+    """A read-only folder (here sysfs: even root cannot create files there) is refused before Hydra makes
+    its run folder: no traceback, nothing written."""
+    ro = _read_only_folder()
+    if ro is None:
+        pytest.skip("no read-only folder on this machine")
+    before = _snapshot(workdir)
+    r = run_cli([a.format(ro=ro) for a in args], workdir)
+    err = r.stderr.strip()
+    assert r.returncode == 2 and len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert f"{ro}/" in err and "is not writable" in err and "pass --out DIR" in err, err
+    assert _snapshot(workdir) == before
 
 
 @pytest.mark.parametrize("args, fragment", CASES, ids=[" ".join(c[0]) for c in CASES])

@@ -90,7 +90,7 @@ def test_second_compare_reuses_the_studies(report):
     cwd, _ = report
     r = run_cli(ARGS, cwd)
     assert r.returncode == 0, r.stderr
-    assert r.stderr.count("Reusing study") == 4
+    assert r.stdout.count("Reusing the stored study") == 4
 
 
 def test_compare_refuses_mixed_configs_and_corrupt_parts(report, tmp_path, cli):

@@ -1,4 +1,5 @@
-"""``fipwc simulate``: one episode to a trajectory Parquet plus the paper-style figures."""
+"""``fipwc simulate``: one episode to a trajectory Parquet (columns and units in the README) plus the
+paper-style figures; prints the episode reward."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
+from fipwc_cli.logs import info
 from fipwc_cli.report import figures
 from fipwc_cli.results.store import atomic_write, write_text
 from fipwc_cli.sim.episode import episode
@@ -33,4 +35,7 @@ def simulate(cfg: DictConfig, out: Path) -> Path:
     params = ", ".join(f"{k}={v[0]:.4g}" for k, v in res.params.items())
     write_text(out / "episode.md", f"# {label}\n\nSampled parameters: {params}\n\nsteps: {res.steps[0]}, "
                                    f"diverged: {bool(res.diverged[0])}\n")
+    info(f"Episode reward {res.reward[0]:,.4f} ({ctrl.name}, {cfg.disturbance.name}, seed {seed} run {run}, "
+         f"{res.steps[0]} steps{', diverged' if res.diverged[0] else ''}; {params})")
+    info(f"Trajectory and figures written to {out}")
     return out

@@ -8,20 +8,20 @@ Parquet results and, for the run whose reward is closest to the study's mean
 (as the paper chose its figures), that run's trajectory.
 
 Render phase (:mod:`fipwc_cli.report.render`) reads only those Parquet files, so
-``fipwc compare --from DIR`` rebuilds the same tables without simulating.
+``fipwc compare --from DIR`` rebuilds the same tables without simulating. This is command code: it
+composes the services (study, episode, report); nothing under ``report/`` imports it.
 """
 
 from __future__ import annotations
 
-import json
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from fipwc_cli.config import ConfigError
+from fipwc_cli.logs import info
 from fipwc_cli.results import store
 
 
@@ -54,10 +54,7 @@ def check_compare_config(cfg: DictConfig) -> None:
         return
     if not c.controllers or not c.scenarios:
         raise ConfigError("compare.controllers and compare.scenarios must each name at least one entry")
-    from fipwc_cli.validate import check_config, compose
-
-    for ovs in study_overrides(cfg, []):
-        check_config("mc", compose(ovs))
+    # Each study's own config is checked by fipwc_cli.validate (as `fipwc mc` would check it), before Hydra runs.
 
 
 def study_overrides(cfg: DictConfig, base: list[str]) -> list[list[str]]:
@@ -74,7 +71,7 @@ def _compose(ovs: list[str]) -> DictConfig:
         from hydra import compose
 
         return compose(config_name="config", overrides=ovs)
-    from fipwc_cli.validate import compose as standalone
+    from fipwc_cli.composition import compose as standalone
 
     return standalone(ovs)
 
@@ -103,11 +100,7 @@ def compute(cfg: DictConfig, out: Path, base: list[str]) -> None:
         OmegaConf.set_struct(scfg, False)
         scfg.mc.progress = cfg.mc.progress
         spec = spec_from_cfg(scfg)
-        if (spec.directory / store.RESULTS).exists():
-            print(f"Reusing study {spec.study}", file=sys.stderr)
-            d = spec.directory
-        else:
-            d = run_study(scfg)
+        d = run_study(scfg)  # reuses a complete study of the same identity, and says so
         dest = out / "studies" / spec.study
         # With mc.studies_dir=<report>/studies (one folder per experiment) the study is already in place.
         if dest.resolve() != d.resolve():
@@ -140,35 +133,5 @@ def compare(cfg: DictConfig, out: Path, base_overrides: list[str] | None = None)
         compute(cfg, out, _base_overrides() if base_overrides is None else base_overrides)
         render(out, out, allow_mixed=bool(cfg.compare.allow_mixed), figures=bool(cfg.compare.figures),
                resamples=int(cfg.mc.bootstrap))
-    print(f"Report written to {out} (README.md links the tables and figures)")
-    return out
-
-
-def studies_in(src: Path) -> dict[str, Path]:
-    """Study folders under ``src``: ``src/studies/*``, any folder with results.parquet, and the
-    study folders named by ``study_dir.txt`` pointers (written by `fipwc mc` into its Hydra folder)."""
-    found: dict[str, Path] = {}
-    for d in sorted((src / "studies").glob("*")) if (src / "studies").is_dir() else []:
-        if d.is_dir() and not (d / store.RESULTS).exists():
-            raise store.StudyError(f"study {d} has no results.parquet (missing or unfinished); rerun "
-                                   f"`fipwc compare` without --from, or remove that folder")
-    for f in sorted(src.rglob(store.RESULTS)):
-        found.setdefault(f.parent.name, f.parent)
-    for ptr in sorted(src.rglob("study_dir.txt")):
-        d = Path(ptr.read_text().strip())
-        if (d / store.RESULTS).exists():
-            found.setdefault(d.name, d)
-        else:
-            raise store.StudyError(f"{ptr} points to {d}, which has no results.parquet; rerun that study "
-                                   f"(with --resume) or remove the pointer")
-    return found
-
-
-def load_identities(studies: dict[str, Path]) -> dict[str, dict]:
-    out = {}
-    for sid, d in studies.items():
-        f = d / store.IDENTITY
-        if not f.exists():
-            raise store.StudyError(f"study {d} has no {store.IDENTITY}, so its config is unknown; rerun it")
-        out[sid] = json.loads(f.read_text())
+    info(f"Report written to {out} (README.md links the tables and figures)")
     return out

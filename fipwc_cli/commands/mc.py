@@ -1,0 +1,48 @@
+"""``fipwc mc`` and ``fipwc evaluate``: one Monte Carlo study (run, continued or reused), then its summary."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from omegaconf import DictConfig
+
+from fipwc_cli.logs import info
+from fipwc_cli.results import store
+from fipwc_cli.study import run_study
+
+
+def mc(cfg: DictConfig, hydra_dir: Path | None) -> Path:
+    """Run the study ``cfg`` describes, point ``hydra_dir`` at it, print and log its summary."""
+    d = run_study(cfg, resume_hint="rerun the same command with --resume")
+    if hydra_dir is not None:
+        # A pointer from the Hydra job folder to its study, so `compare --from` can gather a multirun.
+        store.atomic_write(hydra_dir / "study_dir.txt", lambda p: p.write_text(str(d.resolve()) + "\n"))
+    print_summary(d)
+    info(f"Study written to {d}")
+    return d
+
+
+def summary_line(s: dict) -> str:
+    """The summary of ``_summary.json`` in one line (for logs and ``fipwc studies``)."""
+    r = s["reward"]
+    return (f"{s['study']}: {s['controller']} / {s['scenario']}, {r['runs']} runs, seed {s['seed']}: mean "
+            f"{r['mean']:,.2f}, std {r['std']:,.2f}, median {r['median']:,.2f}, P5 {r['p05']:,.2f}, "
+            f"P95 {r['p95']:,.2f}, diverged {r['diverged']}, 95% CI of mean [{r['ci95_low']:,.2f}, "
+            f"{r['ci95_high']:,.2f}]")
+
+
+def print_summary(d: Path) -> None:
+    """The study's summary as a rich table on the console, and as one line in the log file."""
+    from rich.console import Console
+    from rich.table import Table
+
+    s = json.loads((d / store.SUMMARY_JSON).read_text())
+    r = s["reward"]
+    t = Table(title=f"{s['controller']} / {s['scenario']}  ({r['runs']} runs, seed {s['seed']})")
+    for col in ("mean", "std", "median", "p05", "p95", "diverged", "95% CI of mean"):
+        t.add_column(col, justify="right")
+    t.add_row(f"{r['mean']:,.2f}", f"{r['std']:,.2f}", f"{r['median']:,.2f}", f"{r['p05']:,.2f}",
+              f"{r['p95']:,.2f}", str(r["diverged"]), f"[{r['ci95_low']:,.1f}, {r['ci95_high']:,.1f}]")
+    Console(width=max(Console().width, 110)).print(t)
+    info(summary_line(s), file_only=True)

@@ -1,0 +1,54 @@
+"""``fipwc studies``: the stored MC studies as a table, and ``fipwc studies show ID``: one study's summary.
+
+Reads only the studies folder (``_identity.json``, ``_summary.json``); no Hydra run folder is made.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from fipwc_cli.results import store
+from fipwc_cli.results.catalog import find_study, list_studies
+
+
+def list_command(studies_dir: Path) -> int:
+    """Print every stored study (newest first) and return how many there are."""
+    from rich.console import Console
+    from rich.table import Table
+
+    found = list_studies(studies_dir)
+    console = Console(width=max(Console().width, 130))
+    if not found:
+        console.print(f"No studies in {studies_dir} (run `fipwc mc` or `fipwc compare` first, or pass "
+                      f"--studies-dir DIR)", markup=False, highlight=False)
+        return 0
+    t = Table(title=f"Studies in {studies_dir}")
+    for col, just in (("id", "left"), ("controller", "left"), ("scenario", "left"), ("runs", "right"),
+                      ("mean reward", "right"), ("date", "left")):
+        t.add_column(col, justify=just, overflow="fold")
+    for s in found:
+        mean = f"{s.mean:,.2f}" if s.mean is not None else "unfinished"
+        t.add_row(s.study, s.controller or "?", s.scenario or "?", f"{s.runs:,}" if s.runs else "?", mean,
+                  s.date.strftime("%Y-%m-%d %H:%M"))
+    console.print(t)
+    console.print("`fipwc studies show ID` prints one summary (a unique prefix of the id is enough).",
+                  markup=False, highlight=False)
+    return len(found)
+
+
+def show_command(studies_dir: Path, sid: str) -> Path:
+    """Print the summary of study ``sid`` (or say it is unfinished); raises StudyError if there is none."""
+    from fipwc_cli.commands.mc import print_summary
+
+    s = find_study(studies_dir, sid)
+    if not s.complete:
+        parts = len(list((s.directory / store.PARTS).glob("*.parquet")))
+        raise store.StudyError(f"study {s.study} is unfinished ({parts} chunk(s) stored, no results.parquet); "
+                               f"rerun its `fipwc mc` command with --resume")
+    print_summary(s.directory)
+    summ = json.loads((s.directory / store.SUMMARY_JSON).read_text())
+    print(f"open-loop-unstable draws: {summ['open_loop_unstable_runs']}, mean saturation share: "
+          f"{summ['mean_saturated_frac']:.3f}, mean RMS force: {summ['mean_rms_force']:.3f} N")
+    print(f"Folder: {s.directory} (results.parquet, _summary.md, _config.yaml)")
+    return s.directory

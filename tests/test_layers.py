@@ -1,0 +1,105 @@
+"""The command layer flows one way (issue 12, point 11): cli → validate/tasks → commands → services → model.
+
+Imports are read with ``ast`` (module level and inside functions alike: a lazy import is still a
+dependency), so the test needs no import of the package and runs in well under a second.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+PKG = Path(__file__).resolve().parents[1] / "fipwc_cli"
+COMMAND_CODE = ("fipwc_cli.cli", "fipwc_cli.tasks", "fipwc_cli.validate", "fipwc_cli.commands")
+# Services and the model: none of them may reach up into command code.
+BELOW = ("fipwc_cli.report", "fipwc_cli.sim", "fipwc_cli.model", "fipwc_cli.results", "fipwc_cli.controllers",
+         "fipwc_cli.study", "fipwc_cli.train", "fipwc_cli.search", "fipwc_cli.composition", "fipwc_cli.logs",
+         "fipwc_cli.progress", "fipwc_cli.config")
+# The modules of the old circle (cli, tasks, validate, report/compare, report/render) and their neighbours.
+ACYCLIC = (*COMMAND_CODE, "fipwc_cli.report", "fipwc_cli.results", "fipwc_cli.study", "fipwc_cli.composition",
+           "fipwc_cli.logs", "fipwc_cli.progress")
+
+
+def _name(p: Path) -> str:
+    parts = list(p.relative_to(PKG.parent).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+MODULES = {_name(p): p for p in PKG.rglob("*.py") if "conf" not in p.relative_to(PKG).parts}
+
+
+def _under(mod: str, prefixes) -> bool:
+    return any(mod == p or mod.startswith(p + ".") for p in prefixes)
+
+
+def _resolve(target: str) -> str | None:
+    while target and target not in MODULES:
+        target = target.rpartition(".")[0]
+    return target or None
+
+
+def imports_of(mod: str) -> set[str]:
+    """The fipwc_cli modules ``mod`` imports (``from pkg import name`` counts as ``pkg.name`` if a module)."""
+    p = MODULES[mod]
+    pkg = mod if p.name == "__init__.py" else mod.rpartition(".")[0]
+    found = set()
+    for node in ast.walk(ast.parse(p.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            found.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                up = pkg.split(".")[: len(pkg.split(".")) - node.level + 1]
+                base = ".".join([*up, *([node.module] if node.module else [])])
+            found.update(f"{base}.{a.name}" if f"{base}.{a.name}" in MODULES else base for a in node.names)
+    out = {_resolve(t) for t in found if t.startswith("fipwc_cli")}
+    return {m for m in out if m and m not in (mod, "fipwc_cli")}
+
+
+GRAPH = {m: imports_of(m) for m in MODULES}
+
+
+def test_services_and_model_never_import_command_code():
+    bad = {m: sorted(d for d in deps if _under(d, COMMAND_CODE))
+           for m, deps in GRAPH.items() if _under(m, BELOW)}
+    assert not {m: d for m, d in bad.items() if d}, "a service imports command code"
+
+
+def test_report_renders_without_command_code_or_simulation():
+    for m, deps in GRAPH.items():
+        if _under(m, ("fipwc_cli.report",)):
+            assert not [d for d in deps if _under(d, (*COMMAND_CODE, "fipwc_cli.study", "fipwc_cli.sim"))], m
+
+
+def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """One import cycle of ``graph`` as a path ``[a, b, ..., a]``, or None (depth-first search)."""
+    state: dict[str, int] = {}  # 1: on the current path, 2: done
+
+    def visit(m: str, path: list[str]) -> list[str] | None:
+        state[m] = 1
+        for d in sorted(graph.get(m, ())):
+            if state.get(d) == 1:
+                return [*path[path.index(d):], d]
+            if d not in state and (c := visit(d, [*path, d])):
+                return c
+        state[m] = 2
+        return None
+
+    for m in sorted(graph):
+        if m not in state and (c := visit(m, [m])):
+            return c
+    return None
+
+
+def test_no_import_cycles_in_the_command_layer_and_its_services():
+    sub = {m: {d for d in deps if _under(d, ACYCLIC)} for m, deps in GRAPH.items() if _under(m, ACYCLIC)}
+    assert find_cycle(sub) is None, " -> ".join(find_cycle(sub))
+
+
+def test_the_checker_sees_cycles_and_lazy_imports():
+    """The old circle (validate imported cli lazily; report.render and report.compare imported each other)
+    would be caught: function-local imports count, and a cycle is found."""
+    assert "fipwc_cli.paths" in GRAPH["fipwc_cli.composition"]  # a lazy import inside compose()
+    assert "fipwc_cli.commands.compare" in GRAPH["fipwc_cli.validate"]
+    assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+    assert find_cycle({"a": {"b"}, "b": set()}) is None
