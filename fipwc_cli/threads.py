@@ -3,7 +3,8 @@
 ``threads`` in the config: ``null`` (auto) gives each job ``cores // parallel jobs`` threads, where
 the number of parallel jobs is the joblib launcher's ``n_jobs`` (or 1); under submitit the job's
 ``cpus_per_task``; an integer sets it. It applies to torch (policy forward passes and training,
-unless ``train.torch_threads`` says otherwise), to numba, and to the BLAS pools (threadpoolctl).
+unless ``train.torch_threads`` says otherwise), to numba and to the OpenMP pools (threadpoolctl); BLAS
+always gets one thread (see :func:`configure_threads`).
 """
 
 from __future__ import annotations
@@ -40,6 +41,9 @@ def configure_threads(cfg: DictConfig, launcher: dict | None = None) -> int:
         from threadpoolctl import threadpool_limits
 
         threadpool_limits(n)
+        # BLAS only ever sees small per-step products here (policy MLPs, ES populations): a second
+        # thread made a 1024·64·64 product 4.5x slower with the other core busy (1,140 µs against 250 µs).
+        threadpool_limits(1, user_api="blas")
     except ImportError:
         pass
     import sys
@@ -50,3 +54,14 @@ def configure_threads(cfg: DictConfig, launcher: dict | None = None) -> int:
         torch.set_num_threads(n)
     os.environ["FIPWC_THREADS"] = str(n)
     return n
+
+
+def spare_core() -> bool:
+    """Whether the machine has a core that nothing is running on (1-minute load average, this process
+    included, at least one below the core count). Thread pools whose regions are short gain nothing
+    when their threads must wait for a busy core (see :mod:`fipwc_cli.sim.kernel`)."""
+    try:
+        load = os.getloadavg()[0]
+    except OSError:  # not available on this platform: assume the cores are ours
+        return True
+    return load <= (os.cpu_count() or 1) - 1 + 0.5

@@ -1,9 +1,10 @@
 """A trained stable-baselines3 actor (DDPG, TD3 or SAC) as a batch controller.
 
-One batched forward pass per step serves every run of a chunk: the actor is
-called directly on a float32 tensor under ``torch.inference_mode()``, with no SB3
-per-sample overhead (no ``predict`` bookkeeping, no numpy ↔ torch round trips
-per run). Its output is the normalised action a ∈ [−1, 1]; the force is
+One batched forward pass per step serves every run of a chunk. A small MLP actor (TD3/DDPG, or SAC's
+deterministic action; hidden layers up to 256 units) runs in numpy with the model's weights
+(:mod:`fipwc_cli.controllers.mlp`); any other actor is called directly on a float32 tensor under
+``torch.inference_mode()``, with no SB3 per-sample overhead. Its output is the normalised action
+a ∈ [−1, 1]; the force is
 ``a · F_max`` [N] (in general the model's recorded action map, :mod:`fipwc_cli.controllers.action`: a plain
 policy keeps the bound it trained with; a model without one uses ``sim.F_max``, or 20 N when
 ``sim.F_max`` is null). Observations are built by :func:`fipwc_cli.transition.observe`,
@@ -136,17 +137,25 @@ def model_inputs(model) -> tuple[tuple[str, ...], ActionMap]:
 class PolicyController:
     """``u = ActionMap(x, a)`` for a torch actor ``a`` (inputs (N, d) float32 → actions (N, 1) in [−1, 1]).
 
+    An MLP actor up to :data:`~fipwc_cli.controllers.mlp.MAX_WIDTH` units wide is evaluated in numpy with
+    the model's weights (:mod:`fipwc_cli.controllers.mlp`; it matches ``model.predict`` to ~1e-7, tested to
+    1e-6); ``numpy=False`` or any other actor uses torch.
+
     The inputs are :func:`fipwc_cli.features.compute` of the state, the previous state and the last
     action, so the controller remembers the previous step; the batch engine calls :meth:`reset`
     before each rollout.
     """
 
     def __init__(self, actor, F_max: float | None, bound: float, name: str = "policy", deterministic_kw: bool = False,
-                 source: str = "", features=feats.RAW, action_map=None, steps: int = 1000) -> None:
+                 source: str = "", features=feats.RAW, action_map=None, steps: int = 1000, numpy: bool = True) -> None:
         import torch
+
+        from fipwc_cli.controllers.mlp import from_sb3_actor
 
         self.torch = torch
         self.actor = actor.eval()
+        # Small actors run in numpy (controllers.mlp): no torch call per step. None: the actor stays in torch.
+        self.mlp = from_sb3_actor(self.actor, deterministic_kw) if numpy else None
         self.device = next(actor.parameters()).device
         self.F_max = F_max
         self.bound = bound
@@ -160,6 +169,8 @@ class PolicyController:
 
     def actions(self, obs: np.ndarray) -> np.ndarray:
         """Normalised actions (N,) for float32 inputs (N, d): one forward pass per block of BLOCK rows."""
+        if self.mlp is not None:
+            return np.clip(self.mlp.actions(obs), -1.0, 1.0)
         n = obs.shape[0]
         padded = np.zeros((-(-n // BLOCK) * BLOCK, obs.shape[1]), dtype=np.float32)
         padded[:n] = obs

@@ -28,7 +28,11 @@ import numpy as np
 from numba import njit, prange
 from numba.extending import register_jitable
 
+from fipwc_cli.threads import spare_core
 from fipwc_cli.transition import PARALLEL_MIN_RUNS, step_scalar
+
+STEP_PARALLEL_MIN_RUNS = 4096
+"""Smallest batch whose per-step calls may use the thread pool (an ES population: 32 × 200 rows)."""
 
 
 @register_jitable(inline="always")
@@ -180,9 +184,17 @@ class Chunk:
         self.nsat = np.zeros(n, dtype=np.int64)
         self.F = np.zeros(n)
         self.r = np.zeros(n)
+        self._step_kernel = None  # chosen at the first step, kept for the chunk
 
     def _parallel(self) -> bool:
         return self.n >= PARALLEL_MIN_RUNS and numba.get_num_threads() > 1
+
+    def _parallel_steps(self) -> bool:
+        """Per-step calls run in parallel only for big batches and when a core is idle: each call is a
+        thread-pool region, and a region waits for its slowest thread. With the other core busy, 1,000
+        regions per chunk cost 5.1 ms each against 0.4 ms serial (1,000 runs, measured), where the fused
+        kernel's one region per chunk loses only its share of the busy core."""
+        return self.n >= STEP_PARALLEL_MIN_RUNS and numba.get_num_threads() > 1 and spare_core()
 
     def run_linear(self, K: np.ndarray) -> None:
         """All steps under ``u = −K x``; ``K`` (6,) for every run or (N, 6) per run."""
@@ -197,6 +209,7 @@ class Chunk:
         """Step ``k`` of every run for requested forces ``u`` (N,); ``self.F``/``self.r`` get the step's
         applied force and reward (0 for runs that diverged earlier)."""
         u = np.ascontiguousarray(u, dtype=np.float64).reshape(self.n)
-        kern = _step_parallel if self._parallel() else _step_serial
-        kern(u, self.x, self.y, self.oxi, int(k), self.alive, *self.params, self.pc, self.ou, *self.reward,
+        if self._step_kernel is None:
+            self._step_kernel = _step_parallel if self._parallel_steps() else _step_serial
+        self._step_kernel(u, self.x, self.y, self.oxi, int(k), self.alive, *self.params, self.pc, self.ou, *self.reward,
              *self.limit, self.total, self.nsteps, self.max_abs, self.sumF2, self.maxF, self.nsat, self.F, self.r)

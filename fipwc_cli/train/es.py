@@ -35,6 +35,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from fipwc_cli import features as feats
 from fipwc_cli.config import ConfigError
+from fipwc_cli.controllers.mlp import ACTS, MLP
 from fipwc_cli.results.store import atomic_write, write_text
 from fipwc_cli.search.population import evaluate as evaluate_population
 from fipwc_cli.sim.batch import Scenario, variant
@@ -50,7 +51,6 @@ ES_DEFAULTS = {
     "eval_every": 5,  # generations between validation evaluations and checkpoints
 }
 
-ACTS = {"tanh": np.tanh, "relu": lambda v: np.maximum(v, 0.0), "elu": lambda v: np.where(v > 0, v, np.expm1(v))}
 
 
 def es_settings(cfg: DictConfig) -> dict:
@@ -117,9 +117,8 @@ class PopulationMLP:
     """Batch controller for C candidates × R runs (rows ``c·R + r``), each candidate with its own weights."""
 
     def __init__(self, thetas: np.ndarray, shapes, act: str, features, u_map, steps: int, runs: int) -> None:
-        self.layers = unflatten(np.asarray(thetas), shapes)
+        self.mlp = MLP(unflatten(np.asarray(thetas), shapes), act)
         self.C, self.R = thetas.shape[0], runs
-        self.act = ACTS[act]
         self.history = feats.History(features, steps)
         self.u_map = u_map
         self.name = "es-population"
@@ -128,11 +127,7 @@ class PopulationMLP:
         self.history.reset(n)
 
     def actions(self, f: np.ndarray) -> np.ndarray:
-        h = f.astype(np.float64).reshape(self.C, self.R, -1)
-        for j, (W, b) in enumerate(self.layers):
-            h = np.matmul(h, W) + b[:, None, :]
-            h = self.act(h) if j < len(self.layers) - 1 else np.tanh(h)
-        return h.reshape(-1)
+        return self.mlp.forward(f)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         a = self.actions(self.history.inputs(x))

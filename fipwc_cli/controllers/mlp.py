@@ -1,0 +1,101 @@
+r"""Small MLP actors in numpy: the one forward pass that ES candidates and trained policies share.
+
+``a = tanh(W_L · act(… act(W_1 f + b_1) …) + b_L)`` on inputs f (N, d), in float64, with one weight set per
+*group* of rows (an ES population: group c is rows ``c·R … (c+1)·R − 1``; a trained policy: one group).
+
+For a stable-baselines3 actor (:func:`from_sb3_actor`) the weights are the model's float32 weights read as
+float64, so the actions match ``model.predict`` to about 1e-7 (torch rounds each product to float32), not
+bit for bit. The batch engine calls this instead of torch for actors up to :data:`MAX_WIDTH` units wide:
+a 64·64 actor's 1,000-row forward pass costs ~0.1 ms here against ~1 ms for torch on a busy core.
+
+A row's action must not depend on how many rows share its call (a study's numbers must not depend on
+its chunk size). BLAS blocks a product by its shape, so :meth:`MLP.actions` evaluates a trained policy in
+zero-padded blocks of :data:`BLOCK` rows: every row always meets the same shapes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+ACTS = {"tanh": np.tanh, "relu": lambda v: np.maximum(v, 0.0), "elu": lambda v: np.where(v > 0, v, np.expm1(v))}
+"""Hidden-layer activations by name (agent.activation); the output layer is always tanh."""
+
+MAX_WIDTH = 256
+"""Widest hidden layer evaluated in numpy; wider actors keep torch (its kernels win there)."""
+
+BLOCK = 1024
+"""Rows per padded block for a single-group MLP (module docstring)."""
+
+IDENTITY_EXTRACTORS = ("FlattenExtractor", "PolicyInputs")
+"""SB3 features extractors that pass a flat (d,) input through unchanged."""
+
+
+class MLP:
+    """``layers``: [(W (C, in, out), b (C, out))] per layer, C weight groups; ``act`` a name in :data:`ACTS`."""
+
+    def __init__(self, layers: list[tuple[np.ndarray, np.ndarray]], act: str) -> None:
+        if act not in ACTS:
+            raise ValueError(f"activation must be one of {sorted(ACTS)}, got {act!r}")
+        self.layers = [(np.asarray(W, dtype=np.float64), np.asarray(b, dtype=np.float64)) for W, b in layers]
+        self.groups = self.layers[0][0].shape[0]
+        self.act_name = act
+        self.act = ACTS[act]
+
+    @property
+    def in_dim(self) -> int:
+        return self.layers[0][0].shape[1]
+
+    def forward(self, f: np.ndarray) -> np.ndarray:
+        """Actions (N,) for inputs (N, d), N a multiple of the group count (rows grouped in order)."""
+        h = f.astype(np.float64).reshape(self.groups, -1, f.shape[-1])
+        last = len(self.layers) - 1
+        for j, (W, b) in enumerate(self.layers):
+            h = np.matmul(h, W)
+            h += b[:, None, :]  # in place: the same sums as ``matmul + b``, without a temporary
+            if j == last or self.act_name == "tanh":
+                np.tanh(h, out=h)
+            elif self.act_name == "relu":
+                np.maximum(h, 0.0, out=h)
+            else:
+                h = self.act(h)
+        return h.reshape(-1)
+
+    def actions(self, f: np.ndarray) -> np.ndarray:
+        """Single-group actions (N,) for inputs (N, d), in zero-padded blocks of :data:`BLOCK` rows."""
+        n = f.shape[0]
+        padded = np.zeros((-(-n // BLOCK) * BLOCK, f.shape[1]))
+        padded[:n] = f
+        return np.concatenate([self.forward(padded[s:s + BLOCK]) for s in range(0, len(padded), BLOCK)])[:n]
+
+
+def from_sb3_actor(actor, deterministic_sac: bool) -> MLP | None:
+    """The numpy copy of an SB3 TD3/DDPG actor (``mu``: Linear, act, …, Linear, Tanh) or of a SAC actor's
+    deterministic action (``tanh(mu(latent_pi(f)))``); None when the actor is anything else (state-dependent
+    exploration, other layers, a hidden layer wider than :data:`MAX_WIDTH`), which then stays in torch."""
+    import torch
+
+    names = {torch.nn.Tanh: "tanh", torch.nn.ReLU: "relu", torch.nn.ELU: "elu"}
+    if deterministic_sac:
+        if getattr(actor, "use_sde", False) or not hasattr(actor, "latent_pi"):
+            return None
+        mods = [*actor.latent_pi, actor.mu, torch.nn.Tanh()]
+    else:
+        mods = list(getattr(actor, "mu", []))
+    fe = getattr(actor, "features_extractor", None)
+    if fe is not None and type(fe).__name__ not in IDENTITY_EXTRACTORS:
+        return None  # e.g. ScaledObs (it scales and clamps): not a plain MLP on the inputs
+    lins = mods[0::2]
+    acts = mods[1::2]
+    if not lins or len(lins) != len(acts) or not all(isinstance(m, torch.nn.Linear) for m in lins):
+        return None
+    if not isinstance(acts[-1], torch.nn.Tanh) or any(type(a) not in names for a in acts[:-1]):
+        return None
+    hidden = {names[type(a)] for a in acts[:-1]} or {"tanh"}
+    if len(hidden) != 1 or max((m.out_features for m in lins[:-1]), default=0) > MAX_WIDTH:
+        return None
+    if isinstance(acts[0], torch.nn.ELU) and acts[0].alpha != 1.0:
+        return None
+    layers = [(m.weight.detach().cpu().double().numpy().T[None],
+               (m.bias.detach().cpu().double().numpy() if m.bias is not None else np.zeros(m.out_features))[None])
+              for m in lins]
+    return MLP(layers, hidden.pop())
