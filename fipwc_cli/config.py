@@ -197,6 +197,7 @@ class Config:
     agent: AgentConf = field(default_factory=AgentConf)
     train: TrainConf = field(default_factory=TrainConf)
     compare: CompareConf = field(default_factory=CompareConf)
+    tune: Any = None  # `fipwc tune TARGET` only (conf/tune/<target>.yaml); checked by fipwc_cli.tune.check
 
 
 def controller_preset(name: str) -> dict:

@@ -37,6 +37,10 @@ def run_command(cfg: DictConfig, command: str) -> object:
         from fipwc_cli.commands.compare import compare
 
         return compare(cfg, output_dir())
+    if command == "tune":
+        from fipwc_cli.tune.study import run_tune
+
+        return run_tune(cfg, output_dir())
     raise ValueError(f"unknown command {command!r}")
 
 

@@ -1,16 +1,10 @@
-"""Reproducible search for PD gains (the paper gives none): the default gains, and gains fitted to the paper.
+"""Reproducible search for PD gains (the paper gives none): the fit to the paper's PD rows.
 
-**Default target** (``python -m fipwc_cli.controllers.tune_pd``, ``--target mean``; ``conf/controller/pd.yaml``):
-
-1. Tuning set: runs ``0..runs-1`` of study seed ``--seed`` (default 1000), which is
-   disjoint from the evaluation seeds (0 by default): different (seed, run) streams.
-2. Objective: the mean episode reward, averaged over the paper's two scenarios
-   (all disturbances on, and d_ż off) with the paper's uncertainty, F_max = 20 N.
-   That is the number Table 1 reports, so the baseline is tuned for it.
-3. Search: Nelder-Mead (scipy) over the six gains
-   ``[kp_phi, kd_phi, kp_theta, kd_theta, kp_z, kd_z]`` from several starting points
-   (zero and a few stabilising guesses); the best point found is printed as YAML for
-   ``conf/controller/pd.yaml``.
+**The default gains** (``conf/controller/pd.yaml``, the mean-reward target) are tuned by ``fipwc tune pd``
+(:mod:`fipwc_cli.tune`; Optuna, stored and resumable): the mean episode reward averaged over the paper's
+two scenarios on 200 runs of tuning seed 1000, F_max = 20 N. The Nelder-Mead search that found them
+(formerly ``--target mean`` of this script) is ``fipwc tune pd tune.sampler=nelder_mead``, so there is one
+way to tune; ``--target mean`` now says so and exits.
 
 **Paper target** (``--target paper``; ``conf/controller/pd_paper_fit.yaml``, docs/pd_paper_fit.md). This is
 the one place where numbers are deliberately fitted to the paper's: it asks which reading of the paper, if
@@ -51,12 +45,6 @@ from fipwc_cli.sim.batch import Scenario, rollout
 from fipwc_cli.transition import RewardSpec
 
 NAMES = ("kp_phi", "kd_phi", "kp_theta", "kd_theta", "kp_z", "kd_z")
-STARTS = (
-    (0, 0, 0, 0, 0, 0),
-    (-1, 0, -1, 0, 0, 0),
-    (5, 0.5, 5, 0.5, -1, -1),
-    (10, 1, 10, 1, -2, -2),
-)
 
 
 def scenarios(F_max: float | None = 20.0, sigma_is: str = "diffusion", spread: str = "std",
@@ -66,29 +54,6 @@ def scenarios(F_max: float | None = 20.0, sigma_is: str = "diffusion", spread: s
     no_zdot = dataclasses.replace(d, zdot=dataclasses.replace(d.zdot, enabled=False))
     return [Scenario(PlantParams(), dist, Uncertainty(spread=spread), SimParams(duration=duration, F_max=F_max),
                      RewardSpec()) for dist in (d, no_zdot)]
-
-
-def objective(g: np.ndarray, scs: list[Scenario], seed: int, runs: int) -> float:
-    """Mean reward over the scenarios for gains g (higher is better)."""
-    c = pd(PDGains(**dict(zip(NAMES, map(float, g), strict=True))))
-    return float(np.mean([rollout(c, s, seed, np.arange(runs)).reward.mean() for s in scs]))
-
-
-def tune(seed: int = 1000, runs: int = 200, maxfev: int = 120, verbose: bool = True) -> tuple[np.ndarray, float]:
-    from scipy.optimize import minimize
-
-    scs = scenarios()
-    best_g, best_v = None, -np.inf
-    for x0 in STARTS:
-        res = minimize(lambda g: -objective(g, scs, seed, runs), np.asarray(x0, float), method="Nelder-Mead",
-                       options={"maxfev": maxfev, "xatol": 1e-2, "fatol": 0.5,
-                                "initial_simplex": np.asarray(x0, float) + np.vstack([np.zeros(6),
-                                                                                      np.eye(6)])})
-        if verbose:
-            print(f"start {x0}: objective {-res.fun:,.2f} at {np.round(res.x, 3).tolist()} ({res.nfev} evals)")
-        if -res.fun > best_v:
-            best_g, best_v = res.x, -res.fun
-    return best_g, best_v
 
 
 # ---------------------------------------------------------------------------------------------
@@ -375,7 +340,7 @@ def run_paper_fit(a, out=sys.stdout) -> list[FitResult]:
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--target", choices=("mean", "paper"), default="mean",
-                    help="mean: maximise the mean reward (conf/controller/pd.yaml); paper: fit the paper's PD rows")
+                    help="paper: fit the paper's PD rows; mean (retired): use `fipwc tune pd`")
     ap.add_argument("--seed", type=int, default=1000, help="tuning study seed (disjoint from evaluation)")
     ap.add_argument("--runs", type=int, default=None, help="runs per scenario in the tuning set (200; paper: 150)")
     ap.add_argument("--maxfev", type=int, default=None, help="objective evaluations per start (120; paper: 100)")
@@ -395,13 +360,10 @@ def main(argv: list[str] | None = None) -> None:
             print(f"error: {e}", file=sys.stderr)
             raise SystemExit(2) from None
         return
-    if a.row:
-        print("error: --row sets a fit target; use it with --target paper", file=sys.stderr)
-        raise SystemExit(2)
-    g, v = tune(a.seed, 200 if a.runs is None else a.runs, 120 if a.maxfev is None else a.maxfev)
-    print(f"\nbest objective {v:,.2f}; conf/controller/pd.yaml gains:")
-    for n, x in zip(NAMES, g, strict=True):
-        print(f"  {n}: {x:.4g}")
+    print("error: the mean-reward PD tuning is `fipwc tune pd` (Optuna; `tune.sampler=nelder_mead` is this "
+          "script's former Nelder-Mead search); this script keeps --target paper", file=sys.stderr)
+    raise SystemExit(2)
+
 
 if __name__ == "__main__":
     main()

@@ -1,0 +1,107 @@
+"""Up-front checks of a ``fipwc tune`` config: everything that can be refused is refused before Hydra
+creates a folder or Optuna a database (one-line :class:`ConfigError`, exit code 2)."""
+
+from __future__ import annotations
+
+from omegaconf import DictConfig
+
+from fipwc_cli.config import ConfigError
+from fipwc_cli.tune import CONTROLLER_TARGETS, TARGETS
+
+SAMPLERS = ("tpe", "random", "nelder_mead")
+PRUNERS = ("none", "median", "halving", "threshold")
+SHIPPED = ("zero", "pd", "pd_textbook", "pd_paper_fit", "lqr", "nonlinear", "policy", "ddpg", "best", "ddpg_paper",
+           "td3", "sac", "es")
+"""Preset names that ship with fipwc: a tuning result never overwrites them."""
+EVALUATION_SEED = 0  # `fipwc mc` and `fipwc compare`'s default study seed: never tuned on
+
+
+def check_tune_config(cfg: DictConfig) -> None:
+    """Domain checks of ``cfg.tune`` and of what a trial will run (module docstring)."""
+    from fipwc_cli.tune.space import load_space
+    from fipwc_cli.tune.storage import check_storage, storage_url
+    from fipwc_cli.validate import check_writable
+
+    t = cfg.get("tune")
+    if t is None:
+        raise ConfigError("no tune target; run `fipwc tune TARGET` with TARGET one of " + ", ".join(TARGETS))
+    if t.target not in TARGETS:
+        raise ConfigError(f"unknown tune target {t.target!r}; choose one of {', '.join(TARGETS)}")
+    for key in ("trials", "runs", "n_jobs", "startup_trials"):
+        v = t.get(key)
+        if not (isinstance(v, int) and not isinstance(v, bool) and v > 0):
+            raise ConfigError(f"tune.{key} must be a positive integer, got {v!r}")
+    if int(t.runs) < 2 and t.objective == "paper":
+        raise ConfigError(f"tune.objective=paper needs a standard deviation: tune.runs >= 2, got {t.runs}")
+    if not (isinstance(t.worker, int) and t.worker >= 0):
+        raise ConfigError(f"tune.worker must be a non-negative integer, got {t.worker!r}")
+    _check_seed(cfg)
+    if t.sampler not in SAMPLERS:
+        raise ConfigError(f"tune.sampler must be one of {', '.join(SAMPLERS)}, got {t.sampler!r}")
+    if t.pruner not in PRUNERS:
+        raise ConfigError(f"tune.pruner must be one of {', '.join(PRUNERS)}, got {t.pruner!r}")
+    if t.pruner == "threshold" and t.get("pruner_threshold") is None:
+        raise ConfigError("tune.pruner=threshold needs tune.pruner_threshold (a validation mean, e.g. -300)")
+    if t.objective not in ("mean", "paper") or (t.objective == "paper" and t.target != "pd"):
+        raise ConfigError(f"tune.objective must be mean{' or paper' if t.target == 'pd' else ''} for target "
+                          f"{t.target!r}, got {t.objective!r}")
+    from fipwc_cli.sim.batch import VARIANTS
+
+    bad = [s for s in t.scenarios if s not in VARIANTS]
+    if bad or not t.scenarios:
+        raise ConfigError(f"tune.scenarios must be a non-empty list of {list(VARIANTS)}, got {list(t.scenarios)}")
+    if t.objective == "paper" and sorted(t.scenarios) != ["no_zdot", "paper"]:
+        raise ConfigError("tune.objective=paper fits both of the paper's PD rows: tune.scenarios=[paper,no_zdot]")
+    params = load_space(cfg)
+    if t.sampler == "nelder_mead" and any(p.kind != "float" for p in params):
+        raise ConfigError("tune.sampler=nelder_mead searches continuous parameters only; use tune.sampler=tpe "
+                          "for integer or categorical ones")
+    check_storage(storage_url(cfg))
+    check_writable(str(t.out_dir), "tune.out_dir")
+    check_writable(str(preset_root(cfg)), "tune.preset_dir")
+    if str(t.preset).strip() in ("", *SHIPPED):
+        raise ConfigError(f"tune.preset={t.preset!r} would replace a shipped preset; choose a new name "
+                          f"(e.g. tune.preset={t.target}_tuned)")
+    if t.target in CONTROLLER_TARGETS:
+        from fipwc_cli.study import controller_from_cfg, scenario_from_cfg
+
+        controller_from_cfg(cfg, scenario_from_cfg(cfg))
+    else:
+        from fipwc_cli.train.presets import check_train_config
+
+        check_train_config(cfg)
+
+
+def _check_seed(cfg: DictConfig) -> None:
+    """The tuning seed must share no run with the evaluation seed, training's validation seed or its streams."""
+    from fipwc_cli.train.vecenv import TRAIN_STREAM_BASE
+
+    s = cfg.tune.seed
+    if not (isinstance(s, int) and not isinstance(s, bool) and s >= 0):
+        raise ConfigError(f"tune.seed must be a non-negative integer, got {s!r}; pass e.g. --seed 1000")
+    taken = {EVALUATION_SEED: "the evaluation seed of fipwc mc and compare",
+             int(cfg.train.eval_seed): "training's validation seed (train.eval_seed)"}
+    if s in taken:
+        raise ConfigError(f"tune.seed={s} is {taken[s]}; tune on a disjoint seed, e.g. --seed 1000")
+    if s >= TRAIN_STREAM_BASE:
+        raise ConfigError(f"tune.seed={s} may be a training stream (seeds >= {TRAIN_STREAM_BASE:,}); "
+                          f"pass e.g. --seed 1000")
+
+
+def preset_root(cfg: DictConfig):
+    """The conf/ folder the preset is written to (``tune.preset_dir``, else the one fipwc reads)."""
+    from pathlib import Path
+
+    from fipwc_cli.paths import conf_dir
+
+    return Path(str(cfg.tune.preset_dir)) if cfg.tune.preset_dir else conf_dir()
+
+
+def check_overrides(overrides: list[str], multirun: bool) -> None:
+    """Compose every job of the command (each value of a sweep) and check it (cli.py calls this)."""
+    from fipwc_cli.validate import check_config, compose, expand
+
+    for ovs in expand(overrides, multirun):
+        cfg = compose(ovs)
+        check_config("tune", cfg)
+        check_tune_config(cfg)

@@ -1,0 +1,86 @@
+"""Where a study lives: an Optuna RDB storage URL, checked before anything is written.
+
+The default is ``sqlite:///<tune.out_dir>/<tune.name>.db`` (a path relative to the working folder).
+Any SQLAlchemy URL that Optuna's ``RDBStorage`` accepts works (``postgresql://user@host/db``,
+``mysql+pymysql://...``), provided its driver is installed. Several processes may share one storage:
+Optuna hands each trial a unique number and every write is a transaction.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from omegaconf import DictConfig
+
+from fipwc_cli.config import ConfigError
+
+SQLITE_TIMEOUT_S = 60  # seconds a writer waits for another process's lock before failing
+
+
+def storage_url(cfg: DictConfig) -> str:
+    t = cfg.tune
+    return str(t.storage) if t.storage else f"sqlite:///{Path(str(t.out_dir)) / str(t.name)}.db"
+
+
+def sqlite_path(url: str) -> Path | None:
+    """The database file of a ``sqlite://`` URL (None for other back-ends)."""
+    from sqlalchemy.engine import make_url
+
+    u = make_url(url)
+    return Path(u.database) if u.get_backend_name() == "sqlite" and u.database else None
+
+
+def check_storage(url: str) -> None:
+    """A one-line :class:`ConfigError` unless ``url`` is a storage Optuna can open and write.
+
+    Checked without creating anything: the URL parses, names a SQLAlchemy dialect whose driver imports,
+    and, for SQLite, names a file (not ``:memory:``, which no second process or rerun could see) in a
+    folder that can be created and written.
+    """
+    from sqlalchemy.engine import make_url
+    from sqlalchemy.exc import ArgumentError, NoSuchModuleError
+
+    hint = "pass e.g. tune.storage=sqlite:///outputs/tune/pd.db or postgresql://user@host/db"
+    try:
+        u = make_url(url)
+    except (ArgumentError, ValueError):
+        raise ConfigError(f"tune.storage={url!r} is not a database URL; {hint}") from None
+    try:
+        dialect = u.get_dialect()
+        dialect.import_dbapi()
+    except NoSuchModuleError:
+        raise ConfigError(f"tune.storage={url!r}: unknown database back-end {u.drivername!r}; {hint}") from None
+    except ImportError as e:
+        raise ConfigError(f"tune.storage={url!r}: its driver is not installed ({e}); install it or {hint}") from None
+    if u.get_backend_name() != "sqlite":
+        return
+    if not u.database or u.database == ":memory:":
+        raise ConfigError(f"tune.storage={url!r} is an in-memory SQLite database, which a rerun cannot continue; "
+                          f"{hint}")
+    p = Path(u.database).absolute()
+    if p.exists():
+        if not p.is_file():
+            raise ConfigError(f"tune.storage={url!r}: {p} is not a file; {hint}")
+        if not os.access(p, os.R_OK | os.W_OK):
+            raise ConfigError(f"tune.storage={url!r}: {p} is not writable; {hint}")
+        return
+    from fipwc_cli.validate import check_writable
+
+    try:
+        check_writable(str(p.parent), "tune.storage")
+    except ConfigError:
+        raise ConfigError(f"tune.storage={url!r} is not writable (cannot create {p}); {hint}") from None
+
+
+def open_storage(url: str):
+    """Optuna's RDB storage for ``url`` (a SQLite file and its folder are created)."""
+    import optuna
+
+    kw = {}
+    p = sqlite_path(url)
+    if p is not None:
+        p.absolute().parent.mkdir(parents=True, exist_ok=True)
+        # Processes sharing the file queue on its lock instead of failing at once.
+        kw = {"connect_args": {"timeout": SQLITE_TIMEOUT_S}}
+    return optuna.storages.RDBStorage(url, engine_kwargs=kw)
