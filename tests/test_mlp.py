@@ -105,3 +105,26 @@ def test_a_row_does_not_depend_on_its_batch():
     whole = mlp.actions(obs)
     for a, b in ((0, 1), (1, 700), (700, 2100), (2100, len(obs))):
         np.testing.assert_array_equal(mlp.actions(obs[a:b]), whole[a:b])
+
+
+@pytest.mark.parametrize("cls, layers, act, kw", [(TD3, (64, 64), "relu", {}), (TD3, (16,), "tanh", {}),
+                                                  (SAC, (32, 32), "elu", {}), (SAC, (16,), "relu", {"use_sde": True}),
+                                                  (TD3, (MAX_WIDTH + 1,), "relu", {})])
+def test_file_read_straight_into_numpy_equals_the_loaded_model(tmp_path, cls, layers, act, kw):
+    """load_policy_controller reads a plain MLP's weights from the file without building the model; the result
+    is the same computation as wrapping the loaded model. Files it cannot read that way load the model."""
+    from fipwc_cli.controllers.policy import load_policy_controller, load_sb3_model
+
+    m = model(cls, layers, act, scale=0.2, **kw)
+    path = tmp_path / "m.zip"
+    m.save(path)
+    sim, reward = SimParams(), RewardSpec()
+    light = load_policy_controller(str(path), sim, reward)
+    full = controller_from_model(load_sb3_model(str(path))[0], sim, reward)
+    plain = not kw and max(layers) <= MAX_WIDTH
+    assert (light.actor is None) == plain
+    assert (light.mlp is None) == (full.mlp is None) == (not plain)
+    x = inputs(300).astype(np.float64)
+    light.reset(300)
+    full.reset(300)
+    np.testing.assert_array_equal(light(x), full(x))

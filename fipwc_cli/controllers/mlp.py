@@ -99,3 +99,30 @@ def from_sb3_actor(actor, deterministic_sac: bool) -> MLP | None:
                (m.bias.detach().cpu().double().numpy() if m.bias is not None else np.zeros(m.out_features))[None])
               for m in lins]
     return MLP(layers, hidden.pop())
+
+
+def from_sb3_state_dict(state: dict, activation, sac: bool) -> MLP | None:
+    """The same MLP as :func:`from_sb3_actor`, read from a saved policy's state dict (``policy.pth``) without
+    building the SB3 model: ``fipwc evaluate`` and ``mc`` then skip the model's construction (its optimizers
+    alone cost 2.4 s here). ``activation`` is the policy's ``activation_fn`` class (SB3's default: ReLU).
+    None when the actor is not a plain MLP (then the caller loads the whole model)."""
+    import torch
+
+    names = {torch.nn.Tanh: "tanh", torch.nn.ReLU: "relu", torch.nn.ELU: "elu"}
+    act = names.get(activation or torch.nn.ReLU)
+    actor = {k[len("actor."):]: v for k, v in state.items() if k.startswith("actor.") and not k.startswith("actor_")}
+    if act is None or any(k.startswith("features_extractor.") for k in actor):
+        return None  # another activation, or an extractor with weights or buffers (e.g. ScaledObs)
+    prefix, tail = ("latent_pi.", ["mu.weight"]) if sac else ("mu.", [])
+    idx = sorted({int(k.split(".")[1]) for k in actor if k.startswith(prefix) and k.endswith(".weight")})
+    keys = [f"{prefix}{i}" for i in idx] + [t.rsplit(".", 1)[0] for t in tail]
+    expected = {f"{k}.{w}" for k in keys for w in ("weight", "bias")}
+    allowed = expected | ({"log_std.weight", "log_std.bias"} if sac else set())
+    if not keys or set(actor) - allowed or not expected <= set(actor):
+        return None  # other modules (state-dependent exploration, a clipped mean, ...)
+    if not sac and idx != list(range(0, 2 * len(idx), 2)):
+        return None
+    layers = [(actor[f"{k}.weight"].double().numpy().T[None], actor[f"{k}.bias"].double().numpy()[None]) for k in keys]
+    if max((W.shape[2] for W, _ in layers[:-1]), default=0) > MAX_WIDTH:
+        return None
+    return MLP(layers, act)

@@ -126,12 +126,33 @@ def model_inputs(model) -> tuple[tuple[str, ...], ActionMap]:
     """The policy inputs and action map a model was trained with (recorded in its policy kwargs).
 
     Models without that record (plain SB3 models, or ``obs_scale`` ones) see the raw observation
-    and act as ``a · F_max`` (``a · 20 N`` when ``sim.F_max`` is null).
+    and act as ``a · F_max`` (``a · 20 N`` when ``sim.F_max`` is null). ``model`` may also be the
+    policy kwargs dict itself (a model file read without building the model).
     """
-    kw = (getattr(model, "policy_kwargs", None) or {}).get("features_extractor_kwargs") or {}
+    pk = model if isinstance(model, dict) else getattr(model, "policy_kwargs", None)
+    kw = (pk or {}).get("features_extractor_kwargs") or {}
     if "features" not in kw:
         return feats.RAW, ActionMap()
     return feats.check(kw["features"]), ActionMap.from_dict(kw.get("action_map"))
+
+
+def _check_spaces(features, obs_shape, act_shape, source: str) -> None:
+    want = (feats.dim(features),)
+    if tuple(obs_shape) != want:
+        raise PolicyError(f"{source or 'the model'} expects inputs of shape {tuple(obs_shape)}, "
+                          f"but its recorded features {list(features)} give {want}; the file does not match its "
+                          f"feature set (retrain it, or it was trained on another environment)")
+    if tuple(act_shape) != (1,):
+        raise PolicyError(f"{source or 'the model'} has actions of shape {tuple(act_shape)}, FIPWC needs (1,)")
+
+
+def _build_map(amap: ActionMap, plant, sim, reward, source: str):
+    from fipwc_cli.model.params import PlantParams
+
+    try:
+        return amap.build(plant or PlantParams(), sim, reward)
+    except ControllerError as e:
+        raise PolicyError(f"{source or 'the model'}: its base law is invalid ({e})") from None
 
 
 class PolicyController:
@@ -147,16 +168,20 @@ class PolicyController:
     """
 
     def __init__(self, actor, F_max: float | None, bound: float, name: str = "policy", deterministic_kw: bool = False,
-                 source: str = "", features=feats.RAW, action_map=None, steps: int = 1000, numpy: bool = True) -> None:
-        import torch
+                 source: str = "", features=feats.RAW, action_map=None, steps: int = 1000, numpy: bool = True,
+                 mlp=None) -> None:
+        if mlp is None:
+            import torch
 
-        from fipwc_cli.controllers.mlp import from_sb3_actor
+            from fipwc_cli.controllers.mlp import from_sb3_actor
 
-        self.torch = torch
-        self.actor = actor.eval()
-        # Small actors run in numpy (controllers.mlp): no torch call per step. None: the actor stays in torch.
-        self.mlp = from_sb3_actor(self.actor, deterministic_kw) if numpy else None
-        self.device = next(actor.parameters()).device
+            self.torch = torch
+            actor = actor.eval()
+            self.device = next(actor.parameters()).device
+            # Small actors run in numpy (controllers.mlp): no torch call per step. None: the actor stays in torch.
+            mlp = from_sb3_actor(actor, deterministic_kw) if numpy else None
+        self.actor = actor  # None when read from a file straight into numpy (load_policy_controller)
+        self.mlp = mlp
         self.F_max = F_max
         self.bound = bound
         self.name = name
@@ -200,24 +225,49 @@ def controller_from_model(model, sim, reward, source: str = "", plant=None) -> P
     """Wrap an in-memory SB3 model's actor (used for evaluation during training too)."""
     from stable_baselines3 import SAC
 
-    from fipwc_cli.model.params import PlantParams
-
     features, amap = model_inputs(model)
-    want = (feats.dim(features),)
-    if model.observation_space.shape != want:
-        raise PolicyError(f"{source or 'the model'} expects inputs of shape {model.observation_space.shape}, "
-                          f"but its recorded features {list(features)} give {want}; the file does not match its "
-                          f"feature set (retrain it, or it was trained on another environment)")
-    if model.action_space.shape != (1,):
-        raise PolicyError(f"{source or 'the model'} has actions of shape {model.action_space.shape}, FIPWC needs (1,)")
-    try:
-        u = amap.build(plant or PlantParams(), sim, reward)
-    except ControllerError as e:
-        raise PolicyError(f"{source or 'the model'}: its base law is invalid ({e})") from None
+    _check_spaces(features, model.observation_space.shape, model.action_space.shape, source)
+    u = _build_map(amap, plant, sim, reward, source)
     return PolicyController(model.policy.actor, sim.F_max, reward.bound, deterministic_kw=isinstance(model, SAC),
                             source=source, features=features, action_map=u, steps=sim.steps)
 
 
+@lru_cache(maxsize=4)
+def _load_light(path: str, size: int, mtime_ns: int):
+    """``(data, mlp)`` of a model file read without building the model, or None if the file needs SB3 itself."""
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    from fipwc_cli.controllers.mlp import from_sb3_state_dict
+
+    kind = _inspect(Path(path))
+    try:
+        data, params, _ = load_from_zip_file(path, device="cpu", print_system_info=False)
+    except Exception:  # anything unusual: the full load below gives the user-facing error
+        return None
+    mlp = from_sb3_state_dict((params or {}).get("policy") or {}, (data.get("policy_kwargs") or {}).get(
+        "activation_fn"), kind == "sac")
+    if mlp is None or "observation_space" not in data or "action_space" not in data:
+        return None
+    return data, mlp
+
+
 def load_policy_controller(path: str | None, sim, reward, device: str = "cpu", plant=None) -> PolicyController:
-    model, p = load_sb3_model(path, device=device)
-    return controller_from_model(model, sim, reward, source=str(p), plant=plant)
+    """The policy in the model file ``path`` as a batch controller.
+
+    A plain MLP actor is read straight from the file's weights (:func:`~fipwc_cli.controllers.mlp.from_sb3_state_dict`);
+    anything else (or ``device`` other than cpu) loads the whole SB3 model.
+    """
+    p = resolve_path(None if path is None else str(path))
+    light = None
+    if device == "cpu":
+        st = p.stat()
+        light = _load_light(str(p.resolve()), st.st_size, st.st_mtime_ns)
+    if light is None:
+        model, p = load_sb3_model(path, device=device)
+        return controller_from_model(model, sim, reward, source=str(p), plant=plant)
+    data, mlp = light
+    features, amap = model_inputs(data.get("policy_kwargs") or {})
+    _check_spaces(features, data["observation_space"].shape, data["action_space"].shape, str(p))
+    u = _build_map(amap, plant, sim, reward, str(p))
+    return PolicyController(None, sim.F_max, reward.bound, source=str(p), features=features, action_map=u,
+                            steps=sim.steps, mlp=mlp)
