@@ -126,11 +126,13 @@ def print_best(cfg: DictConfig, study, params: list[Param], top: list) -> None:
 def save_plots(study, study_dir: Path) -> dict[str, str]:
     """Optuna's optimisation history, parameter importances, slice plot (and, with reports, intermediate
     values) as PNGs; returns name → file, or name → why it was skipped."""
+    import logging
     import warnings
 
     import matplotlib
 
     matplotlib.use("Agg")
+    logging.getLogger("matplotlib.category").setLevel(logging.WARNING)  # categorical axes (batch_size) are meant
     import matplotlib.pyplot as plt
     import optuna
     from optuna.visualization import matplotlib as vm
