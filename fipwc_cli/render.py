@@ -20,27 +20,46 @@ def geometry(x: np.ndarray, p: PlantParams) -> dict[str, np.ndarray]:
     return {"cart": cart, "mid": mid, "tip": tip}
 
 
-def draw_frame(x: np.ndarray, p: PlantParams, size: tuple[int, int] = (600, 400),
-               view: float = 1.2) -> np.ndarray:
-    """An RGB image (H, W, 3) uint8 of the system at state x; ``view`` is the visible width [m]."""
+def draw_frame(x: np.ndarray, p: PlantParams, size: tuple[int, int] = (600, 400), caption: str | None = None
+               ) -> np.ndarray:
+    """An RGB image (H, W, 3) uint8 of the system at state x, with an optional ``caption`` (e.g. the time).
+
+    The pivot sits mid-height and the scale fits the whole pendulum (length l + L) in every direction,
+    so a pendulum that has swung over or hangs below the cart is drawn whole, tip included.
+    """
     from PIL import Image, ImageDraw
 
     w, h = size
-    scale = w / view
+    band = 28 if caption else 0  # px at the top kept for the caption, so an upright tip never covers it
+    margin = 14  # px between the tip's largest reach and the drawing area's edge (the tip disc is 9 px)
+    reach = p.l + p.L  # m, the farthest the tip can be from the pivot
+    scale = (min(w, h - band) / 2 - margin) / reach
+    y0 = band + (h - band) / 2  # the pivot's height in pixels: the middle of the drawing area
     g = geometry(np.asarray(x, dtype=float), p)
     cx0 = float(g["cart"][0])
 
     def px(pt):  # world (m) → pixels, camera follows the cart horizontally
-        return (w / 2 + (pt[0] - cx0) * scale, h * 0.8 - pt[1] * scale)
+        return (w / 2 + (pt[0] - cx0) * scale, y0 - pt[1] * scale)
 
     img = Image.new("RGB", size, (255, 255, 255))
     d = ImageDraw.Draw(img)
-    d.line([(0, h * 0.8 + 12), (w, h * 0.8 + 12)], fill=(120, 120, 120), width=2)
     c = px(g["cart"])
+    d.line([(0, c[1]), (w, c[1])], fill=(170, 170, 170), width=2)  # the rail the cart runs on
+    for k in range(-9, 10):  # ticks every 0.1 m, so the cart's motion shows although the camera follows it
+        tx = w / 2 + (round(cx0, 1) + 0.1 * k - cx0) * scale
+        d.line([(tx, c[1] + 2), (tx, c[1] + 8)], fill=(170, 170, 170), width=1)
     d.rectangle([c[0] - 40, c[1] - 12, c[0] + 40, c[1] + 12], fill=(40, 90, 160))
     m, t = px(g["mid"]), px(g["tip"])
     d.line([c, m], fill=(200, 120, 40), width=6)
     d.line([m, t], fill=(200, 120, 40), width=6)
     d.ellipse([m[0] - 5, m[1] - 5, m[0] + 5, m[1] + 5], fill=(90, 90, 90))
     d.ellipse([t[0] - 9, t[1] - 9, t[0] + 9, t[1] + 9], fill=(170, 30, 30))
+    if caption:
+        from PIL import ImageFont
+
+        try:
+            font = ImageFont.load_default(size=15)  # Pillow >= 10.1 scales its built-in font
+        except TypeError:
+            font = ImageFont.load_default()
+        d.text((10, 6), caption, fill=(0, 0, 0), font=font)
     return np.asarray(img)

@@ -138,3 +138,48 @@ def test_policy_study_identity_follows_the_model_content(tmp_path):
     copy.write_bytes(copy.read_bytes() + b"\0")
     c = spec_from_cfg(cfg_for(tmp_path, "controller=ddpg", f"controller.path={copy}"))
     assert c.study != b.study
+
+
+def test_evaluate_shipped_and_mc_preset_are_one_study(tmp_path):
+    """Issue 12, point 6: `fipwc evaluate shipped:ddpg` (controller=policy, no label) and `fipwc mc -c ddpg`
+    (the preset, labelled ddpg) apply the same file, so they get the same study id and share a folder."""
+    ev = spec_from_cfg(cfg_for(tmp_path, "controller=policy", "controller.path='shipped:ddpg'"))
+    mc = spec_from_cfg(cfg_for(tmp_path, "controller=ddpg"))
+    assert ev.study == mc.study and ev.directory == mc.directory and ev.study.startswith("ddpg-paper-")
+    other = spec_from_cfg(cfg_for(tmp_path, "controller=ddpg", "controller.label=mine"))
+    assert other.study.startswith("mine-paper-") and other.directory != mc.directory
+
+
+def test_a_complete_stored_study_is_reused_and_says_so(tmp_path, caplog):
+    """Issue 12, point 8: an identical rerun reuses the complete study (keyed by content hash) with a line
+    saying so, and --rerun (mc.rerun=true) recomputes it."""
+    import logging
+
+    from fipwc_cli.results.catalog import find_study, list_studies
+
+    caplog.set_level(logging.INFO, logger="fipwc")
+    d = run_study(cfg_for(tmp_path))
+    stamp = (d / "results.parquet").stat().st_mtime_ns
+    assert run_study(cfg_for(tmp_path)) == d
+    assert (d / "results.parquet").stat().st_mtime_ns == stamp  # not rewritten
+    assert any(r.getMessage().startswith(f"Reusing the stored study {d.name} (25 runs, complete)")
+               for r in caplog.records)
+    run_study(cfg_for(tmp_path, "mc.rerun=true"))
+    assert (d / "results.parquet").stat().st_mtime_ns != stamp
+    (s,) = list_studies(tmp_path / "studies")
+    assert (s.study, s.controller, s.scenario, s.runs, s.complete) == (d.name, "pd", "paper", 25, True)
+    assert s.mean == pytest.approx(store.read_results(d)["reward"].mean())
+    assert find_study(tmp_path / "studies", d.name[:9]).directory == d  # a unique prefix is enough
+    with pytest.raises(store.StudyError, match=r"no study 'nope' in .*; `fipwc studies` lists the stored ones"):
+        find_study(tmp_path / "studies", "nope")
+
+
+def test_an_unfinished_study_run_again_says_resume_would_continue_it(tmp_path, caplog):
+    import logging
+
+    d = run_study(cfg_for(tmp_path))
+    (d / "results.parquet").unlink()
+    caplog.set_level(logging.INFO, logger="fipwc")
+    run_study(cfg_for(tmp_path))
+    assert any("3 chunk(s) stored from an unfinished run; starting over (--resume would continue from them)"
+               in r.getMessage() for r in caplog.records)

@@ -103,13 +103,30 @@ def test_same_seed_same_model(tiny_run, tmp_path):
     assert not all(torch.equal(p1[k], p3[k]) for k in p1)
 
 
-def test_resume_continues_from_the_last_checkpoint(tmp_path):
+def test_resume_continues_from_the_last_checkpoint(tmp_path, caplog):
+    """Issue 12, point 3: --resume appends to the logs, and its progress counts the run's decisions."""
+    import logging
+
+    import pandas as pd
+
     half = [*TINY[1:], "agent.total_timesteps=160", f"train.out_dir={tmp_path}"]
     d = train(compose(half))
     assert latest_checkpoint(d)[1] == 160
-    d = train(compose([*TINY, f"train.out_dir={tmp_path}", "train.resume=true"]))
+    episodes = len(pd.read_csv(d / "monitor-0.csv", skiprows=1))
+    first = pd.read_csv(d / "progress.csv")
+    caplog.set_level(logging.INFO, logger="fipwc")
+    d = train(compose([*TINY, f"train.out_dir={tmp_path}", "train.resume=true", "train.progress=true"]))
     info = load_info(d)
     assert info["resumed_from"] == 160 and latest_checkpoint(d)[1] == 320
+    assert len(pd.read_csv(d / "monitor-0.csv", skiprows=1)) > episodes  # appended, not truncated
+    both = pd.read_csv(d / "progress.csv")
+    assert list(both.columns)[:len(first.columns)] == list(first.columns)
+    assert both["time/total_timesteps"].iloc[:len(first)].tolist() == first["time/total_timesteps"].tolist()
+    assert both["time/total_timesteps"].max() == 320
+    lines = [r.getMessage() for r in caplog.records]
+    assert "Resuming ddpg-seed0 from 160 of 320 decisions (logs are appended to)." in lines
+    assert "training: 320/320 decisions (100%)" in lines  # the whole run, not the 160 remaining
+    assert not any("/160 decisions" in m for m in lines)
 
 
 LEGACY = ["agent.features=[raw]", "agent.residual.base=null", "train.n_envs=1"]
@@ -236,3 +253,13 @@ def test_a_missing_device_fails_before_the_run_folder_is_touched(tmp_path):
     with pytest.raises(ConfigError, match="no CUDA device"):
         train(compose([*TINY, f"train.out_dir={tmp_path}", "train.device=cuda", "train.overwrite=true"]))
     assert sorted(p.name for p in d.iterdir()) == files
+
+
+def test_learning_curve_orders_the_episodes_of_resumed_sessions():
+    """Each session's monitor clock restarts at 0 in the appended log; the curve keeps the sessions in order."""
+    import pandas as pd
+
+    from fipwc_cli.report.figures import _session_times
+
+    m = _session_times(pd.DataFrame({"r": [1, 2, 3, 4, 5], "l": 1, "t": [1.0, 2.0, 0.5, 1.5, 0.2]}))
+    assert m["t"].tolist() == [1.0, 2.0, 2.5, 3.5, 3.7]

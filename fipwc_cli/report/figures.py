@@ -31,6 +31,26 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
+def fall_note(traj: pd.DataFrame) -> str | None:
+    """A caption for an episode whose pendulum falls over (|φ| or |θ| beyond 90°), or None if it stays up.
+
+    The representative run of a study (reward closest to its mean) often falls: with d_ż most runs do, so a
+    reader would otherwise take a swung-over pendulum for a plotting error."""
+    ang = np.degrees(np.maximum(np.abs(traj["phi"].to_numpy()), np.abs(traj["theta"].to_numpy())))
+    over = np.flatnonzero(ang > 90.0)
+    if not len(over):
+        return None
+    return (f"the pendulum falls over at t = {traj['t'].iloc[over[0]]:.2f} s "
+            f"(|φ| or |θ| beyond 90°, up to {ang.max():,.0f}°)")
+
+
+def _note(ax, traj: pd.DataFrame) -> None:
+    note = fall_note(traj)
+    if note:
+        ax.text(0.01, 0.02, note, transform=ax.transAxes, fontsize=7, color="darkred", va="bottom",
+                bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "none", "pad": 1.5})
+
+
 def angles(traj: pd.DataFrame, title: str, path: Path) -> Path:
     """Pendulum midpoint (φ) and tip (θ) angles over time, in degrees (the paper's Figs 5, 8)."""
     fig, ax = plt.subplots(figsize=PAPER_SIZE)
@@ -39,6 +59,7 @@ def angles(traj: pd.DataFrame, title: str, path: Path) -> Path:
     ax.set(xlabel="time [s]", ylabel="angle [deg]", title=title)
     ax.grid(alpha=0.3)
     ax.legend()
+    _note(ax, traj)
     return _save(fig, path)
 
 
@@ -71,6 +92,7 @@ def motion(traj: pd.DataFrame, plant: PlantParams, title: str, path: Path, snaps
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8)
+    _note(ax, traj)
     return _save(fig, path)
 
 
@@ -95,7 +117,13 @@ def gif(traj: pd.DataFrame, plant: PlantParams, path: Path, stride: int = 5, dt:
     from fipwc_cli.render import draw_frame
 
     x = traj[["z", "zdot", "phi", "phidot", "theta", "thetadot"]].to_numpy()
-    frames = [Image.fromarray(draw_frame(x[i], plant)) for i in range(0, len(x), max(1, stride))]
+    t = traj["t"].to_numpy()
+
+    def caption(i: int) -> str:
+        return (f"t = {t[i]:5.2f} s   z = {x[i, 0]:+.3f} m   phi = {np.degrees(x[i, 2]):+7.1f} deg   "
+                f"theta = {np.degrees(x[i, 4]):+7.1f} deg   F = {traj['force'].iloc[i]:+6.2f} N")
+
+    frames = [Image.fromarray(draw_frame(x[i], plant, caption=caption(i))) for i in range(0, len(x), max(1, stride))]
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.stem + ".tmp.gif")
     frames[0].save(tmp, save_all=True, append_images=frames[1:], duration=int(1000 * dt * stride), loop=0)

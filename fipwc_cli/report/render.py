@@ -112,7 +112,9 @@ def render_figures(df: pd.DataFrame, out: Path, tdir: Path) -> list[tuple[str, s
                 fn(traj, who, p, F_max=meta["F_max"])
             else:
                 fn(traj, plant, who, p)
-            title = f"{what.capitalize()}, {who}" + (f" — the paper's Fig. {num}" if num else "")
+            note = F.fall_note(traj)
+            title = (f"{what.capitalize()}, {who}" + (f" — the paper's Fig. {num}" if num else "")
+                     + (f"; {note}" if note and what != "force" else ""))
             made.append((title, p.relative_to(out).as_posix()))
         if not ou_done and tables.base_scenario(meta["scenario"]) == "paper":
             p = F.disturbances(traj, f"OU disturbance histories (seed {meta['seed']}, run {meta['run']})",
@@ -143,7 +145,10 @@ def readme(df, shown, pr, figs, studies, limits: set | None = None) -> str:
              "## Paired comparisons", "",
              "mean(A−B) is the mean over runs of reward_A − reward_B, with its 95% bootstrap CI.", "",
              tables.markdown(tables.paired_display(pr)) if len(pr) else "none", "",
-             "## Figures", ""]
+             "## Figures", "",
+             "The angle, force and motion figures of each study show its representative run: the run whose "
+             "reward is closest to the study's mean, as the paper chose its figures. Where that pendulum falls "
+             "over (|φ| or |θ| beyond 90°), the caption and the figure say so.", ""]
     lines += [f"- [{t}]({p})" for t, p in figs] or ["(none)"]
     lines += ["", "## Studies", ""]
     lines += [f"- `{sid}`: [summary](studies/{sid}/{store.SUMMARY_MD}), [results](studies/{sid}/{store.RESULTS})"

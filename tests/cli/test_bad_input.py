@@ -20,7 +20,7 @@ CASES = [
     (["mc", "--seed", "-1"], "seed must be a non-negative integer, got -1; pass e.g. --seed 0"),
     (["mc", "mc.chunk_size=0"], "mc.chunk_size must be a positive integer, got 0"),
     (["mc", "mc.workers=0"], "mc.workers must be a positive integer, got 0; pass e.g. --workers 2"),
-    (["mc", "foo=1"], "unknown config key 'foo'; check its spelling: the config has keys seed, threads, out_dir, plant,"),
+    (["mc", "foo=1"], "unknown config key 'foo'; check its spelling: the config has keys seed, threads, out_dir,"),
     (["mc", "sim.Fmax=3"], "unknown config key 'sim.Fmax'; did you mean 'sim.F_max'? sim has keys dt, duration, F_max"),
     (["mc", "sim.dt=0"], "sim.dt must be a positive finite number, got 0.0; pass e.g. sim.dt=0.01"),
     (["mc", "sim.F_max=-5"], "sim.F_max must be a positive finite number, got -5.0; pass e.g. sim.F_max=20.0"),

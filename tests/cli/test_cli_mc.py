@@ -4,6 +4,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -66,3 +67,37 @@ def test_simulate_writes_trajectory_and_figures(cli):
         assert (out / f).stat().st_size > 0, f
     traj = pd.read_parquet(out / "trajectory.parquet")
     assert len(traj) == 51 and traj["t"].iloc[-1] == pytest.approx(0.5)
+    # Issue 12, point 10: the episode reward is printed (the sum of the per-step column) ...
+    assert f"Episode reward {traj['reward'].sum():,.4f} (pd, paper, seed 0 run 2, 50 steps" in r.stdout
+    # ... and every column is in the README's trajectory schema, with its unit (rates in rad/s, not deg/s)
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    table = readme.split("### Trajectory schema", 1)[1].split("###", 1)[0]
+    rows = {c.strip(): line.split("|")[3].strip() for line in table.splitlines() if line.startswith("| ")
+            for c in line.split("|")[1].split(",")}
+    assert set(traj.columns) == set(rows) - {"column"}
+    assert rows["d_phidot"] == rows["d_thetadot"] == "rad/s" and rows["force"] == "N" and rows["t"] == "s"
+
+
+def test_mc_off_a_terminal_logs_progress_summary_and_paths_under_out(cli, capsys):
+    """Issue 12, points 5, 7 and 8: `--out DIR` holds every output; off a terminal the progress comes as
+    lines (about every 10%), and they, the summary and the study's path reach Hydra's mc.log; `fipwc studies`
+    lists the study and `fipwc studies show` prints its summary."""
+    from fipwc_cli.cli import main
+
+    r = cli("mc", "--runs", "6", "--chunk-size", "2", "--out", "res", "sim.duration=0.2", "mc.bootstrap=50")
+    assert r.returncode == 0, r.stderr
+    assert not (cli.cwd / "outputs").exists() and (cli.cwd / "res" / "studies").is_dir()
+    (log,) = (cli.cwd / "res" / "mc").glob("*/*/mc.log")
+    text = log.read_text()
+    for where in (r.stdout, text):
+        assert "pd / paper: 120/120 run-steps (100%)" in where
+        assert "Study written to res/studies/pd-paper-" in where
+    assert 5 <= r.stdout.count("run-steps (") <= 11  # about every 10%, not every step
+    assert "pd / paper, 6 runs, seed 0: mean " in text  # the summary, in the log as one line
+    (study,) = (cli.cwd / "res" / "studies").iterdir()
+    main(["studies", "--out", str(cli.cwd / "res")])
+    listed = capsys.readouterr().out
+    assert study.name in listed and "controller" in listed and "mean reward" in listed
+    main(["studies", "show", study.name[:10], "--studies-dir", str(cli.cwd / "res" / "studies")])
+    shown = capsys.readouterr().out
+    assert "pd / paper  (6 runs, seed 0)" in shown and str(study) in shown

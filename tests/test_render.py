@@ -1,0 +1,40 @@
+"""GIF frames (fipwc_cli/render.py) and the falls-over caption of episode figures (issue 12, point 9)."""
+
+import numpy as np
+import pandas as pd
+
+from fipwc_cli.model.params import PlantParams
+from fipwc_cli.render import draw_frame
+
+TIP = (170, 30, 30)
+
+
+def _tip_pixels(img: np.ndarray) -> int:
+    return int(np.all(img == TIP, axis=-1).sum())
+
+
+def test_the_whole_tip_is_drawn_upright_hanging_and_sideways():
+    p = PlantParams()
+    up = _tip_pixels(draw_frame(np.zeros(6), p, caption="t = 0.00 s"))
+    assert up > 200  # a 9 px disc
+    for phi, th in ((np.pi, np.pi), (np.pi / 2, np.pi / 2), (-np.pi / 2, -np.pi / 2), (-2.5, 2.0)):
+        img = draw_frame(np.array([0.3, 0, phi, 0, th, 0]), p, caption="t = 1.00 s")
+        assert _tip_pixels(img) == up, (phi, th)  # never clipped by the frame's edge
+
+
+def test_the_caption_is_drawn_above_the_pendulum():
+    p = PlantParams()
+    stamped = draw_frame(np.zeros(6), p, caption="t = 1.23 s")
+    band = stamped[:26]
+    assert (np.all(band < 100, axis=-1)).sum() > 20  # dark text pixels
+    assert _tip_pixels(band) == 0 and _tip_pixels(stamped) > 200  # the upright tip stays below the caption
+
+
+def test_fall_note_names_when_the_pendulum_falls_over():
+    from fipwc_cli.report.figures import fall_note
+
+    t = np.arange(5) * 0.5
+    up = pd.DataFrame({"t": t, "phi": np.radians([0, 10, -20, 5, 0]), "theta": np.radians([0, 5, 30, 0, 1])})
+    assert fall_note(up) is None
+    over = up.assign(theta=np.radians([0, 5, 95, 180, 200]))
+    assert fall_note(over) == "the pendulum falls over at t = 1.00 s (|φ| or |θ| beyond 90°, up to 200°)"
