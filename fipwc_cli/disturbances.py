@@ -30,9 +30,11 @@ and θ̇ in rad/s (the paper's 1 deg/s is converted).
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from numba.extending import register_jitable
 
 from fipwc_cli.model.params import UNCERTAIN, PlantParams
@@ -181,17 +183,48 @@ class Uncertainty:
         return nominal.replace(**vals)
 
 
+@njit(nogil=True, cache=True)
+def _fill_normals(g, out):  # pragma: no cover - jit
+    """``out[:] = g.standard_normal(out.shape)``, the same numbers (numba implements numpy's ziggurat on the
+    same bit generator; tested), but without the GIL, so two threads can draw at once."""
+    flat = out.reshape(-1)
+    for i in range(flat.shape[0]):
+        flat[i] = g.standard_normal()
+
+
+def _draw_into(seed: int, runs, pxi: np.ndarray, oxi: np.ndarray, rows) -> None:
+    for j in rows:
+        g = run_rng(seed, int(runs[j]))
+        _fill_normals(g, pxi[j])
+        _fill_normals(g, oxi[j])
+
+
+_POOL = None
+PARALLEL_DRAW_MIN_RUNS = 256
+"""Batches at least this large draw their runs' streams in two threads (when a core is idle)."""
+
+
 def draw_runs(seed: int, runs: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray]:
     """Draw the standard normals of the given runs: ``(param_xi (n, 5), ou_xi (n, steps, 3))``.
 
     Each run uses its own stream, so the result for run i never depends on which
-    other runs are drawn with it.
+    other runs are drawn with it (or on which thread drew it).
     """
+    global _POOL
     n = len(runs)
     pxi = np.empty((n, len(UNCERTAIN)))
     oxi = np.empty((n, steps, 3))
-    for j, r in enumerate(runs):
-        g = run_rng(seed, int(r))
-        g.standard_normal(out=pxi[j])  # in place: the same numbers as a fresh array, without the copy
-        g.standard_normal(out=oxi[j])
+    from fipwc_cli.threads import spare_core
+
+    threads = min(2, int(os.environ.get("FIPWC_THREADS", os.cpu_count() or 1)))
+    # A second thread only helps when it gets a core of its own (measured: no gain with the cores busy).
+    if n < PARALLEL_DRAW_MIN_RUNS or threads < 2 or not spare_core():
+        _draw_into(seed, runs, pxi, oxi, range(n))
+        return pxi, oxi
+    if _POOL is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _POOL = ThreadPoolExecutor(2, thread_name_prefix="fipwc-draw")
+    # Interleaved rows: both threads get the same mix of work; seeding holds the GIL, the fill does not.
+    list(_POOL.map(lambda t: _draw_into(seed, runs, pxi, oxi, range(t, n, 2)), range(2)))
     return pxi, oxi
