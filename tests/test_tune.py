@@ -180,3 +180,17 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, tune, args, m
     assert len(lines) == 1 and lines[0].startswith("Error: "), err
     assert msg in lines[0], lines[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == [FILE]  # no outputs/, no database, no preset
+
+
+@pytest.mark.slow
+def test_ddpg_target_trains_in_resumed_segments_and_keeps_the_preset_length(tmp_path, tune):
+    code, _, err = tune("ddpg", "--trials", "2", "--runs", "4", "sim.duration=0.2", "agent.total_timesteps=2048",
+                        "agent.buffer_size=2048", "train.eval_freq=1024", "agent.learning_starts=256",
+                        "agent.actor_warmup=0", "train.eval_runs=3", "tune.pruner_startup_trials=1",
+                        f"tune.preset_dir={tmp_path}/conf")
+    assert code == 0, err
+    ts = trials(tmp_path / "outputs" / "tune" / "ddpg.db", "ddpg")
+    assert list(ts[0].intermediate_values) == [1024, 2048]  # two segments, the second resumed
+    assert not (tmp_path / "outputs" / "tune" / "ddpg" / "trials" / "0000" / "ddpg-seed0" / "checkpoints").exists()
+    agent = yaml.safe_load((tmp_path / "conf" / "agent" / "ddpg_tuned.yaml").read_text())
+    assert agent["total_timesteps"] == 4_000_000 and agent["buffer_size"] == 1_000_000
