@@ -48,7 +48,9 @@ class ProgressLog:
         now = self.clock()
         if self.done >= self.next_mark or self.done >= self.total or now - self.last_t >= self.interval:
             if self.done == self.start and self.done < self.total:
-                return  # nothing new since the last line (e.g. the chunks a resumed study already had)
+                # The work a resumed run already had: no line for it, the next one at the next mark.
+                self.next_mark = (self.done // self.step + 1) * self.step
+                return
             self.next_mark = (self.done // self.step + 1) * self.step
             self.last_t = now
             rate = (self.done - self.start) / max(now - self.t0, 1e-9)

@@ -37,6 +37,8 @@ def test_a_resumed_start_is_not_reported_as_progress(caplog):
     p = ProgressLog("study", 100, "run-steps", to_console=True, clock=lambda: 0.0)
     p.update(50)  # the chunks a resumed study already had
     assert _lines(caplog) == []
+    p.update(52)  # not yet the next mark (60%)
+    assert _lines(caplog) == []
     p.update(100)
     assert _lines(caplog)[-1][0] == "study: 100/100 run-steps (100%)"
 
