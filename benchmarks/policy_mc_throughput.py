@@ -1,15 +1,16 @@
-"""Policy Monte Carlo throughput against bare actor forward passes, and training speed, in one run.
+"""Policy Monte Carlo throughput, ES generations, the first ``fipwc evaluate`` and training speed, in one run.
 
-For the shipped DDPG policy and for an untrained actor of the paper's size (20 x 256), prints:
+* The shipped DDPG policy (a 64·64 actor) in the batch engine: its actor in numpy
+  (:mod:`fipwc_cli.controllers.mlp`, the default for small actors) against the same actor in torch,
+  measured in the same run (target: >= 1e6 run-steps/s), and each against its bare forward passes on
+  batches of the same size (the engine's overhead: features, action map, the step kernel).
+* An untrained actor of the paper's size (20 x 256, torch) for comparison.
+* One ES generation: 32 perturbations x 200 runs x 1000 steps of the ``agent=es`` MLP (one scenario).
+* ``fipwc evaluate shipped:ddpg --runs 10`` in a fresh folder, against the bare imports it needs
+  (python -c "import fipwc_cli.cli, stable_baselines3, torch, pandas, hydra"): target <= 3 s after them.
+* Training steps per second of the ``ddpg`` preset (a short run after its warm-up).
 
-* the policy MC engine's run-steps per second (batch engine, all runs of a chunk in one forward pass);
-* the time of the same number of bare actor forward passes on batches of the same size
-  (torch.inference_mode, random observations);
-* the engine's overhead over the bare forward passes (target: at most 25%).
-
-It also prints training steps per second of the `ddpg` preset (a short run after its warm-up).
-
-    python benchmarks/policy_mc_throughput.py [--runs 10000] [--steps 200] [--paper-steps 20] [--threads 2]
+    python benchmarks/policy_mc_throughput.py [--runs 2000] [--steps 1000] [--paper-steps 10] [--threads 2]
 """
 
 from __future__ import annotations
@@ -20,7 +21,9 @@ import time
 
 import numpy as np
 import torch
+from threadpoolctl import threadpool_limits
 
+from fipwc_cli import features as feats
 from fipwc_cli.controllers.policy import PolicyController, controller_from_model, load_sb3_model
 from fipwc_cli.disturbances import OUDisturbance, Uncertainty
 from fipwc_cli.model.params import PlantParams, SimParams
@@ -29,19 +32,61 @@ from fipwc_cli.transition import RewardSpec
 
 
 def measure(ctrl: PolicyController, runs: int, steps: int) -> tuple[float, float]:
+    """(seconds of a runs x steps policy study, seconds of the same number of bare forward passes)."""
     sc = Scenario(PlantParams(), OUDisturbance(), Uncertainty(), SimParams(duration=steps * 0.01), RewardSpec())
     rollout(ctrl, sc, 0, np.arange(min(runs, 64)))  # warm-up (numba, torch)
     t0 = time.perf_counter()
-    rollout(ctrl, sc, 0, np.arange(runs))
+    for c0 in range(0, runs, 1000):  # the study's default chunk size
+        rollout(ctrl, sc, 0, np.arange(c0, min(c0 + 1000, runs)))
     t_mc = time.perf_counter() - t0
-    obs = torch.from_numpy(np.random.default_rng(0).normal(size=(runs, 6)).astype(np.float32))
-    with torch.inference_mode():
-        ctrl.actor(obs, **ctrl._kw)
+    obs = np.random.default_rng(0).normal(size=(min(runs, 1000), feats.dim(ctrl.features))).astype(np.float32)
+    t0 = time.perf_counter()
+    for _ in range(steps * -(-runs // 1000)):
+        ctrl.actions(obs)
+    return t_mc, time.perf_counter() - t0
+
+
+def es_generation_seconds(pairs: int = 16, runs: int = 200) -> float:
+    """One ES generation of the agent=es preset's MLP: 2·pairs candidates x runs x 1000 steps, paper scenario."""
+    from fipwc_cli.search.population import evaluate
+    from fipwc_cli.study import scenario_from_cfg
+    from fipwc_cli.train import es
+    from fipwc_cli.train.presets import action_map
+    from fipwc_cli.validate import compose
+
+    cfg = compose(["agent=es"])
+    sc = scenario_from_cfg(cfg)
+    shapes = es.layer_shapes(feats.dim(cfg.agent.features), [int(h) for h in cfg.agent.actor_layers])
+    theta = es.init_theta(shapes, np.random.default_rng(0))
+    cands = theta + 0.02 * np.random.default_rng(1).standard_normal((2 * pairs, theta.size))
+    u = action_map(cfg).build(sc.plant, sc.sim, sc.reward)
+    r = np.arange(runs)
+
+    def make(rows):
+        return es.PopulationMLP(rows[::runs], shapes, cfg.agent.activation, cfg.agent.features, u, sc.sim.steps, runs)
+
+    evaluate(make, cands[:2], [sc], 1, r[:8])  # warm-up
+    t0 = time.perf_counter()
+    evaluate(make, cands, [sc], 1, r)
+    return time.perf_counter() - t0
+
+
+def first_evaluate_seconds() -> tuple[float, float]:
+    """(wall time of `fipwc evaluate shipped:ddpg --runs 10` in a fresh folder, wall time of its imports)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    exe = Path(sys.executable).with_name("fipwc")
+    with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
-        for _ in range(steps):
-            ctrl.actor(obs, **ctrl._kw)
-        t_fwd = time.perf_counter() - t0
-    return t_mc, t_fwd
+        subprocess.run([str(exe), "evaluate", "shipped:ddpg", "--runs", "10", "--no-progress"], cwd=d, check=True,
+                       stdout=subprocess.DEVNULL)
+        t_eval = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "import fipwc_cli.cli, stable_baselines3, torch, pandas, hydra"],
+                       cwd=d, check=True)
+    return t_eval, time.perf_counter() - t0
 
 
 def paper_sized_actor():
@@ -70,25 +115,41 @@ def training_speed(steps: int) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--runs", type=int, default=10000)
-    ap.add_argument("--steps", type=int, default=200, help="steps per run for the shipped policy")
+    ap.add_argument("--runs", type=int, default=2000)
+    ap.add_argument("--steps", type=int, default=1000, help="steps per run for the shipped policy")
     ap.add_argument("--paper-steps", type=int, default=10, help="steps per run for the paper-sized actor")
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
-    ap.add_argument("--train-steps", type=int, default=2000)
+    ap.add_argument("--train-steps", type=int, default=2000, help="0 skips the training figure")
     a = ap.parse_args()
     if a.threads:
         torch.set_num_threads(a.threads)
-    print(f"torch threads: {torch.get_num_threads()}, runs per batch: {a.runs}")
+    threadpool_limits(1, user_api="blas")  # as fipwc.threads does for every command
+    print(f"torch threads: {torch.get_num_threads()}, runs: {a.runs} in chunks of 1000, "
+          f"1-min load before: {__import__('os').getloadavg()[0]:.2f}")
     model, path = load_sb3_model("shipped:ddpg")
     S, R = SimParams(), RewardSpec()
-    cases = [("shipped ddpg policy", controller_from_model(model, S, R, str(path)), a.steps),
-             ("paper-sized actor (20x256)", controller_from_model(paper_sized_actor(), S, R), a.paper_steps)]
-    for name, ctrl, steps in cases:
-        t_mc, t_fwd = measure(ctrl, a.runs, steps)
-        print(f"{name}: MC {a.runs * steps / t_mc:,.0f} run-steps/s ({t_mc:.2f} s for {a.runs} runs x {steps} steps); "
-              f"bare forward passes {t_fwd:.2f} s; engine overhead {100 * (t_mc / t_fwd - 1):.0f}% (target <= 25%)")
-    torch.set_num_threads(1)
-    print(f"training (ddpg preset, 1 torch thread): {training_speed(a.train_steps):,.0f} steps/s")
+    fast = controller_from_model(model, S, R, str(path))
+    slow = controller_from_model(model, S, R, str(path))
+    slow.mlp = None
+    rates = {}
+    for name, ctrl, steps, runs in [("shipped ddpg (64x64), numpy actor", fast, a.steps, a.runs),
+                                    ("shipped ddpg (64x64), torch actor", slow, a.steps, min(a.runs, 1000)),
+                                    ("paper-sized actor (20x256), torch", controller_from_model(paper_sized_actor(),
+                                                                                               S, R), a.paper_steps,
+                                     a.runs)]:
+        t_mc, t_fwd = measure(ctrl, runs, steps)
+        rates[name] = runs * steps / t_mc
+        print(f"{name}: MC {rates[name]:,.0f} run-steps/s ({t_mc:.2f} s for {runs} runs x {steps} steps); "
+              f"bare forward passes {t_fwd:.2f} s; engine overhead {100 * (t_mc / t_fwd - 1):.0f}%")
+    r_np, r_t = rates["shipped ddpg (64x64), numpy actor"], rates["shipped ddpg (64x64), torch actor"]
+    print(f"64x64 policy study: numpy {r_np:,.0f} run-steps/s = {r_np / r_t:.1f}x torch (target >= 1,000,000)")
+    print(f"one ES generation (32 x 200 runs x 1000 steps, agent=es MLP): {es_generation_seconds():.2f} s")
+    t_eval, t_imp = first_evaluate_seconds()
+    print(f"`fipwc evaluate shipped:ddpg --runs 10`: {t_eval:.2f} s, its imports alone {t_imp:.2f} s -> "
+          f"{t_eval - t_imp:.2f} s after the imports (target <= 3 s)")
+    if a.train_steps:
+        torch.set_num_threads(1)
+        print(f"training (ddpg preset, 1 torch thread): {training_speed(a.train_steps):,.0f} steps/s")
 
 
 if __name__ == "__main__":
