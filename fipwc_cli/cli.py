@@ -249,6 +249,43 @@ def compare(
     launch("compare", ovs, multirun)
 
 
+@app.command()
+def tune(
+    target: str = typer.Argument(..., help="pd | nonlinear (controller gains) | es | ddpg (training "
+                                           "hyper-parameters); search space: conf/tune/TARGET.yaml."),
+    overrides: list[str] | None = OVERRIDES,
+    trials: int | None = typer.Option(None, "--trials", help="Trials to run now (tune.trials); a rerun adds more."),
+    runs: int | None = typer.Option(None, "--runs", "-n", help="MC runs per scenario per evaluation (tune.runs)."),
+    seed: int | None = typer.Option(None, "--seed", help="Tuning seed (tune.seed; not 0, the evaluation seed)."),
+    storage: str | None = typer.Option(None, "--storage", help="Optuna RDB URL (tune.storage; default "
+                                                               "sqlite:///outputs/tune/<name>.db)."),
+    n_jobs: int | None = typer.Option(None, "--n-jobs", help="Worker processes sharing the study (tune.n_jobs)."),
+    multirun: bool = MULTIRUN,
+) -> None:
+    """Tune controller gains or training hyper-parameters with Optuna; the best becomes a preset.
+
+    Example: fipwc tune pd --trials 50 --runs 200 sim=unbounded   (then: fipwc mc --controller pd_tuned)
+    """
+    _positive("trials", trials)
+    _positive("runs", runs)
+    _positive("n_jobs", n_jobs)
+    known = sorted(p.stem for p in (CONF_DIR / "tune").glob("*.yaml"))
+    if target not in known:
+        fail(f"unknown tune target {target!r}; choose one of {', '.join(known)} (e.g. fipwc tune pd)")
+    ovs = [f"+tune={target}", *(overrides or []),
+           *_ov({"tune.trials": trials, "tune.runs": runs, "tune.seed": seed, "tune.n_jobs": n_jobs,
+                 "tune.storage": _quote(storage) if storage else None})]
+    try:
+        from fipwc_cli.tune.check import check_overrides
+
+        check_overrides(ovs, multirun)  # storage, seed and search space, before any file is made
+    except Exception as e:
+        if os.environ.get("HYDRA_FULL_ERROR") == "1":
+            raise
+        fail(str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__)
+    launch("tune", ovs, multirun)
+
+
 studies_app = typer.Typer(help="List the stored Monte Carlo studies (id, controller, scenario, runs, mean, date); "
                                "`fipwc studies show ID` prints one summary.")
 app.add_typer(studies_app, name="studies")
@@ -286,43 +323,6 @@ def studies_show(ctx: typer.Context,
         show_command(_studies_dir(studies_dir or parent[0], out or parent[1]), study_id)
     except StudyError as e:
         fail(str(e))
-
-
-@app.command()
-def tune(
-    target: str = typer.Argument(..., help="pd | nonlinear (controller gains) | es | ddpg (training "
-                                           "hyper-parameters); search space: conf/tune/TARGET.yaml."),
-    overrides: list[str] | None = OVERRIDES,
-    trials: int | None = typer.Option(None, "--trials", help="Trials to run now (tune.trials); a rerun adds more."),
-    runs: int | None = typer.Option(None, "--runs", "-n", help="MC runs per scenario per evaluation (tune.runs)."),
-    seed: int | None = typer.Option(None, "--seed", help="Tuning seed (tune.seed; not 0, the evaluation seed)."),
-    storage: str | None = typer.Option(None, "--storage", help="Optuna RDB URL (tune.storage; default "
-                                                               "sqlite:///outputs/tune/<name>.db)."),
-    n_jobs: int | None = typer.Option(None, "--n-jobs", help="Worker processes sharing the study (tune.n_jobs)."),
-    multirun: bool = MULTIRUN,
-) -> None:
-    """Tune controller gains or training hyper-parameters with Optuna; the best becomes a preset.
-
-    Example: fipwc tune pd --trials 50 --runs 200 sim=unbounded   (then: fipwc mc --controller pd_tuned)
-    """
-    _positive("trials", trials)
-    _positive("runs", runs)
-    _positive("n_jobs", n_jobs)
-    known = sorted(p.stem for p in (CONF_DIR / "tune").glob("*.yaml"))
-    if target not in known:
-        fail(f"unknown tune target {target!r}; choose one of {', '.join(known)} (e.g. fipwc tune pd)")
-    ovs = [f"+tune={target}", *(overrides or []),
-           *_ov({"tune.trials": trials, "tune.runs": runs, "tune.seed": seed, "tune.n_jobs": n_jobs,
-                 "tune.storage": _quote(storage) if storage else None})]
-    try:
-        from fipwc_cli.tune.check import check_overrides
-
-        check_overrides(ovs, multirun)  # storage, seed and search space, before any file is made
-    except Exception as e:
-        if os.environ.get("HYDRA_FULL_ERROR") == "1":
-            raise
-        fail(str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__)
-    launch("tune", ovs, multirun)
 
 
 def _quote(v: str) -> str:
