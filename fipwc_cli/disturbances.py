@@ -30,7 +30,6 @@ and θ̇ in rad/s (the paper's 1 deg/s is converted).
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -183,48 +182,27 @@ class Uncertainty:
         return nominal.replace(**vals)
 
 
-@njit(nogil=True, cache=True)
+@njit(cache=True)
 def _fill_normals(g, out):  # pragma: no cover - jit
-    """``out[:] = g.standard_normal(out.shape)``, the same numbers (numba implements numpy's ziggurat on the
-    same bit generator; tested), but without the GIL, so two threads can draw at once."""
+    """``out[:] = g.standard_normal(out.shape)``: the same numbers (numba implements numpy's ziggurat on the
+    same bit generator; tested), 25% faster than numpy's call per run here. Drawing in two threads was
+    tried and was slower (1.0 s against 0.6 s per 10,000 runs): seeding each run's generator holds the GIL."""
     flat = out.reshape(-1)
     for i in range(flat.shape[0]):
         flat[i] = g.standard_normal()
-
-
-def _draw_into(seed: int, runs, pxi: np.ndarray, oxi: np.ndarray, rows) -> None:
-    for j in rows:
-        g = run_rng(seed, int(runs[j]))
-        _fill_normals(g, pxi[j])
-        _fill_normals(g, oxi[j])
-
-
-_POOL = None
-PARALLEL_DRAW_MIN_RUNS = 256
-"""Batches at least this large draw their runs' streams in two threads (when a core is idle)."""
 
 
 def draw_runs(seed: int, runs: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray]:
     """Draw the standard normals of the given runs: ``(param_xi (n, 5), ou_xi (n, steps, 3))``.
 
     Each run uses its own stream, so the result for run i never depends on which
-    other runs are drawn with it (or on which thread drew it).
+    other runs are drawn with it.
     """
-    global _POOL
     n = len(runs)
     pxi = np.empty((n, len(UNCERTAIN)))
     oxi = np.empty((n, steps, 3))
-    from fipwc_cli.threads import spare_core
-
-    threads = min(2, int(os.environ.get("FIPWC_THREADS", os.cpu_count() or 1)))
-    # A second thread only helps when it gets a core of its own (measured: no gain with the cores busy).
-    if n < PARALLEL_DRAW_MIN_RUNS or threads < 2 or not spare_core():
-        _draw_into(seed, runs, pxi, oxi, range(n))
-        return pxi, oxi
-    if _POOL is None:
-        from concurrent.futures import ThreadPoolExecutor
-
-        _POOL = ThreadPoolExecutor(2, thread_name_prefix="fipwc-draw")
-    # Interleaved rows: both threads get the same mix of work; seeding holds the GIL, the fill does not.
-    list(_POOL.map(lambda t: _draw_into(seed, runs, pxi, oxi, range(t, n, 2)), range(2)))
+    for j in range(n):
+        g = run_rng(seed, int(runs[j]))
+        _fill_normals(g, pxi[j])
+        _fill_normals(g, oxi[j])
     return pxi, oxi

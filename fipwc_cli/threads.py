@@ -57,11 +57,19 @@ def configure_threads(cfg: DictConfig, launcher: dict | None = None) -> int:
 
 
 def spare_core() -> bool:
-    """Whether the machine has a core that nothing is running on (1-minute load average, this process
-    included, at least one below the core count). Thread pools whose regions are short gain nothing
-    when their threads must wait for a busy core (see :mod:`fipwc_cli.sim.kernel`)."""
+    """Whether a core is free for a second thread of this process right now.
+
+    Linux: the number of runnable threads in ``/proc/loadavg`` (this one included) is below the core count.
+    Elsewhere: the 1-minute load average is at least one below it. Thread pools whose regions are short gain
+    nothing when their threads must wait for a busy core (see :mod:`fipwc_cli.sim.kernel`).
+    """
+    cores = os.cpu_count() or 1
     try:
-        load = os.getloadavg()[0]
+        with open("/proc/loadavg") as f:
+            return int(f.read().split()[3].split("/")[0]) < cores
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.getloadavg()[0] <= cores - 1 + 0.5
     except OSError:  # not available on this platform: assume the cores are ours
         return True
-    return load <= (os.cpu_count() or 1) - 1 + 0.5

@@ -347,15 +347,9 @@ def test_validation_edges_found_by_mutation_testing():
         Uncertainty().scale = 1.0
 
 
-@pytest.mark.parametrize("threaded", [False, True])
-def test_draw_runs_are_numpys_own_streams(monkeypatch, threaded):
-    """draw_runs fills in numba (in two threads for big batches); the numbers are numpy's own per-run streams."""
-    import fipwc_cli.threads as T
-    from fipwc_cli.disturbances import PARALLEL_DRAW_MIN_RUNS, draw_runs, run_rng
-
-    monkeypatch.setattr(T, "spare_core", lambda: threaded)
-    monkeypatch.setenv("FIPWC_THREADS", "2")
-    runs = np.arange(5, 5 + PARALLEL_DRAW_MIN_RUNS + 3)
+def test_draw_runs_are_numpys_own_streams():
+    """draw_runs fills in numba; the numbers are numpy's own per-run streams, bit for bit."""
+    runs = np.arange(5, 300)
     pxi, oxi = draw_runs(4, runs, 50)
     for j in (0, 1, 100, len(runs) - 1):
         g = run_rng(4, int(runs[j]))
