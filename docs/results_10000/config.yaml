@@ -1,5 +1,6 @@
 seed: 0
 threads: null
+out_dir: /tmp/cmp10k
 plant:
   m_t: 0.019
   m_b: 0.0215
@@ -71,7 +72,8 @@ mc:
   chunk_size: 1000
   workers: 1
   resume: false
-  studies_dir: outputs/studies
+  rerun: false
+  studies_dir: /tmp/cmp10k/studies
   record: false
   bootstrap: 2000
   progress: false
@@ -132,7 +134,7 @@ agent:
   es: {}
   extra: {}
 train:
-  out_dir: outputs/models
+  out_dir: /tmp/cmp10k/models
   device: cpu
   n_envs: 64
   eval_freq: 100000
@@ -158,3 +160,4 @@ compare:
   from_dir: null
   allow_mixed: false
   figures: true
+tune: null
