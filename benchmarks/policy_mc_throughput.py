@@ -24,7 +24,12 @@ import torch
 from threadpoolctl import threadpool_limits
 
 from fipwc_cli import features as feats
-from fipwc_cli.controllers.policy import PolicyController, controller_from_model, load_sb3_model
+from fipwc_cli.controllers.policy import (
+    PolicyController,
+    controller_from_model,
+    load_policy_controller,
+    load_sb3_model,
+)
 from fipwc_cli.disturbances import OUDisturbance, Uncertainty
 from fipwc_cli.model.params import PlantParams, SimParams
 from fipwc_cli.sim.batch import Scenario, rollout
@@ -126,24 +131,28 @@ def main() -> None:
     threadpool_limits(1, user_api="blas")  # as fipwc.threads does for every command
     print(f"torch threads: {torch.get_num_threads()}, runs: {a.runs} in chunks of 1000, "
           f"1-min load before: {__import__('os').getloadavg()[0]:.2f}")
-    model, path = load_sb3_model("shipped:ddpg")
     S, R = SimParams(), RewardSpec()
-    fast = controller_from_model(model, S, R, str(path))
-    slow = controller_from_model(model, S, R, str(path))
-    slow.mlp = None
+    # As `fipwc mc -c ddpg` gets it: the weights read from the file into numpy, no torch model built.
+    fast = load_policy_controller("shipped:ddpg", S, R)
     rates = {}
-    for name, ctrl, steps, runs in [("shipped ddpg (64x64), numpy actor", fast, a.steps, a.runs),
-                                    ("shipped ddpg (64x64), torch actor", slow, a.steps, min(a.runs, 1000)),
-                                    ("paper-sized actor (20x256), torch", controller_from_model(paper_sized_actor(),
-                                                                                               S, R), a.paper_steps,
-                                     a.runs)]:
+
+    def report(name, ctrl, steps, runs):
         t_mc, t_fwd = measure(ctrl, runs, steps)
         rates[name] = runs * steps / t_mc
         print(f"{name}: MC {rates[name]:,.0f} run-steps/s ({t_mc:.2f} s for {runs} runs x {steps} steps); "
-              f"bare forward passes {t_fwd:.2f} s; engine overhead {100 * (t_mc / t_fwd - 1):.0f}%")
+              f"bare forward passes {t_fwd:.2f} s (one thread); engine overhead {100 * (t_mc / t_fwd - 1):.0f}%")
+
+    # numpy first: torch's thread pool, once used, keeps spinning threads that slow what runs after it.
+    report("shipped ddpg (64x64), numpy actor", fast, a.steps, a.runs)
+    print(f"one ES generation (32 x 200 runs x 1000 steps, agent=es MLP): {es_generation_seconds():.2f} s")
+    model, path = load_sb3_model("shipped:ddpg")
+    slow = controller_from_model(model, S, R, str(path))
+    slow.mlp = None
+    report("shipped ddpg (64x64), torch actor", slow, a.steps, min(a.runs, 1000))
+    report("paper-sized actor (20x256), torch", controller_from_model(paper_sized_actor(), S, R), a.paper_steps,
+           a.runs)
     r_np, r_t = rates["shipped ddpg (64x64), numpy actor"], rates["shipped ddpg (64x64), torch actor"]
     print(f"64x64 policy study: numpy {r_np:,.0f} run-steps/s = {r_np / r_t:.1f}x torch (target >= 1,000,000)")
-    print(f"one ES generation (32 x 200 runs x 1000 steps, agent=es MLP): {es_generation_seconds():.2f} s")
     t_eval, t_imp = first_evaluate_seconds()
     print(f"`fipwc evaluate shipped:ddpg --runs 10`: {t_eval:.2f} s, its imports alone {t_imp:.2f} s -> "
           f"{t_eval - t_imp:.2f} s after the imports (target <= 3 s)")

@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 GROUPS: dict[str, tuple[float, ...]] = {
     "state": (1.0, 1.0, math.pi, 10.0, math.pi, 10.0),
@@ -68,30 +69,65 @@ def dim(names) -> int:
     return 6 if names == RAW else sum(len(GROUPS[n]) for n in names)
 
 
+CODES = {"state": 0, "angles": 1, "delta": 2, "last_action": 3, "time": 4}
+
+
+@njit(cache=True)
+def _inputs(x, xp, a, k, steps, codes, sstate, sdelta, out):  # pragma: no cover - jit
+    """The inputs row by row in float64, rounded once to float32 (module docstring's table, in ``codes``' order).
+
+    The same arithmetic as the numpy expression it replaced (tested bit for bit, sin and cos included): a
+    dozen numpy passes per step cost a third of a policy study.
+    """
+    for i in range(x.shape[0]):
+        c = 0
+        v = np.empty(6)
+        for j in range(6):
+            v[j] = x[i, j] if np.isfinite(x[i, j]) else 0.0
+        for g in codes:
+            if g == 0:
+                for j in range(6):
+                    out[i, c + j] = np.float32(v[j] / sstate[j])
+                c += 6
+            elif g == 1:
+                out[i, c] = np.float32(math.sin(v[2]))
+                out[i, c + 1] = np.float32(math.cos(v[2]))
+                out[i, c + 2] = np.float32(math.sin(v[4]))
+                out[i, c + 3] = np.float32(math.cos(v[4]))
+                c += 4
+            elif g == 2:
+                for j in range(6):
+                    p = xp[i, j] if np.isfinite(xp[i, j]) else 0.0
+                    out[i, c + j] = np.float32((v[j] - p) / sdelta[j])
+                c += 6
+            elif g == 3:
+                out[i, c] = np.float32(a[i])
+                c += 1
+            else:
+                out[i, c] = np.float32(np.float64(k[i]) / steps)
+                c += 1
+
+
 def compute(names, x: np.ndarray, x_prev: np.ndarray, a_prev: np.ndarray, k: int | np.ndarray,
             steps: int) -> np.ndarray:
     """Inputs (N, dim) float32 for states ``x`` (N, 6), previous states, last actions (N,) and step index k."""
     names = check(names)
-    x = np.nan_to_num(np.asarray(x, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+    x = np.ascontiguousarray(x, dtype=np.float64)
     n = x.shape[0]
     if names == RAW:
         from fipwc_cli.transition import observe
 
-        return observe(x, 1e9)
-    cols = []
-    for name in names:
-        if name == "state":
-            cols.append(x / np.asarray(GROUPS["state"]))
-        elif name == "angles":
-            cols.append(np.stack([np.sin(x[:, 2]), np.cos(x[:, 2]), np.sin(x[:, 4]), np.cos(x[:, 4])], axis=1))
-        elif name == "delta":
-            xp = np.nan_to_num(np.asarray(x_prev, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
-            cols.append((x - xp) / np.asarray(GROUPS["delta"]))
-        elif name == "last_action":
-            cols.append(np.asarray(a_prev, dtype=np.float64).reshape(n, 1))
-        else:  # time
-            cols.append(np.broadcast_to(np.asarray(k, dtype=np.float64) / steps, (n,)).reshape(n, 1))
-    return np.concatenate(cols, axis=1).astype(np.float32)
+        return observe(np.nan_to_num(x, nan=0.0, posinf=0.0, neginf=0.0), 1e9)
+    out = np.empty((n, dim(names)), dtype=np.float32)
+    xp = x if x_prev is None else np.ascontiguousarray(x_prev, dtype=np.float64)
+    a = np.ascontiguousarray(np.broadcast_to(np.asarray(a_prev, dtype=np.float64).reshape(-1), (n,)))
+    kk = np.ascontiguousarray(np.broadcast_to(np.asarray(k, dtype=np.int64), (n,)))
+    _inputs(x, xp, a, kk, float(steps), np.array([CODES[g] for g in names], dtype=np.int64), _SSTATE, _SDELTA, out)
+    return out
+
+
+_SSTATE = np.asarray(GROUPS["state"], dtype=np.float64)
+_SDELTA = np.asarray(GROUPS["delta"], dtype=np.float64)
 
 
 class History:

@@ -50,3 +50,31 @@ def test_non_finite_states_map_to_zero():
 def test_bad_feature_lists(bad, msg):
     with pytest.raises(F.FeatureError, match=msg):
         F.check(bad)
+
+
+def _numpy_reference(names, x, x_prev, a_prev, k, steps):
+    """The inputs as plain numpy expressions (the implementation the compiled one replaced)."""
+    from fipwc_cli.features import GROUPS
+
+    clean = lambda v: np.nan_to_num(np.asarray(v, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)  # noqa: E731
+    x, xp, n = clean(x), clean(x_prev), len(x)
+    cols = {"state": x / np.asarray(GROUPS["state"]),
+            "angles": np.stack([np.sin(x[:, 2]), np.cos(x[:, 2]), np.sin(x[:, 4]), np.cos(x[:, 4])], axis=1),
+            "delta": (x - xp) / np.asarray(GROUPS["delta"]),
+            "last_action": np.asarray(a_prev, dtype=np.float64).reshape(n, 1),
+            "time": np.broadcast_to(np.asarray(k, dtype=np.float64) / steps, (n,)).reshape(n, 1)}
+    return np.concatenate([cols[g] for g in names], axis=1).astype(np.float32)
+
+
+@pytest.mark.parametrize("names", [["state", "angles", "delta", "last_action", "time"], ["time", "angles"],
+                                   ["delta", "state"]])
+def test_compiled_inputs_equal_the_numpy_expressions_bit_for_bit(names):
+    from fipwc_cli.features import compute
+
+    rng = np.random.default_rng(1)
+    x = rng.normal(0, 3, (3000, 6))
+    xp = x + rng.normal(0, 0.1, x.shape)
+    x[3, 2], x[7, 0], xp[9, 4] = np.nan, np.inf, -np.inf
+    a = rng.uniform(-1, 1, 3000)
+    for k in (0, 999, rng.integers(0, 1000, 3000)):
+        np.testing.assert_array_equal(compute(names, x, xp, a, k, 1000), _numpy_reference(names, x, xp, a, k, 1000))
