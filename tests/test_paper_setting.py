@@ -39,6 +39,10 @@ def test_pd_presets_are_pd_rows_beside_the_paper():
         assert tables.kind(c) == "pd"
     assert tables.kind("ddpg") == "drl" and tables.kind("best") == "drl"
     assert tables.row_label("pd_textbook", "no_zdot+unbounded") == "PD (textbook) no d_ż [unbounded]"
+    # fipwc tune's presets are the classical law they tune, not a learned policy
+    assert tables.kind("pd_tuned") == "pd" and tables.kind("nonlinear_tuned") == "nonlinear"
+    assert tables.row_label("pd_tuned", "paper") == "PD (tuned)"
+    assert tables.kind("es_tuned") == "drl" and tables.row_label("ddpg_tuned", "paper") == "DRL (ddpg_tuned)"
     df = pd.DataFrame({"controller": ["pd_paper_fit"] * 3 + ["pd_textbook"] * 3, "scenario": "paper+unbounded",
                        "reward": [-1.0, -2.0, -3.0] * 2, "diverged": False, "run": [0, 1, 2] * 2})
     t = tables.table1(df, resamples=0)

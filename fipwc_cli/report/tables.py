@@ -30,9 +30,18 @@ KINDS = {"pd_paper_fit": "pd", "pd_textbook": "pd"}
 SCENARIO_TEXT = {"paper": "", "no_zdot": " no d_ż", "none": " no disturbance"}
 
 
+def classical_base(controller: str) -> str | None:
+    """The classical law a label names: itself, or ``pd`` for ``pd_tuned`` (a ``fipwc tune`` preset); None for
+    a learned policy."""
+    base = controller[:-len("_tuned")] if controller.endswith("_tuned") else controller
+    return base if base in CLASSICAL else None
+
+
 def kind(controller: str) -> str:
-    """``pd`` (any PD preset), ``zero``, ``lqr``, ``nonlinear``, or ``drl`` for a learned policy."""
-    return KINDS.get(controller, controller) if controller in CLASSICAL else "drl"
+    """``pd`` (any PD preset, tuned ones included), ``zero``, ``lqr``, ``nonlinear``, or ``drl`` for a learned
+    policy."""
+    base = classical_base(controller)
+    return "drl" if base is None else KINDS.get(base, base)
 
 
 def base_scenario(scenario: str) -> str:
@@ -40,7 +49,11 @@ def base_scenario(scenario: str) -> str:
 
 
 def row_label(controller: str, scenario: str) -> str:
-    name = NAMES.get(controller) or ("Best learned (ES)" if controller == "best" else f"DRL ({controller})")
+    base = classical_base(controller)
+    if base is not None:
+        name = NAMES[base] + (" (tuned)" if base != controller else "")
+    else:
+        name = "Best learned (ES)" if controller == "best" else f"DRL ({controller})"
     extra = scenario.split("+", 1)[1] if "+" in scenario else ""
     return name + SCENARIO_TEXT.get(base_scenario(scenario), f" {base_scenario(scenario)}") + \
         (f" [{extra}]" if extra else "")
@@ -49,7 +62,8 @@ def row_label(controller: str, scenario: str) -> str:
 def _order_key(controller: str, scenario: str) -> tuple:
     k = (kind(controller), base_scenario(scenario))
     paper_pos = PAPER_ORDER.index(k) if k in PAPER_ORDER else len(PAPER_ORDER)
-    return (paper_pos, scenario, CLASSICAL.index(controller) if controller in CLASSICAL else -1, controller)
+    base = classical_base(controller)
+    return (paper_pos, scenario, CLASSICAL.index(base) if base is not None else -1, controller)
 
 
 def table1(results: pd.DataFrame, resamples: int = 2000) -> pd.DataFrame:
