@@ -74,9 +74,15 @@ def test_per_run_gains_equal_one_law_per_run():
         np.testing.assert_array_equal(both.reward[j * 6:(j + 1) * 6], alone.reward)
 
 
-def test_parallel_kernels_equal_serial():
+def test_parallel_kernels_equal_serial(monkeypatch):
     if numba.config.NUMBA_NUM_THREADS < 2:
         pytest.skip("numba has one thread here")
+    import fipwc_cli.sim.kernel as kernel
+
+    chosen = []
+    monkeypatch.setattr(kernel, "spare_core", lambda: True)  # parallel steps whatever the machine's load
+    real = kernel.Chunk._parallel_steps
+    monkeypatch.setattr(kernel.Chunk, "_parallel_steps", lambda self: chosen.append(real(self)) or chosen[-1])
     runs = np.arange(PARALLEL_MIN_RUNS + 7)
     sc = scenario(duration=0.3, bound=5.0)
     old = numba.get_num_threads()
@@ -90,3 +96,4 @@ def test_parallel_kernels_equal_serial():
     same(serial, parallel)
     same(serial_steps, parallel_steps)
     same(serial, serial_steps)
+    assert chosen == [False, True]  # the step-by-step runs: serial with 1 thread, parallel with 2
