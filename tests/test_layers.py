@@ -103,3 +103,16 @@ def test_the_checker_sees_cycles_and_lazy_imports():
     assert "fipwc_cli.commands.compare" in GRAPH["fipwc_cli.validate"]
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
     assert find_cycle({"a": {"b"}, "b": set()}) is None
+
+
+def test_no_import_cycles_between_packages():
+    """Package by package (controllers, sim, search, train, tune, ...), imports go one way: the engine's
+    controllers never reach back into the simulator or the searches that use them (the tuning scripts that
+    did, controllers/tune_pd and tune_nonlinear, now live in fipwc_cli/tune)."""
+    top = lambda m: ".".join(m.split(".")[:2])  # noqa: E731
+    pkgs: dict[str, set[str]] = {}
+    for m, deps in GRAPH.items():
+        pkgs.setdefault(top(m), set()).update(top(d) for d in deps if top(d) != top(m))
+    assert find_cycle(pkgs) is None, " -> ".join(find_cycle(pkgs))
+    assert not pkgs["fipwc_cli.controllers"] & {"fipwc_cli.sim", "fipwc_cli.search", "fipwc_cli.train",
+                                                "fipwc_cli.tune"}

@@ -5,12 +5,12 @@ import pytest
 
 from fipwc_cli.controllers import ControllerError, build
 from fipwc_cli.controllers.nonlinear import NAMES, NonlinearLaw
-from fipwc_cli.controllers.tune_nonlinear import tune
-from fipwc_cli.controllers.tune_pd import scenarios
 from fipwc_cli.model.params import PlantParams, SimParams
 from fipwc_cli.search.population import evaluate
 from fipwc_cli.sim.batch import rollout
 from fipwc_cli.transition import RewardSpec
+from fipwc_cli.tune.nonlinear_cma import tune
+from fipwc_cli.tune.pd_paper_fit import scenarios
 
 
 def test_terms_are_the_documented_formula():

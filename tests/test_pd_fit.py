@@ -1,4 +1,4 @@
-"""Issue 11's PD presets: the textbook pole placement and the fit to the paper's PD rows (tune_pd --target paper)."""
+"""Issue 11's PD presets: the textbook pole placement and the fit to the paper's PD rows (tune.pd_paper_fit)."""
 
 import subprocess
 import sys
@@ -8,13 +8,13 @@ import pytest
 
 from fipwc_cli.config import controller_preset
 from fipwc_cli.controllers import build
-from fipwc_cli.controllers import tune_pd as T
 from fipwc_cli.controllers.linear import PDGains
 from fipwc_cli.controllers.textbook import design, target_poles
 from fipwc_cli.model.linearize import linearize
 from fipwc_cli.model.params import PlantParams, SimParams
 from fipwc_cli.report.tables import PAPER_TABLE1
 from fipwc_cli.transition import RewardSpec
+from fipwc_cli.tune import pd_paper_fit as T
 from tests.conftest import REPO
 
 TINY = {"runs": 6, "maxfev": 8, "eval_runs": 6, "duration": 0.3, "starts": T.PAPER_STARTS[:2]}
@@ -83,7 +83,7 @@ def test_a_target_without_both_scenarios_is_refused(rows, fragment):
     (["--F-max", "20,-1"], "error: --F-max takes positive numbers of newtons or none, got '-1' (e.g. --F-max 20,none)"),
 ])
 def test_cli_refuses_bad_fit_settings_in_one_line_before_any_output(args, line):
-    r = subprocess.run([sys.executable, "-m", "fipwc_cli.controllers.tune_pd", "--target", "paper", *args],
+    r = subprocess.run([sys.executable, "-m", "fipwc_cli.tune.pd_paper_fit", "--target", "paper", *args],
                        cwd=REPO, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and r.stdout == ""
     assert r.stderr.strip().splitlines() == [line]

@@ -1,6 +1,6 @@
 # Nonlinear state feedback with bounded, periodic angle terms (fipwc_cli/controllers/nonlinear.py):
 #   F = Σ params[j] · term_j(x)  [N], saturated at F_max; the terms are named below.
-# The coefficients come from `python -m fipwc_cli.controllers.tune_nonlinear --generations 150`: CMA-ES
+# The coefficients come from `python -m fipwc_cli.tune.nonlinear_cma --generations 150`: CMA-ES
 # (popsize 16, from the tuned PD gains) on the mean reward over both of the paper's scenarios, 200 runs of
 # tuning seed 1000 (disjoint from evaluation seed 0), F_max = 20 N; log in docs/nonlinear_tuning.log.
 # It is the "best classical" row that the learned policies are measured against.

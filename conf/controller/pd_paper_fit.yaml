@@ -1,6 +1,6 @@
 # PD gains FITTED TO THE PAPER's two PD rows of Table 1 (the one deliberate fit to the paper's numbers):
 #   F = kp_phi φ + kd_phi φ̇ + kp_theta θ + kd_theta θ̇ + kp_z z + kd_z ż  (N; angles in rad, z in m).
-# Fit (python -m fipwc_cli.controllers.tune_pd --target paper; docs/pd_paper_fit.md, log docs/pd_paper_fit.log):
+# Fit (python -m fipwc_cli.tune.pd_paper_fit --target paper; docs/pd_paper_fit.md, log docs/pd_paper_fit.log):
 # least squares on ln|mean| and ln std of both scenarios against -111.72 ± 183.52 (no d_ż) and
 # -79,005.72 ± 132,957.99 (d_ż), Nelder-Mead from 5 starts on tuning seed 1000, checked on 10,000 runs of
 # seed 0. Stage 1 swept 8 readings (150 tuning runs); the best reading, refitted on 1000 tuning runs

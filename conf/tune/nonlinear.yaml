@@ -1,7 +1,7 @@
 # @package _global_
 # `fipwc tune nonlinear`: Optuna search for the ten coefficients of conf/controller/nonlinear.yaml
 #   F = Σ pⱼ fⱼ(x) (fipwc_cli/controllers/nonlinear.py), scored like `fipwc tune pd` (see conf/tune/pd.yaml).
-# CMA-ES (python -m fipwc_cli.controllers.tune_nonlinear) found the shipped coefficients; this is the
+# CMA-ES (python -m fipwc_cli.tune.nonlinear_cma) found the shipped coefficients; this is the
 # Optuna route, stored and resumable, starting from those coefficients.
 defaults:
   - override /controller: nonlinear

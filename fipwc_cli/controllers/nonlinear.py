@@ -12,7 +12,7 @@ Why these terms: a cart acceleration torques the pendulum in proportion to cos �
 ``sin φ`` is φ near upright but bounded and periodic, so a pendulum knocked over by the ż drift
 is not chased around with ever larger forces; the ``(1 + cos φ)/2`` terms act only near upright
 (balance hard there, let a fallen pendulum lie). The 10 coefficients are tuned by CMA-ES on the
-MC mean (:mod:`fipwc_cli.controllers.tune_nonlinear`).
+MC mean (:mod:`fipwc_cli.tune.nonlinear_cma`).
 
 Each row may carry its own coefficients (``params`` of shape (N, 10)), so a whole CMA-ES
 population is evaluated as one batch.

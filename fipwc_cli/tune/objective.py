@@ -7,7 +7,7 @@
   made once and shared by every trial (common random numbers: trials differ only by their gains).
   ``tune.objective=mean`` maximises the mean reward over the variants (the number Table 1 reports);
   ``tune.objective=paper`` (pd only) minimises the log-ratio fit to the paper's PD rows, ``J`` of
-  :mod:`fipwc_cli.controllers.tune_pd`.
+  :mod:`fipwc_cli.tune.pd_paper_fit`.
 * ``es``, ``ddpg`` (:class:`TrainingObjective`): the trial's values replace agent hyper-parameters;
   ``fipwc train``'s own loop trains the agent in the trial's folder, in segments (ES: ``agent.es.eval_every``
   generations; DDPG: ``train.eval_freq`` transitions), each resumed from the last one's checkpoint. After
@@ -62,7 +62,7 @@ class Scorer:
             attrs.update({f"mean_{name}": stats[name][0], f"median_{name}": float(np.median(r)),
                           f"std_{name}": stats[name][1]})
         if self.cfg.tune.objective == "paper":
-            from fipwc_cli.controllers.tune_pd import fit_loss, paper_target, residuals
+            from fipwc_cli.tune.pd_paper_fit import fit_loss, paper_target, residuals
 
             return fit_loss(residuals(stats, paper_target())), attrs
         return float(np.mean([m for m, _ in stats.values()])), attrs

@@ -168,7 +168,7 @@ def optimize(cfg: DictConfig, study, params: list[Param], n_trials: int, worker:
 
 
 def nelder_mead(cfg: DictConfig, study, objective, params: list[Param], n_trials: int, stop: GracefulStop) -> None:
-    """``tune.sampler=nelder_mead``: scipy's Nelder-Mead (the old ``tune_pd`` search) over the space, every
+    """``tune.sampler=nelder_mead``: scipy's Nelder-Mead (the old ``tune_pd`` script's search) over the space, every
     evaluation stored as a trial; it starts from the study's best trial, else the configured values, else
     the middle of the space, with an initial simplex edge of 10% of each range, and restarts from the best
     point until ``n_trials`` evaluations are spent."""

@@ -1,6 +1,6 @@
 """Reproducible CMA-ES search for the coefficients of ``controller=nonlinear``.
 
-Procedure (``python -m fipwc_cli.controllers.tune_nonlinear``):
+Procedure (``python -m fipwc_cli.tune.nonlinear_cma``):
 
 1. Tuning set: runs ``0..runs-1`` of study seed ``--seed`` (default 1000, as for the PD gains),
    disjoint from the evaluation seed 0 and from training's validation seed 10000.
@@ -25,8 +25,8 @@ import time
 import numpy as np
 
 from fipwc_cli.controllers.nonlinear import NAMES, NonlinearLaw
-from fipwc_cli.controllers.tune_pd import scenarios
 from fipwc_cli.search.population import evaluate
+from fipwc_cli.tune.pd_paper_fit import scenarios
 
 # Tuned PD (conf/controller/pd.yaml) on the linear terms: kp_phi, kd_phi, kp_theta, kd_theta, kp_z, kd_z.
 PD_START = (-1.013, 0.0, -0.4204, 0.0, -0.05049, 0.1046, 0.06849, -0.6124, 0.0, 0.0)
