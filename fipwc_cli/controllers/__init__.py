@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from fipwc_cli.controllers.base import Controller, PredictorAdapter, saturate
+from fipwc_cli.controllers.base import Controller, ControllerError, PredictorAdapter, saturate
 from fipwc_cli.controllers.linear import LinearFeedback, PDGains, lqr, pd, zero
 
 KEYS: dict[str, set[str]] = {
@@ -21,11 +21,8 @@ KEYS: dict[str, set[str]] = {
     "policy": {"name", "label", "path", "device"},
 }
 
-__all__ = ["KEYS", "Controller", "LinearFeedback", "PDGains", "PredictorAdapter", "build", "saturate"]
-
-
-class ControllerError(ValueError):
-    """A bad controller config; one line naming the value and the fix."""
+__all__ = ["KEYS", "Controller", "ControllerError", "LinearFeedback", "PDGains", "PredictorAdapter", "build",
+           "saturate"]
 
 
 def default_label(conf: dict[str, Any]) -> str:

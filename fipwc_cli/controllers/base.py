@@ -13,6 +13,10 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 
+class ControllerError(ValueError):
+    """A bad controller config; one line naming the value and the fix."""
+
+
 @runtime_checkable
 class Controller(Protocol):
     """Anything that maps states (N, 6) to forces (N,) in newtons."""

@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from fipwc_cli import features as feats
-from fipwc_cli.controllers import ControllerError
 from fipwc_cli.controllers.action import ActionMap
+from fipwc_cli.controllers.base import ControllerError
 from fipwc_cli.model.params import DEFAULT_ACTION_SCALE
 from fipwc_cli.transition import observe
 
