@@ -194,3 +194,12 @@ def test_ddpg_target_trains_in_resumed_segments_and_keeps_the_preset_length(tmp_
     assert not (tmp_path / "outputs" / "tune" / "ddpg" / "trials" / "0000" / "ddpg-seed0" / "checkpoints").exists()
     agent = yaml.safe_load((tmp_path / "conf" / "agent" / "ddpg_tuned.yaml").read_text())
     assert agent["total_timesteps"] == 4_000_000 and agent["buffer_size"] == 1_000_000
+
+
+def test_processes_opening_a_new_storage_at_once_all_get_it(tmp_path):
+    """Both create the schema; without the retry in open_storage the loser failed on the schema version's
+    UNIQUE constraint (10 of 18 processes did, six at a time) — the cause of a flaky Ctrl-C test in CI."""
+    code = f"from fipwc_cli.tune.storage import open_storage; open_storage('sqlite:///{tmp_path}/s.db')"
+    ps = [subprocess.Popen([sys.executable, "-c", code], stderr=subprocess.PIPE, text=True) for _ in range(4)]
+    errs = [p.communicate(timeout=120)[1] for p in ps]
+    assert [p.returncode for p in ps] == [0, 0, 0, 0], errs

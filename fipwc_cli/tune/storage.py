@@ -9,6 +9,7 @@ Optuna hands each trial a unique number and every write is a transaction.
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 
 from omegaconf import DictConfig
@@ -16,6 +17,7 @@ from omegaconf import DictConfig
 from fipwc_cli.config import ConfigError
 
 SQLITE_TIMEOUT_S = 60  # seconds a writer waits for another process's lock before failing
+SCHEMA_RETRIES = 5  # attempts to open a storage whose schema another process may be creating
 
 
 def storage_url(cfg: DictConfig) -> str:
@@ -83,4 +85,15 @@ def open_storage(url: str):
         p.absolute().parent.mkdir(parents=True, exist_ok=True)
         # Processes sharing the file queue on its lock instead of failing at once.
         kw = {"connect_args": {"timeout": SQLITE_TIMEOUT_S}}
-    return optuna.storages.RDBStorage(url, engine_kwargs=kw)
+    from sqlalchemy.exc import SQLAlchemyError
+
+    for attempt in range(SCHEMA_RETRIES):
+        try:
+            return optuna.storages.RDBStorage(url, engine_kwargs=kw)
+        except SQLAlchemyError:
+            # Two processes opening a new file at once both create the schema; the loser's insert of the
+            # schema version fails (UNIQUE constraint, seen in CI). The winner's schema is then there.
+            if attempt == SCHEMA_RETRIES - 1:
+                raise
+            time.sleep(0.2 * (attempt + 1))
+    raise AssertionError("unreachable")
