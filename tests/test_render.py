@@ -38,3 +38,12 @@ def test_fall_note_names_when_the_pendulum_falls_over():
     assert fall_note(up) is None
     over = up.assign(theta=np.radians([0, 5, 95, 180, 200]))
     assert fall_note(over) == "the pendulum falls over at t = 1.00 s (|φ| or |θ| beyond 90°, up to 200°)"
+
+
+def test_learning_curve_title_names_the_runs_validation_setting(tmp_path):
+    """The validation panel's title comes from the run's own config, not a hard-coded 200 runs of seed 10000."""
+    from fipwc_cli.report.figures import _validation_title
+
+    (tmp_path / "config.yaml").write_text("train:\n  eval_runs: 64\n  eval_seed: 12345\n")
+    assert _validation_title(tmp_path) == "validation: 64 runs of seed 12345 per scenario"
+    assert _validation_title(tmp_path / "missing") == "validation runs"

@@ -152,6 +152,17 @@ def _session_times(m: pd.DataFrame) -> pd.DataFrame:
     return m.assign(t=t + off)
 
 
+def _validation_title(run_dir: Path) -> str:
+    """'validation: N runs of seed S per scenario', read from the run's resolved config.yaml."""
+    import yaml
+
+    try:
+        train = (yaml.safe_load((run_dir / "config.yaml").read_text()) or {}).get("train") or {}
+        return f"validation: {int(train['eval_runs'])} runs of seed {int(train['eval_seed'])} per scenario"
+    except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
+        return "validation runs"
+
+
 def learning_curve(run_dir: Path, path: Path, x_label: str = "training transitions (agent decisions, all envs)"
                    ) -> Path:
     """Left: validation reward (batch MC on fixed seeds, paper reward) with the baselines on the same runs.
@@ -178,8 +189,7 @@ def learning_curve(run_dir: Path, path: Path, x_label: str = "training transitio
                 seen += [v["mean"], v["median"]]
         _reward_axis(a1, seen)
         a1.legend(fontsize=7, ncol=2)
-    a1.set(xlabel=x_label, ylabel="episode reward (paper's), validation runs",
-           title="validation: 200 runs of seed 10000 per scenario")
+    a1.set(xlabel=x_label, ylabel="episode reward (paper's), validation runs", title=_validation_title(run_dir))
     es_log = run_dir / "es_log.csv"
     if es_log.exists():
         g = pd.read_csv(es_log)
