@@ -171,6 +171,21 @@ def _run_chunk(cfg_yaml: str, c: int, threads: int) -> int:
     return c
 
 
+def _refresh_summary(d: Path, resamples: int) -> None:
+    """Recompute a reused study's summary from its results when it was made with another ``mc.bootstrap``
+    (the resample count changes only the CI, so it is not part of the identity)."""
+    try:
+        had = json.loads((d / store.SUMMARY_JSON).read_text()).get("bootstrap_resamples")
+    except (OSError, ValueError):
+        had = None
+    if had == resamples:
+        return
+    summ = study_summary(store.read_results(d), resamples)
+    store.write_json(d / store.SUMMARY_JSON, summ)
+    store.write_text(d / store.SUMMARY_MD, summary_markdown(summ))
+    info(f"  its summary was recomputed with mc.bootstrap={resamples} (it had {had or 'an unrecorded count'})")
+
+
 def stored_complete(d: Path, ident: dict) -> bool:
     """A complete study of identity ``ident`` is stored in ``d`` (results and summary, same identity)."""
     f = d / store.IDENTITY
@@ -198,6 +213,7 @@ def run_study(cfg: DictConfig, resume_hint: str = "rerun the same command with -
         # results.parquet (written last) is there, so the study is complete.
         info(f"Reusing the stored study {spec.study} ({spec.runs} runs, complete): {d}; "
              f"pass --rerun (mc.rerun=true) to recompute it")
+        _refresh_summary(d, int(cfg.mc.bootstrap))
         return d
     sc = scenario_from_cfg(cfg)
     ctrl = controller_from_cfg(cfg, sc)

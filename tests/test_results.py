@@ -172,6 +172,16 @@ def test_a_complete_stored_study_is_reused_and_says_so(tmp_path, caplog):
     assert find_study(tmp_path / "studies", d.name[:9]).directory == d  # a unique prefix is enough
     with pytest.raises(store.StudyError, match=r"no study 'nope' in .*; `fipwc studies` lists the stored ones"):
         find_study(tmp_path / "studies", "nope")
+    # mc.bootstrap changes only the CI, not the identity: a reuse with another count redoes the summary alone
+    before = json.loads((d / "_summary.json").read_text())
+    assert before["bootstrap_resamples"] == 200
+    stamp = (d / "results.parquet").stat().st_mtime_ns
+    assert run_study(cfg_for(tmp_path, "mc.bootstrap=50")) == d
+    after = json.loads((d / "_summary.json").read_text())
+    assert after["bootstrap_resamples"] == 50 and after["reward"]["mean"] == before["reward"]["mean"]
+    assert after["reward"]["ci95_low"] != before["reward"]["ci95_low"]
+    assert (d / "results.parquet").stat().st_mtime_ns == stamp
+    assert any("its summary was recomputed with mc.bootstrap=50" in r.getMessage() for r in caplog.records)
 
 
 def test_an_unfinished_study_run_again_says_resume_would_continue_it(tmp_path, caplog):

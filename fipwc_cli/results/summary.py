@@ -63,6 +63,7 @@ def study_summary(df: pd.DataFrame, resamples: int = 2000) -> dict:
         "mean_rms_force": float(df["rms_force"].mean()),
         "median_max_abs_phi_deg": float(df["max_abs_phi_deg"].median()),
         "median_max_abs_theta_deg": float(df["max_abs_theta_deg"].median()),
+        "bootstrap_resamples": int(resamples),  # not part of the study's identity: a reuse checks it
     }
     return s
 
