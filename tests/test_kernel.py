@@ -44,7 +44,18 @@ class Callable:
         return self.law(x)
 
 
+def scenario_with_y0():
+    """OU processes that start away from 0 on every channel (mu too): the fused kernel's initial OU state must
+    be each channel's own (a mutation that read the wrong y0 survived the other cases)."""
+    d = OUDisturbance()
+    d = dataclasses.replace(d, zdot=dataclasses.replace(d.zdot, y0=0.01, mu=0.002),
+                            phidot=dataclasses.replace(d.phidot, y0=-0.02, mu=0.01),
+                            thetadot=dataclasses.replace(d.thetadot, y0=0.03, mu=-0.01))
+    return Scenario(PlantParams(), d, Uncertainty(), SimParams(duration=1.0), RewardSpec())
+
+
 @pytest.mark.parametrize("ctrl, sc", [
+    (PD, scenario_with_y0()),
     (PD, scenario()),
     (PD, scenario(F_max=0.5)),  # mostly saturated
     (PD, scenario(F_max=None)),  # no limit
