@@ -108,3 +108,22 @@ def test_parallel_kernels_equal_serial(monkeypatch):
     same(serial_steps, parallel_steps)
     same(serial, serial_steps)
     assert chosen == [False, True]  # the step-by-step runs: serial with 1 thread, parallel with 2
+
+
+@pytest.mark.parametrize("on", [(True, False, True), (False, True, False), (True, True, False)])
+def test_recorded_disturbances_are_the_ou_processes_of_the_numpy_reference(on):
+    """The kernel's OU update against OUDisturbance.paths (plain numpy) on the same normals, with channels
+    switched on and off in different patterns and nonzero start and mean: each channel keeps its own mask
+    (a mutation that swapped the φ̇ and θ̇ masks survived the equality tests of the two engine paths)."""
+    from fipwc_cli.disturbances import draw_runs
+
+    base = scenario_with_y0()
+    d = base.disturbance
+    d = dataclasses.replace(d, **{name: dataclasses.replace(getattr(d, name), enabled=e)
+                                  for name, e in zip(("zdot", "phidot", "thetadot"), on, strict=True)})
+    sc = dataclasses.replace(base, disturbance=d)
+    runs = np.arange(4)
+    res = rollout(PD, sc, 3, runs, record=True)
+    _, oxi = draw_runs(3, runs, sc.sim.steps)
+    np.testing.assert_array_equal(res.trajectory["disturbance"], d.paths(oxi, sc.sim.dt))
+    assert [bool(np.any(res.trajectory["disturbance"][:, :, j])) for j in range(3)] == list(on)
