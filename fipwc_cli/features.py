@@ -23,6 +23,7 @@ inputs (the run is ending anyway; the divergence rule scores it).
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 from numba import njit
@@ -122,8 +123,16 @@ def compute(names, x: np.ndarray, x_prev: np.ndarray, a_prev: np.ndarray, k: int
     xp = x if x_prev is None else np.ascontiguousarray(x_prev, dtype=np.float64)
     a = np.ascontiguousarray(np.broadcast_to(np.asarray(a_prev, dtype=np.float64).reshape(-1), (n,)))
     kk = np.ascontiguousarray(np.broadcast_to(np.asarray(k, dtype=np.int64), (n,)))
-    _inputs(x, xp, a, kk, float(steps), np.array([CODES[g] for g in names], dtype=np.int64), _SSTATE, _SDELTA, out)
+    _inputs(x, xp, a, kk, float(steps), _codes(names), _SSTATE, _SDELTA, out)
     return out
+
+
+@lru_cache(maxsize=16)
+def _codes(names: tuple[str, ...]) -> np.ndarray:
+    """The kernel's group codes for a feature list (built once per list: compute runs every step)."""
+    codes = np.array([CODES[g] for g in names], dtype=np.int64)
+    codes.flags.writeable = False
+    return codes
 
 
 _SSTATE = np.asarray(GROUPS["state"], dtype=np.float64)

@@ -4,9 +4,11 @@ r"""Small MLP actors in numpy: the one forward pass that ES candidates and train
 *group* of rows (an ES population: group c is rows ``c·R … (c+1)·R − 1``; a trained policy: one group).
 
 For a stable-baselines3 actor (:func:`from_sb3_actor`) the weights are the model's float32 weights read as
-float64, so the actions match ``model.predict`` to about 1e-7 (torch rounds each product to float32), not
-bit for bit. The batch engine calls this instead of torch for actors up to :data:`MAX_WIDTH` units wide:
-a 64·64 actor's 1,000-row forward pass costs ~0.1 ms here against ~1 ms for torch on a busy core.
+float64, so the actions match ``model.predict`` to better than 1e-6 (torch rounds each product to float32;
+up to 7e-7 measured on the shipped DDPG actor), not bit for bit. The batch engine calls this instead of torch
+for actors up to :data:`MAX_WIDTH` units wide. A 64·64 actor's 1,000-row forward pass takes about 0.4 ms
+here on one thread. Torch with 2 threads takes about 0.2 ms on an idle machine, but with the other core
+busy a torch policy study ran 50× slower (benchmarks/policy_mc_throughput.py).
 
 A row's action must not depend on how many rows share its call (a study's numbers must not depend on
 its chunk size). BLAS blocks a product by its shape, so :meth:`MLP.actions` evaluates a trained policy in
@@ -69,41 +71,32 @@ class MLP:
 
 
 def from_sb3_actor(actor, deterministic_sac: bool) -> MLP | None:
-    """The numpy copy of an SB3 TD3/DDPG actor (``mu``: Linear, act, …, Linear, Tanh) or of a SAC actor's
-    deterministic action (``tanh(mu(latent_pi(f)))``); None when the actor is anything else (state-dependent
-    exploration, other layers, a hidden layer wider than :data:`MAX_WIDTH`), which then stays in torch."""
+    """The numpy copy of an in-memory SB3 TD3/DDPG actor (``mu``: Linear, act, …, Linear, Tanh) or of a SAC
+    actor's deterministic action (``tanh(mu(latent_pi(f)))``); None when the actor is anything else (other
+    layers, state-dependent exploration, a hidden layer wider than :data:`MAX_WIDTH`), which then stays in
+    torch. The modules give the activation; the weights are read by :func:`from_sb3_state_dict`, as from a
+    saved file."""
     import torch
 
-    names = {torch.nn.Tanh: "tanh", torch.nn.ReLU: "relu", torch.nn.ELU: "elu"}
-    if deterministic_sac:
-        if getattr(actor, "use_sde", False) or not hasattr(actor, "latent_pi"):
-            return None
-        mods = [*actor.latent_pi, actor.mu, torch.nn.Tanh()]
-    else:
-        mods = list(getattr(actor, "mu", []))
+    seq = getattr(actor, "latent_pi" if deterministic_sac else "mu", None)
     fe = getattr(actor, "features_extractor", None)
-    if fe is not None and type(fe).__name__ not in IDENTITY_EXTRACTORS:
+    if seq is None or (fe is not None and type(fe).__name__ not in IDENTITY_EXTRACTORS):
         return None  # e.g. ScaledObs (it scales and clamps): not a plain MLP on the inputs
-    lins = mods[0::2]
-    acts = mods[1::2]
-    if not lins or len(lins) != len(acts) or not all(isinstance(m, torch.nn.Linear) for m in lins):
+    acts = [m for m in seq if not isinstance(m, torch.nn.Linear)]
+    if not deterministic_sac:
+        if not acts or not isinstance(acts[-1], torch.nn.Tanh):
+            return None
+        acts = acts[:-1]  # the output squashing, not a hidden activation
+    kinds = {type(m) for m in acts}
+    if len(kinds) > 1 or any(isinstance(m, torch.nn.ELU) and m.alpha != 1.0 for m in acts):
         return None
-    if not isinstance(acts[-1], torch.nn.Tanh) or any(type(a) not in names for a in acts[:-1]):
-        return None
-    hidden = {names[type(a)] for a in acts[:-1]} or {"tanh"}
-    if len(hidden) != 1 or max((m.out_features for m in lins[:-1]), default=0) > MAX_WIDTH:
-        return None
-    if isinstance(acts[0], torch.nn.ELU) and acts[0].alpha != 1.0:
-        return None
-    layers = [(m.weight.detach().cpu().double().numpy().T[None],
-               (m.bias.detach().cpu().double().numpy() if m.bias is not None else np.zeros(m.out_features))[None])
-              for m in lins]
-    return MLP(layers, hidden.pop())
+    state = {f"actor.{k}": v for k, v in actor.state_dict().items()}
+    return from_sb3_state_dict(state, kinds.pop() if kinds else torch.nn.Tanh, deterministic_sac)
 
 
 def from_sb3_state_dict(state: dict, activation, sac: bool) -> MLP | None:
-    """The same MLP as :func:`from_sb3_actor`, read from a saved policy's state dict (``policy.pth``) without
-    building the SB3 model: ``fipwc evaluate`` and ``mc`` then skip the model's construction (its optimizers
+    """The MLP of a policy's state dict (``policy.pth`` of a saved model, or a live actor's), without building
+    the SB3 model: ``fipwc evaluate`` and ``mc`` then skip the model's construction (its optimizers
     alone cost 2.4 s here). ``activation`` is the policy's ``activation_fn`` class (SB3's default: ReLU).
     None when the actor is not a plain MLP (then the caller loads the whole model)."""
     import torch
@@ -122,7 +115,8 @@ def from_sb3_state_dict(state: dict, activation, sac: bool) -> MLP | None:
         return None  # other modules (state-dependent exploration, a clipped mean, ...)
     if not sac and idx != list(range(0, 2 * len(idx), 2)):
         return None
-    layers = [(actor[f"{k}.weight"].double().numpy().T[None], actor[f"{k}.bias"].double().numpy()[None]) for k in keys]
+    layers = [(actor[f"{k}.weight"].cpu().double().numpy().T[None], actor[f"{k}.bias"].cpu().double().numpy()[None])
+              for k in keys]
     if max((W.shape[2] for W, _ in layers[:-1]), default=0) > MAX_WIDTH:
         return None
     return MLP(layers, act)

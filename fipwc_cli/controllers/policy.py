@@ -159,8 +159,8 @@ class PolicyController:
     """``u = ActionMap(x, a)`` for a torch actor ``a`` (inputs (N, d) float32 → actions (N, 1) in [−1, 1]).
 
     An MLP actor up to :data:`~fipwc_cli.controllers.mlp.MAX_WIDTH` units wide is evaluated in numpy with
-    the model's weights (:mod:`fipwc_cli.controllers.mlp`; it matches ``model.predict`` to ~1e-7, tested to
-    1e-6); ``numpy=False`` or any other actor uses torch.
+    the model's weights (:mod:`fipwc_cli.controllers.mlp`; it matches ``model.predict`` to better than 1e-6,
+    tested); ``numpy=False`` or any other actor uses torch.
 
     The inputs are :func:`fipwc_cli.features.compute` of the state, the previous state and the last
     action, so the controller remembers the previous step; the batch engine calls :meth:`reset`

@@ -102,9 +102,9 @@ def rollout(controller: Controller, sc: Scenario, seed: int, runs: np.ndarray, r
         if on_step is not None:
             for k in range(steps):
                 on_step(k)
+        traj = None
     else:
-        _step_by_step(controller, ch, steps, record, on_step)
-    traj = ch.trajectory if record else None
+        traj = _step_by_step(controller, ch, steps, record, on_step)
     if record:
         traj["t"] = dt * np.arange(steps + 1)
     nsteps = ch.nsteps
@@ -118,13 +118,15 @@ def rollout(controller: Controller, sc: Scenario, seed: int, runs: np.ndarray, r
     )
 
 
-def _step_by_step(controller: Controller, ch, steps: int, record: bool, on_step) -> None:
-    """Call the controller on every run's state once per step, and advance the chunk by one kernel call."""
+def _step_by_step(controller: Controller, ch, steps: int, record: bool, on_step) -> dict | None:
+    """Call the controller on every run's state once per step, and advance the chunk by one kernel call;
+    returns the trajectories when ``record`` (else None)."""
     n = ch.n
+    traj = None
     if record:
-        ch.trajectory = traj = {"x": np.zeros((n, steps + 1, 6)), "force": np.zeros((n, steps)),
-                                "disturbance": np.zeros((n, steps, 3)), "reward": np.zeros((n, steps)),
-                                "alive": np.zeros((n, steps), dtype=bool)}
+        traj = {"x": np.zeros((n, steps + 1, 6)), "force": np.zeros((n, steps)),
+                "disturbance": np.zeros((n, steps, 3)), "reward": np.zeros((n, steps)),
+                "alive": np.zeros((n, steps), dtype=bool)}
     if hasattr(controller, "reset"):
         controller.reset(n)
     for k in range(steps):
@@ -144,3 +146,4 @@ def _step_by_step(controller: Controller, ch, steps: int, record: bool, on_step)
                 for kk in range(k + 1, steps):
                     on_step(kk)
             break
+    return traj

@@ -28,6 +28,7 @@ import numpy as np
 from numba import njit, prange
 from numba.extending import register_jitable
 
+from fipwc_cli.disturbances import ou_update
 from fipwc_cli.threads import spare_core
 from fipwc_cli.transition import PARALLEL_MIN_RUNS, step_scalar
 
@@ -42,10 +43,10 @@ def _advance_one(u, x0, x1, x2, x3, x4, x5, y0, y1, y2, xi0, xi1, xi2, k1, k2, b
     else:
         F = u
         sat = False
-    # ou rows: a, c, s, on (DISTURBANCE.coefficients); the same operation order as ou_update.
-    y0 = (ou[0, 0] * y0 + ou[1, 0] + ou[2, 0] * xi0) * ou[3, 0]
-    y1 = (ou[0, 1] * y1 + ou[1, 1] + ou[2, 1] * xi1) * ou[3, 1]
-    y2 = (ou[0, 2] * y2 + ou[1, 2] + ou[2, 2] * xi2) * ou[3, 2]
+    # ou rows: a, c, s, on (OUDisturbance.coefficients), one column per channel.
+    y0 = ou_update(ou[0, 0], ou[1, 0], ou[2, 0], ou[3, 0], y0, xi0)
+    y1 = ou_update(ou[0, 1], ou[1, 1], ou[2, 1], ou[3, 1], y1, xi1)
+    y2 = ou_update(ou[0, 2], ou[1, 2], ou[2, 2], ou[3, 2], y2, xi2)
     s0, s1, s2, s3, s4, s5, r, bad = step_scalar(x0, x1, x2, x3, x4, x5, F, k1, k2, b1, b2, b3, pc[0], pc[1], pc[2],
                                                  pc[3], pc[4], pc[5], pc[6], y0, y1, y2, w, fw, bound, div_r)
     return F, sat, y0, y1, y2, s0, s1, s2, s3, s4, s5, r, bad
@@ -191,7 +192,7 @@ class Chunk:
         thread-pool region, and a region waits for its slowest thread. With the other core busy, 1,000
         regions per chunk cost 5.1 ms each against 0.4 ms serial (1,000 runs, measured), where the fused
         kernel's one region per chunk loses only its share of the busy core. With a core idle, parallel
-        steps make a 1,000-run policy chunk 12-20% faster and a 3,200-row ES population 25-35% faster."""
+        steps make a 1,000-run policy chunk 12-21% faster and a 3,200-row ES population 23-35% faster."""
         return self._parallel() and spare_core()
 
     def run_linear(self, K: np.ndarray) -> None:
