@@ -14,6 +14,7 @@ import yaml
 
 from fipwc_cli.controllers.adaptive import (
     DEFAULTS,
+    AdaptiveConf,
     AdaptiveController,
     build_adaptive,
     dare_sda,
@@ -267,7 +268,9 @@ def test_bit_identical_across_chunk_sizes(name):
 # ------------------------------------------------------------------ config
 def test_yaml_gives_every_default_and_builds():
     conf = yaml.safe_load((REPO / "conf" / "controller" / "adaptive.yaml").read_text())
+    conf.pop("defaults", None)  # a registry schema entry, if the config group has one
     assert conf == DEFAULTS
+    assert dataclasses.asdict(AdaptiveConf()) == DEFAULTS
     ctrl = build_adaptive(conf, scenario())
     assert isinstance(ctrl, AdaptiveController) and ctrl.name == "adaptive"
     assert build_adaptive({"name": "adaptive", "label": "ad2"}, scenario()).name == "ad2"

@@ -63,6 +63,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -108,6 +109,31 @@ DEFAULTS: dict[str, Any] = {
     "handover_params": None,
 }
 KEYS = frozenset(DEFAULTS)
+
+
+@dataclass
+class AdaptiveConf:
+    """The ``controller=adaptive`` node's keys and types (a schema for the config registry); defaults as
+    :data:`DEFAULTS` and ``conf/controller/adaptive.yaml``. Values are checked by :func:`build_adaptive`."""
+
+    name: str = "adaptive"
+    label: str | None = None
+    Q: list[float] | None = None
+    R: float | None = None
+    schedule: list[int] = field(default_factory=lambda: list(DEFAULTS["schedule"]))
+    before_design: str = "nonlinear"
+    handover_angle: float = 0.5
+    drift_handover: float | None = 0.02
+    feedforward: bool = True
+    prior_spread: float | None = None
+    min_estimate: float = 1e-3
+    param_walk: float = 0.0
+    meas_std: list[float] = field(default_factory=lambda: list(DEFAULTS["meas_std"]))
+    fd_step: float = 1e-4
+    iterations: int = 2
+    riccati_tol: float = 1e-12
+    riccati_max_iter: int = 80
+    handover_params: dict[str, float] | None = None
 BEFORE = ("nonlinear", "nominal_lqr")
 
 
