@@ -18,19 +18,13 @@ import numba
 import numpy as np
 import yaml
 
+from fipwc_cli.builders import controller_from_cfg, scenario_from_cfg
 from fipwc_cli.config import register_configs
 from fipwc_cli.controllers.adaptive import build_adaptive
 from fipwc_cli.paths import conf_dir
 from fipwc_cli.sim.batch import rollout
+from fipwc_cli.sim.scenario import variant
 from fipwc_cli.validate import compose
-
-try:  # the layout after the refactor of the builders and scenarios
-    from fipwc_cli.builders import controller_from_cfg, scenario_from_cfg
-    from fipwc_cli.sim.scenario import variant
-except ImportError:  # pragma: no cover - older layout (commit b85cb18)
-    from fipwc_cli.study import controller_from_cfg, scenario_from_cfg
-
-    from fipwc_cli.sim.batch import variant
 
 
 def timed(ctrl, sc, runs: np.ndarray, chunk: int) -> float:

@@ -30,11 +30,11 @@ import numba
 import numpy as np
 
 import fipwc_cli
-from fipwc_cli.controllers import PredictorAdapter
 from fipwc_cli.controllers.linear import PDGains, pd
 from fipwc_cli.disturbances import OUDisturbance, Uncertainty
 from fipwc_cli.model.params import PlantParams, SimParams
-from fipwc_cli.sim.batch import Scenario, rollout
+from fipwc_cli.sim.batch import rollout
+from fipwc_cli.sim.scenario import Scenario
 from fipwc_cli.transition import RewardSpec
 
 BUSY = "import time\nt = time.time() + {s}\nwhile time.time() < t: pass\n"
@@ -60,13 +60,12 @@ def study_seconds(ctrl, sc, runs: int, chunk: int, fused: bool | None = None) ->
 
 def gym_rate(ctrl, sc, runs: int) -> float:
     env = gym.make(fipwc_cli.ENV_ID)
-    policy = PredictorAdapter(ctrl, sc.sim.F_max)
     t0, n = time.perf_counter(), 0
     for i in range(runs):
         obs, _ = env.reset(seed=0, options={"run": i})
         done = False
         while not done:
-            act, _ = policy.predict(obs)
+            act = np.clip(ctrl(obs[None].astype(float)) / sc.sim.action_scale, -1.0, 1.0).astype(np.float32)
             obs, _, term, trunc, _ = env.step(act)
             n += 1
             done = term or trunc

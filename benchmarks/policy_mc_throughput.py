@@ -23,18 +23,27 @@ import numpy as np
 import torch
 from threadpoolctl import threadpool_limits
 
-from fipwc_cli import features as feats
-from fipwc_cli.controllers.policy import (
-    PolicyController,
-    controller_from_model,
-    load_policy_controller,
-    load_sb3_model,
-)
+from fipwc_cli import policy_inputs as feats
+from fipwc_cli.builders import policy_from_model
+from fipwc_cli.controllers.policy import PolicyController, load_policy_controller, load_sb3_model
+from fipwc_cli.controllers.registry import build
 from fipwc_cli.disturbances import OUDisturbance, Uncertainty
 from fipwc_cli.model.params import PlantParams, SimParams
-from fipwc_cli.sim.batch import Scenario, rollout
+from fipwc_cli.sim.batch import rollout
+from fipwc_cli.sim.scenario import Scenario
 from fipwc_cli.transition import RewardSpec
 
+
+def _sc(sim, reward):
+    return Scenario(PlantParams(), OUDisturbance(), Uncertainty(), sim, reward)
+
+
+def _load_policy(path, sim, reward):
+    return load_policy_controller(path, sim, reward, build_base=lambda c: build(c, _sc(sim, reward)))
+
+
+def _from_model(model, sim, reward, source=""):
+    return policy_from_model(model, _sc(sim, reward), source)
 
 def measure(ctrl: PolicyController, runs: int, steps: int) -> tuple[float, float]:
     """(seconds of a runs x steps policy study, seconds of the same number of bare forward passes)."""
@@ -53,10 +62,9 @@ def measure(ctrl: PolicyController, runs: int, steps: int) -> tuple[float, float
 
 def es_generation_seconds(pairs: int = 16, runs: int = 200) -> float:
     """One ES generation of the agent=es preset's MLP: 2·pairs candidates x runs x 1000 steps, paper scenario."""
-    from fipwc_cli.search.population import evaluate
-    from fipwc_cli.study import scenario_from_cfg
+    from fipwc_cli.builders import action_map, scenario_from_cfg
+    from fipwc_cli.sim.population import evaluate
     from fipwc_cli.train import es
-    from fipwc_cli.train.presets import action_map
     from fipwc_cli.validate import compose
 
     cfg = compose(["agent=es"])
@@ -95,8 +103,8 @@ def first_evaluate_seconds() -> tuple[float, float]:
 
 
 def paper_sized_actor():
-    from fipwc_cli.train.presets import make_model
     from fipwc_cli.train.run import make_vec_env
+    from fipwc_cli.train.sb3_model import make_model
     from fipwc_cli.validate import compose
 
     d = tempfile.mkdtemp()
@@ -105,8 +113,8 @@ def paper_sized_actor():
 
 
 def training_speed(steps: int) -> float:
-    from fipwc_cli.train.presets import make_model
     from fipwc_cli.train.run import make_vec_env
+    from fipwc_cli.train.sb3_model import make_model
     from fipwc_cli.validate import compose
 
     d = tempfile.mkdtemp()
@@ -133,7 +141,7 @@ def main() -> None:
           f"1-min load before: {__import__('os').getloadavg()[0]:.2f}")
     S, R = SimParams(), RewardSpec()
     # As `fipwc mc -c ddpg` gets it: the weights read from the file into numpy, no torch model built.
-    fast = load_policy_controller("shipped:ddpg", S, R)
+    fast = _load_policy("shipped:ddpg", S, R)
     rates = {}
 
     def report(name, ctrl, steps, runs):
@@ -146,10 +154,10 @@ def main() -> None:
     report("shipped ddpg (64x64), numpy actor", fast, a.steps, a.runs)
     print(f"one ES generation (32 x 200 runs x 1000 steps, agent=es MLP): {es_generation_seconds():.2f} s")
     model, path = load_sb3_model("shipped:ddpg")
-    slow = controller_from_model(model, S, R, str(path))
+    slow = _from_model(model, S, R, str(path))
     slow.mlp = None
     report("shipped ddpg (64x64), torch actor", slow, a.steps, min(a.runs, 1000))
-    report("paper-sized actor (20x256), torch", controller_from_model(paper_sized_actor(), S, R), a.paper_steps,
+    report("paper-sized actor (20x256), torch", _from_model(paper_sized_actor(), S, R), a.paper_steps,
            a.runs)
     r_np, r_t = rates["shipped ddpg (64x64), numpy actor"], rates["shipped ddpg (64x64), torch actor"]
     print(f"64x64 policy study: numpy {r_np:,.0f} run-steps/s = {r_np / r_t:.1f}x torch (target >= 1,000,000)")

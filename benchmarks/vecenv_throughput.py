@@ -18,7 +18,7 @@ import numpy as np
 
 from fipwc_cli.disturbances import OUDisturbance, Uncertainty
 from fipwc_cli.model.params import PlantParams, SimParams
-from fipwc_cli.sim.batch import Scenario
+from fipwc_cli.sim.scenario import Scenario
 from fipwc_cli.train.vecenv import FIPWCVecEnv
 from fipwc_cli.transition import RewardSpec
 
@@ -38,9 +38,8 @@ def rate(env, seconds: float) -> float:
 
 
 def es_generation_seconds() -> float:
-    from fipwc_cli.study import scenario_from_cfg
+    from fipwc_cli.builders import action_map, scenario_from_cfg
     from fipwc_cli.train import es
-    from fipwc_cli.train.presets import action_map
     from fipwc_cli.validate import compose
 
     cfg = compose(["agent=es"])
@@ -50,8 +49,8 @@ def es_generation_seconds() -> float:
     theta = es.init_theta(shapes, np.random.default_rng(0))
     cands = theta + 0.1 * np.random.default_rng(1).standard_normal((2 * s["pairs"], theta.size))
     u = action_map(cfg).build(sc.plant, sc.sim, sc.reward)
-    from fipwc_cli.search.population import evaluate
-    from fipwc_cli.sim.batch import variant
+    from fipwc_cli.sim.population import evaluate
+    from fipwc_cli.sim.scenario import variant
 
     t0 = time.perf_counter()
     runs = np.arange(s["runs"])

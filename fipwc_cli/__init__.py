@@ -1,6 +1,7 @@
 """fipwc: robust control versus reinforcement learning on a flexible inverted pendulum on a cart.
 
-Importing the package registers the Gymnasium environment ``fipwc/FIPWC-v0``.
+Importing the package registers the Gymnasium environment ``fipwc/FIPWC-v0`` (and its vector env, for
+``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``).
 Heavy dependencies (torch, stable-baselines3) are imported lazily by the modules that need them.
 """
 
@@ -10,4 +11,5 @@ __version__ = "0.1.0"
 ENV_ID = "fipwc/FIPWC-v0"
 
 if ENV_ID not in registry:
-    register(id=ENV_ID, entry_point="fipwc_cli.env:FIPWCEnv", max_episode_steps=None)
+    register(id=ENV_ID, entry_point="fipwc_cli.env:FIPWCEnv", vector_entry_point="fipwc_cli.vector_env:FIPWCVectorEnv",
+             max_episode_steps=None)

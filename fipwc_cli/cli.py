@@ -6,8 +6,9 @@ positional argument is passed to Hydra as an override (``sim.F_max=10``,
 Hydra creates any output folder, the config is composed and checked here, so bad
 input gives a one-line error, exit code 2 and no files.
 
-This module imports only the standard library and Typer at start-up: ``fipwc
---help`` stays fast and never imports torch.
+At start-up this module imports Typer and :mod:`fipwc_cli.paths`; importing the package also registers the
+Gymnasium env (gymnasium and numpy). Everything else is imported when a command runs, so ``fipwc --help``
+never imports torch.
 """
 
 from __future__ import annotations
@@ -275,15 +276,7 @@ def tune(
     ovs = [f"+tune={target}", *(overrides or []),
            *_ov({"tune.trials": trials, "tune.runs": runs, "tune.seed": seed, "tune.n_jobs": n_jobs,
                  "tune.storage": _quote(storage) if storage else None})]
-    try:
-        from fipwc_cli.tune.check import check_overrides
-
-        check_overrides(ovs, multirun)  # storage, seed and search space, before any file is made
-    except Exception as e:
-        if os.environ.get("HYDRA_FULL_ERROR") == "1":
-            raise
-        fail(str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__)
-    launch("tune", ovs, multirun)
+    launch("tune", ovs, multirun)  # launch checks storage, seed and search space before any file is made
 
 
 studies_app = typer.Typer(help="List the stored Monte Carlo studies (id, controller, scenario, runs, mean, date); "

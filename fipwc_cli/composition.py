@@ -38,7 +38,8 @@ def compose(overrides: list[str]) -> DictConfig:
     from hydra import initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
-    from fipwc_cli.config import ConfigError, register_configs
+    from fipwc_cli.config import register_configs
+    from fipwc_cli.errors import ConfigError
     from fipwc_cli.paths import conf_dir
 
     check_added_keys(overrides)
@@ -74,7 +75,7 @@ def check_added_keys(overrides: list[str]) -> None:
     accepted and silently ignored. Keys under an open node (``controller``, ``agent.es``, ``agent.extra``)
     and group choices (``+hydra/launcher=...``) are left to their own checks.
     """
-    from fipwc_cli.config import ConfigError
+    from fipwc_cli.errors import ConfigError
 
     for ov in overrides:
         if not ov.startswith("+"):

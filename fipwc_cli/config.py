@@ -1,82 +1,80 @@
-"""Structured-config schemas (registered with Hydra's ConfigStore) and builders that turn a
-resolved config into the model's frozen dataclasses.
+"""Structured-config schemas (registered with Hydra's ConfigStore).
 
-The schemas make unknown keys and wrong types fail at compose time; the builders
-re-validate values (NaN, signs) through the dataclasses' own checks and raise
-:class:`ConfigError` with a one-line message that names the key and the fix.
+The schemas make unknown keys and wrong types fail at compose time. The paper's values live in the YAML
+presets (``conf/``) and in the domain dataclasses (:mod:`fipwc_cli.model.params`,
+:mod:`fipwc_cli.disturbances`, :mod:`fipwc_cli.transition`); the schemas here only type the keys. The
+builders that turn a resolved config into those dataclasses are :mod:`fipwc_cli.builders`.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
+from fipwc_cli.errors import ConfigError
 
-class ConfigError(ValueError):
-    """A bad config value; the message is one line naming the key and the fix."""
-
+# The physical nodes are typed here and valued in conf/ (plant, disturbance, uncertainty, sim): the paper's
+# numbers are written in the YAML presets and in the domain dataclasses, never a third time here.
 
 @dataclass
 class PlantConf:
-    m_t: float = 0.019  # kg, tip mass
-    m_b: float = 0.0215  # kg, beam mass
-    m_c: float = 0.18  # kg, cart mass
-    L: float = 0.32  # m, pendulum length (l = L/2)
-    k1: float = 2.0  # N/m, tip spring
-    k2: float = 8.0  # N/m, midpoint spring
-    b1: float = 0.001  # N·s/m, tip damping
-    b2: float = 0.001  # N·s/m, midpoint damping
-    b3: float = 12.0  # N·s/m, cart friction
-    g: float = 9.81  # m/s²
-    tip_phi_gravity: bool = False
+    m_t: float = MISSING  # kg, tip mass
+    m_b: float = MISSING  # kg, beam mass
+    m_c: float = MISSING  # kg, cart mass
+    L: float = MISSING  # m, pendulum length (l = L/2)
+    k1: float = MISSING  # N/m, tip spring
+    k2: float = MISSING  # N/m, midpoint spring
+    b1: float = MISSING  # N·s/m, tip damping
+    b2: float = MISSING  # N·s/m, midpoint damping
+    b3: float = MISSING  # N·s/m, cart friction
+    g: float = MISSING  # m/s²
+    tip_phi_gravity: bool = MISSING
 
 
 @dataclass
 class OUChannelConf:
-    enabled: bool = True
-    kappa: float = 10.0  # 1/s
-    mu: float = 0.0
-    sigma: float = 1.0
-    y0: float = 0.0
-    units: str = "rad/s"  # "m/s", "rad/s" or "deg/s" (deg/s is converted to rad/s)
+    enabled: bool = MISSING
+    kappa: float = MISSING  # 1/s
+    mu: float = MISSING
+    sigma: float = MISSING
+    y0: float = MISSING
+    units: str = MISSING  # "m/s", "rad/s" or "deg/s" (deg/s is converted to rad/s)
 
 
 @dataclass
 class DisturbanceConf:
-    name: str = "paper"
-    sigma_is: str = "diffusion"
-    discretization: str = "exact"
-    zdot: OUChannelConf = field(default_factory=lambda: OUChannelConf(kappa=0.01, sigma=0.1, units="m/s"))
-    phidot: OUChannelConf = field(default_factory=lambda: OUChannelConf(kappa=10.0, sigma=1.0, units="deg/s"))
-    thetadot: OUChannelConf = field(default_factory=lambda: OUChannelConf(kappa=10.0, sigma=1.0,
-                                                                           units="deg/s"))
+    name: str = MISSING
+    sigma_is: str = MISSING
+    discretization: str = MISSING
+    zdot: OUChannelConf = field(default_factory=OUChannelConf)
+    phidot: OUChannelConf = field(default_factory=OUChannelConf)
+    thetadot: OUChannelConf = field(default_factory=OUChannelConf)
 
 
 @dataclass
 class UncertaintyConf:
-    name: str = "paper"
-    enabled: bool = True
-    spread: str = "std"
-    scale: float = 0.5
+    name: str = MISSING
+    enabled: bool = MISSING
+    spread: str = MISSING
+    scale: float = MISSING
 
 
 @dataclass
 class RewardConf:
-    weights: list[float] = field(default_factory=lambda: [0.1, 0.5, 1.0, 1.0, 1.2, 1.0])
-    force_weight: float = 0.1
-    bound: float = 1e9
-    diverged_reward: float = -1e7
+    weights: list[float] = MISSING
+    force_weight: float = MISSING
+    bound: float = MISSING
+    diverged_reward: float = MISSING
 
 
 @dataclass
 class SimConf:
-    dt: float = 0.01  # s
-    duration: float = 10.0  # s
-    F_max: float | None = 20.0  # N; null: no actuator limit (sim=unbounded)
+    dt: float = MISSING  # s
+    duration: float = MISSING  # s
+    F_max: float | None = MISSING  # N; null: no actuator limit (sim=unbounded)
     reward: RewardConf = field(default_factory=RewardConf)
 
 
@@ -149,7 +147,7 @@ class AgentConf:
     final_layer_init: float | None = 3e-3  # actor's last layer ~ U(±v) (Lillicrap et al.); null: SB3 default
     noise: NoiseConf = field(default_factory=NoiseConf)
     aids: AidsConf = field(default_factory=AidsConf)
-    features: list[str] = field(default_factory=lambda: ["raw"])  # policy inputs (fipwc_cli/features.py)
+    features: list[str] = field(default_factory=lambda: ["raw"])  # policy inputs (fipwc_cli/policy_inputs.py)
     scenarios: list[str] = field(default_factory=lambda: ["paper"])  # training (and validation) scenarios
     residual: ResidualConf = field(default_factory=ResidualConf)
     es: dict[str, Any] = field(default_factory=dict)  # agent=es only: evolution-strategy settings
@@ -191,7 +189,7 @@ class Config:
     disturbance: DisturbanceConf = field(default_factory=DisturbanceConf)
     uncertainty: UncertaintyConf = field(default_factory=UncertaintyConf)
     sim: SimConf = field(default_factory=SimConf)
-    controller: Any = MISSING  # validated by fipwc_cli.controllers.build (one schema per kind)
+    controller: Any = MISSING  # typed per kind: conf/controller/*.yaml name <kind>_schema (controllers.registry)
     mc: MCConf = field(default_factory=MCConf)
     simulate: SimulateConf = field(default_factory=SimulateConf)
     agent: AgentConf = field(default_factory=AgentConf)
@@ -214,73 +212,16 @@ def controller_preset(name: str) -> dict:
 
 
 def register_configs() -> None:
-    """Register the schemas; conf/config.yaml lists ``base_config`` first in its defaults."""
+    """Register the schemas; conf/config.yaml lists ``base_config`` first in its defaults, and each controller
+    preset its kind's ``<name>_schema``."""
+    from fipwc_cli.controllers.registry import CONTROLLERS
+
     cs = ConfigStore.instance()
     cs.store(name="base_config", node=Config)
-
-
-# ---------------------------------------------------------------------------------------------
-# builders: DictConfig -> model dataclasses
-# ---------------------------------------------------------------------------------------------
-
-def _wrap(prefix: str, fn, *args, **kwargs):
-    try:
-        return fn(*args, **kwargs)
-    except (ValueError, TypeError) as e:
-        msg = str(e)
-        raise ConfigError(msg if prefix in msg else f"{prefix}: {msg}") from None
-
-
-def build_plant(cfg: DictConfig):
-    from fipwc_cli.model.params import PlantParams
-
-    d = OmegaConf.to_container(cfg.plant, resolve=True)
-    try:
-        return PlantParams(**d)
-    except ValueError as e:
-        raise ConfigError(str(e)) from None
-
-
-def build_sim(cfg: DictConfig):
-    from fipwc_cli.model.params import SimParams
-
-    s = cfg.sim
-    return _wrap("sim", SimParams, dt=float(s.dt), duration=float(s.duration),
-                 F_max=None if s.F_max is None else float(s.F_max))
-
-
-def build_reward(cfg: DictConfig):
-    from fipwc_cli.transition import RewardSpec
-
-    r = cfg.sim.reward
-    return _wrap("sim.reward", RewardSpec, weights=tuple(float(w) for w in r.weights),
-                 force_weight=float(r.force_weight), bound=float(r.bound),
-                 diverged_reward=float(r.diverged_reward))
-
-
-_UNIT_SCALE = {"m/s": 1.0, "rad/s": 1.0, "deg/s": math.pi / 180.0}
-
-
-def build_disturbance(cfg: DictConfig):
-    from fipwc_cli.disturbances import OUChannel, OUDisturbance
-
-    d = cfg.disturbance
-    chans = {}
-    for name in ("zdot", "phidot", "thetadot"):
-        c = d[name]
-        if c.units not in _UNIT_SCALE:
-            raise ConfigError(f"disturbance.{name}.units must be one of {sorted(_UNIT_SCALE)}, got {c.units!r}")
-        k = _UNIT_SCALE[c.units]
-        chans[name] = _wrap(f"disturbance.{name}", OUChannel, kappa=float(c.kappa), sigma=float(c.sigma) * k,
-                            mu=float(c.mu) * k, y0=float(c.y0) * k, enabled=bool(c.enabled))
-    return _wrap("disturbance", OUDisturbance, sigma_is=d.sigma_is, discretization=d.discretization, **chans)
-
-
-def build_uncertainty(cfg: DictConfig):
-    from fipwc_cli.disturbances import Uncertainty
-
-    u = cfg.uncertainty
-    return _wrap("uncertainty", Uncertainty, enabled=bool(u.enabled), spread=u.spread, scale=float(u.scale))
+    # One schema per option of the controller group (as Hydra's structured-config tutorial does for a group):
+    # each preset lists `<name>_schema` in its defaults, so a wrong key fails at composition.
+    for k in CONTROLLERS.values():
+        cs.store(group="controller", name=f"{k.name}_schema", node=k.schema)
 
 
 def check_mc(cfg: DictConfig) -> None:

@@ -38,8 +38,6 @@ from numba.extending import register_jitable
 
 from fipwc_cli.model.params import UNCERTAIN, PlantParams
 
-CHANNELS = ("zdot", "phidot", "thetadot")
-
 
 @register_jitable
 def ou_update(a, c, s, on, y, xi):

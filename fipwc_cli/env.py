@@ -1,5 +1,6 @@
-"""Gymnasium environment ``fipwc/FIPWC-v0``: a thin wrapper over :mod:`fipwc_cli.model`,
-:mod:`fipwc_cli.disturbances` and :mod:`fipwc_cli.transition` (no second copy of the physics)."""
+"""Gymnasium environment ``fipwc/FIPWC-v0``: a view of one row of the engine's chunk
+(:class:`fipwc_cli.sim.kernel.Chunk`), so the env, the training envs and ``fipwc mc`` share one decision step
+(no second copy of the physics, the saturation, the OU update or the bookkeeping)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,9 @@ from gymnasium import spaces
 
 from fipwc_cli.disturbances import OUDisturbance, Uncertainty, run_rng
 from fipwc_cli.model.params import UNCERTAIN, PlantParams, SimParams
-from fipwc_cli.transition import RewardSpec, observe, transition
+from fipwc_cli.sim.episodes import action_to_force
+from fipwc_cli.sim.kernel import Chunk
+from fipwc_cli.transition import RewardSpec, observe
 
 
 class FIPWCEnv(gym.Env):
@@ -62,8 +65,18 @@ class FIPWCEnv(gym.Env):
     (1000 by default).
 
     ## Arguments
-    ``gymnasium.make("fipwc/FIPWC-v0", plant=PlantParams(), disturbance=OUDisturbance(),
-    uncertainty=Uncertainty(), sim=SimParams(), reward=RewardSpec(), render_mode=None)``
+    ``gymnasium.make("fipwc/FIPWC-v0", plant=..., disturbance=..., uncertainty=..., sim=..., reward=...,
+    render_mode=None)``. Each of ``plant``, ``disturbance``, ``uncertainty`` and ``sim`` takes the name of a
+    preset of its config group (``disturbance="no_zdot"``, ``sim="unbounded"``), a dict of overrides of the
+    default preset (``sim={"F_max": None}``, ``disturbance={"zdot": {"enabled": False}}``), or the project's own
+    dataclass (``SimParams(F_max=10.0)``); ``reward`` a dict of ``sim.reward`` overrides or a ``RewardSpec``.
+    Names and dicts are composed as the CLI composes them, so a bad value gets the CLI's one-line error
+    (a :class:`~fipwc_cli.errors.FipwcError`) at construction, e.g. rl-zoo3's
+    ``--env-kwargs disturbance:"'no_zdot'"``.
+
+    ``gymnasium.make_vec("fipwc/FIPWC-v0", num_envs=N, vectorization_mode="vector_entry_point", ...)``
+    returns :class:`fipwc_cli.vector_env.FIPWCVectorEnv`, N envs stepped in one kernel call, equal to this env
+    bit for bit.
 
     ``reset(seed=s, options={"run": i})`` replays run ``i`` of a Monte Carlo study
     with seed ``s`` exactly (same plant, same disturbances). Without ``"run"`` the
@@ -75,19 +88,24 @@ class FIPWCEnv(gym.Env):
 
     ## Version History
     * v0: initial version; ``F_max=None`` (no limit, ``F = a · 20 N`` unclipped) added without a
-      version bump, since bounded behaviour is unchanged.
+      version bump, since bounded behaviour is unchanged. Steps through the engine's chunk kernel since
+      issue 20 (same numbers, bit for bit); config-group names and dicts accepted as arguments, and
+      ``make_vec`` added, without a bump.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
 
-    def __init__(self, plant: PlantParams | None = None, disturbance: OUDisturbance | None = None,
-                 uncertainty: Uncertainty | None = None, sim: SimParams | None = None,
-                 reward: RewardSpec | None = None, render_mode: str | None = None) -> None:
-        self.nominal = plant or PlantParams()
-        self.disturbance = disturbance or OUDisturbance()
-        self.uncertainty = uncertainty or Uncertainty()
-        self.sim = sim or SimParams()
-        self.reward_spec = reward or RewardSpec()
+    def __init__(self, plant: PlantParams | str | dict | None = None,
+                 disturbance: OUDisturbance | str | dict | None = None,
+                 uncertainty: Uncertainty | str | dict | None = None, sim: SimParams | str | dict | None = None,
+                 reward: RewardSpec | dict | None = None, render_mode: str | None = None) -> None:
+        from fipwc_cli.builders import scenario_from_arguments
+
+        sc = scenario_from_arguments(plant=plant, disturbance=disturbance, uncertainty=uncertainty, sim=sim,
+                                     reward=reward)
+        self.scenario = sc
+        self.nominal, self.disturbance, self.uncertainty = sc.plant, sc.disturbance, sc.uncertainty
+        self.sim, self.reward_spec = sc.sim, sc.reward
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
@@ -95,8 +113,8 @@ class FIPWCEnv(gym.Env):
         self.observation_space = spaces.Box(-b, b, shape=(6,), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self._x = np.zeros((1, 6))
-        self._y = np.zeros((1, 3))
         self._rng: np.random.Generator | None = None
+        self._ch: Chunk | None = None
         self.params = self.nominal
         self._t = 0
 
@@ -113,8 +131,10 @@ class FIPWCEnv(gym.Env):
         else:
             self._rng = self.np_random
         self.params = self.uncertainty.apply(self.nominal, self._rng.standard_normal(len(UNCERTAIN)))
+        # A chunk of one run with room for one step's OU normals: they are drawn step by step, so an episode
+        # ended early leaves the generator where it always did (the next unseeded reset draws the same plant).
+        self._ch = Chunk(self.scenario, self.params, np.zeros((1, 1, 3)))
         self._x = np.zeros((1, 6))
-        self._y = self.disturbance.initial(1)
         self._t = 0
         return self._obs(), {"params": self._param_info()}
 
@@ -122,23 +142,24 @@ class FIPWCEnv(gym.Env):
         return {n: float(getattr(self.params, n)) for n in UNCERTAIN}
 
     def step(self, action):
-        if self._rng is None:
+        if self._ch is None:
             raise RuntimeError("call reset() before step()")
         a = float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
         if not math.isfinite(a):
             raise ValueError(f"action must be finite, got {a!r}")
-        if self.sim.F_max is None:
-            F, saturated = a * self.sim.action_scale, False
-        else:
-            F, saturated = min(max(a, -1.0), 1.0) * self.sim.F_max, abs(a) >= 1.0
-        self._y = self.disturbance.step(self._y, self._rng.standard_normal((1, 3)), self.sim.dt)
-        self._x, r, div = transition(self._x, F, self.params, self._y, self.sim.dt, self.reward_spec)
+        ch = self._ch
+        ch.oxi[0, 0] = self._rng.standard_normal((1, 3))[0]
+        ch.x[:] = self._x  # the env's state is its own (tests and users may set it)
+        ch.alive[0] = True
+        nsat = int(ch.nsat[0])
+        ch.advance(action_to_force(np.array([a]), self.sim.action_scale), 0)
+        self._x = ch.x_next.copy()
+        r, terminated = float(ch.r[0]), not bool(ch.alive[0])
         self._t += 1
-        terminated = bool(div[0])
         truncated = not terminated and self._t >= self.sim.steps
-        info = {"params": self._param_info(), "disturbance": self._y[0].copy(), "force": F,
-                "saturated": saturated}
-        return self._obs(), float(r[0]), terminated, truncated, info
+        info = {"params": self._param_info(), "disturbance": ch.y[0].copy(), "force": float(ch.F[0]),
+                "saturated": bool(ch.nsat[0] > nsat)}
+        return self._obs(), r, terminated, truncated, info
 
     @property
     def state(self) -> np.ndarray:
@@ -148,6 +169,6 @@ class FIPWCEnv(gym.Env):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        from fipwc_cli.render import draw_frame
+        from fipwc_cli.frame import draw_frame
 
         return draw_frame(self._x[0], self.nominal)

@@ -1,4 +1,5 @@
-"""Where the Hydra configs live (imports nothing heavy: ``fipwc --help`` uses it).
+"""Where the Hydra configs live, and whether a folder can be written (imports nothing heavy: ``fipwc --help``
+uses it).
 
 ``FIPWC_CONF_DIR`` if set; else ``fipwc_cli/conf`` inside an installed wheel (the repository's top-level
 ``conf/`` is mapped there at build time, see ``setup.py``); else the repository's ``conf/`` (a source
@@ -19,3 +20,42 @@ def conf_dir() -> Path:
         return Path(env)
     packaged = _PKG / "conf"
     return packaged if (packaged / "config.yaml").is_file() else _PKG.parent / "conf"
+
+
+MIN_FREE_BYTES = 50 * 2**20
+
+
+def _can_create_file_in(folder) -> bool:
+    """Whether a file can really be created in ``folder``: ``os.access`` says yes to root on a read-only
+    file system's folders, so try it (an anonymous temporary, gone when closed: nothing is left behind)."""
+    import tempfile
+
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            return True
+    except OSError:
+        return False
+
+
+def check_writable(path: str, key: str) -> None:
+    """The folder ``path`` (config key ``key``) can be created and written, with some free space."""
+    import os
+    import shutil
+    from pathlib import Path
+
+    from fipwc_cli.errors import ConfigError
+
+    p = Path(path).absolute()
+    anc = p
+    while not anc.exists():
+        anc = anc.parent
+    fix = f"pass --out DIR (or {key}=DIR) with a folder you can write"
+    if not anc.is_dir():
+        raise ConfigError(f"{key}={path!r} cannot be created: {anc} is a file, not a folder; {fix}")
+    if not os.access(anc, os.W_OK | os.X_OK) or not _can_create_file_in(anc):
+        where = "" if anc == p else f" (its nearest existing folder {anc} is not)"
+        raise ConfigError(f"{key}={path!r} is not writable{where}: nothing was written; {fix}")
+    free = shutil.disk_usage(anc).free
+    if free < MIN_FREE_BYTES:
+        raise ConfigError(f"{key}={path!r}: only {free / 2**20:.1f} MiB free on its disk; free some space "
+                          f"or choose another folder with --out DIR")

@@ -1,7 +1,7 @@
 """The Hydra task: one entry point that every ``fipwc`` command runs under Hydra.
 
 The command is carried in ``hydra.job.name`` (so it survives launchers that run
-jobs in other processes) and each command is one call into :mod:`fipwc_cli.commands` (or a service).
+jobs in other processes) and is looked up in :data:`fipwc_cli.commands.COMMANDS`.
 """
 
 from __future__ import annotations
@@ -21,27 +21,9 @@ def output_dir():
 
 def run_command(cfg: DictConfig, command: str) -> object:
     """Run one command on a composed config (no Hydra needed; the tests call this directly)."""
-    if command == "mc" or command == "evaluate":
-        from fipwc_cli.commands.mc import mc
+    from fipwc_cli.commands import run
 
-        return mc(cfg, output_dir())
-    if command == "simulate":
-        from fipwc_cli.commands.simulate import simulate
-
-        return simulate(cfg, output_dir())
-    if command == "train":
-        from fipwc_cli.train.run import train
-
-        return train(cfg, output_dir())
-    if command == "compare":
-        from fipwc_cli.commands.compare import compare
-
-        return compare(cfg, output_dir())
-    if command == "tune":
-        from fipwc_cli.tune.study import run_tune
-
-        return run_tune(cfg, output_dir())
-    raise ValueError(f"unknown command {command!r}")
+    return run(command, cfg, output_dir())
 
 
 def hydra_task(cfg: DictConfig) -> object:
@@ -49,7 +31,7 @@ def hydra_task(cfg: DictConfig) -> object:
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import OmegaConf
 
-    from fipwc_cli.errors import USER_ERRORS
+    from fipwc_cli.errors import FipwcError
     from fipwc_cli.threads import configure_threads
 
     hc = HydraConfig.get()
@@ -58,7 +40,7 @@ def hydra_task(cfg: DictConfig) -> object:
     configure_threads(cfg, launcher if hc.mode.name == "MULTIRUN" else None)
     try:
         return run_command(cfg, command)
-    except USER_ERRORS as e:
+    except FipwcError as e:
         print(f"Error: {e}", file=sys.stderr)
         raise SystemExit(2) from None
     except KeyboardInterrupt:

@@ -1,5 +1,6 @@
-"""One environment transition: integrate, disturb, score. Shared by the Gymnasium env
-and the batch Monte Carlo engine, so both follow exactly the same rules.
+"""One environment transition: integrate, disturb, score. :func:`step_scalar` is the only copy of the step
+rule; the kernels of :mod:`fipwc_cli.sim.kernel` call it for the Monte Carlo engine, the Gymnasium env and
+the training envs alike.
 
 Per step k, with state x_k, applied force F_k [N] and OU sample y_k:
 
@@ -16,12 +17,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
 from numba.extending import register_jitable
 
-from fipwc_cli.model.dynamics import m_phi_of
-from fipwc_cli.model.integrators import per_run, rk4_one
-from fipwc_cli.model.params import PlantParams
+from fipwc_cli.model.integrators import rk4_one
 
 
 @dataclass(frozen=True)
@@ -62,8 +60,8 @@ def step_scalar(x0, x1, x2, x3, x4, x5, F, k1, k2, b1, b2, b3, m_t, m_b, m_c, L,
                 bound, div_r):
     """One run's transition (module docstring, 1-4): returns ``(x_{k+1} as 6 scalars, r_k, diverged)``.
 
-    The only copy of the step rule: the per-step kernels below and the fused chunk kernel of
-    :mod:`fipwc_cli.sim.kernel` all call it, so the env and every batch path give the same bits.
+    The only copy of the step rule: the per-step and fused chunk kernels of :mod:`fipwc_cli.sim.kernel`
+    call it, so the env and every batch path give the same bits.
     """
     s0, s1, s2, s3, s4, s5 = rk4_one(x0, x1, x2, x3, x4, x5, F, k1, k2, b1, b2, b3, m_t, m_b, m_c, L, g, m_phi, dt)
     # Written out (no loop over a tuple): numba compiles this to straight-line code.
@@ -76,51 +74,3 @@ def step_scalar(x0, x1, x2, x3, x4, x5, F, k1, k2, b1, b2, b3, m_t, m_b, m_c, L,
         + w[5] * (s5 * s5)
     r = div_r if bad else -dt * (cost + fw * (F * F))
     return s0, s1, s2, s3, s4, s5, r, bad
-
-
-@register_jitable(inline="always")  # array arguments: avoid a call with refcounting per run
-def _step_one(i, x, F, k1, k2, b1, b2, b3, m_t, m_b, m_c, L, g, m_phi, dt, y, w, fw, bound, div_r, xn, r, div):
-    """Run i of a batch: :func:`step_scalar`, written into xn[i], r[i], div[i]."""
-    xn[i, 0], xn[i, 1], xn[i, 2], xn[i, 3], xn[i, 4], xn[i, 5], r[i], div[i] = step_scalar(
-        x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], F[i], k1[i], k2[i], b1[i], b2[i], b3[i],
-        m_t, m_b, m_c, L, g, m_phi, dt, y[i, 0], y[i, 1], y[i, 2], w, fw, bound, div_r)
-
-
-@njit(cache=True)
-def _step_serial(x, F, k1, k2, b1, b2, b3, m_t, m_b, m_c, L, g, m_phi, dt, y, w, fw, bound, div_r, xn, r, div):
-    for i in range(x.shape[0]):  # pragma: no cover - jit
-        _step_one(i, x, F, k1, k2, b1, b2, b3, m_t, m_b, m_c, L, g, m_phi, dt, y, w, fw, bound, div_r, xn, r, div)
-
-
-@njit(cache=True, parallel=True)
-def _step_parallel(x, F, k1, k2, b1, b2, b3, m_t, m_b, m_c, L, g, m_phi, dt, y, w, fw, bound, div_r, xn, r, div):
-    for i in prange(x.shape[0]):  # pragma: no cover - jit; runs are independent: same bits as serial
-        _step_one(i, x, F, k1, k2, b1, b2, b3, m_t, m_b, m_c, L, g, m_phi, dt, y, w, fw, bound, div_r, xn, r, div)
-
-
-PARALLEL_MIN_RUNS = 512
-"""Batches at least this large use numba's thread pool (``threads`` config); smaller ones run serially,
-where a thread pool costs more than it saves (the env steps N = 1)."""
-
-
-def transition(x: np.ndarray, F: np.ndarray | float, p: PlantParams, y: np.ndarray, dt: float,
-               spec: RewardSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Advance (N, 6) states by one step; returns ``(x_next, reward (N,), diverged (N,))``.
-
-    ``y`` (N, 3) is the OU sample added to (ż, φ̇, θ̇) after the RK4 step. One compiled kernel does the
-    step, the disturbance, the reward (summed in a fixed order) and the divergence test per run.
-    """
-    import numba
-
-    x = np.ascontiguousarray(x, dtype=np.float64)
-    n = x.shape[0]
-    xn = np.empty_like(x)
-    r = np.empty(n)
-    div = np.empty(n, dtype=np.bool_)
-    kernel = _step_parallel if n >= PARALLEL_MIN_RUNS and numba.get_num_threads() > 1 else _step_serial
-    kernel(x, per_run(F, n), per_run(p.k1, n), per_run(p.k2, n), per_run(p.b1, n), per_run(p.b2, n),
-           per_run(p.b3, n), float(p.m_t), float(p.m_b), float(p.m_c), float(p.L), float(p.g),
-           float(m_phi_of(p)), float(dt), np.ascontiguousarray(np.broadcast_to(y, (n, 3)), dtype=np.float64),
-           np.asarray(spec.weights, dtype=np.float64), float(spec.force_weight), float(spec.bound),
-           float(spec.diverged_reward), xn, r, div)
-    return xn, r, div

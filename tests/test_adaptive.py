@@ -25,20 +25,13 @@ from fipwc_cli.controllers.adaptive import (
 )
 from fipwc_cli.controllers.nonlinear import NAMES, NonlinearLaw
 from fipwc_cli.disturbances import OUDisturbance, Uncertainty, draw_runs
+from fipwc_cli.errors import ControllerError
 from fipwc_cli.model.dynamics import m_phi_of
 from fipwc_cli.model.linearize import linearize, open_loop_stable
 from fipwc_cli.model.params import UNCERTAIN, PlantParams, SimParams
 from fipwc_cli.sim.batch import rollout
+from fipwc_cli.sim.scenario import Scenario, variant
 from fipwc_cli.transition import RewardSpec
-
-try:
-    from fipwc_cli.errors import ControllerError
-except ImportError:  # pragma: no cover - older layout
-    from fipwc_cli.controllers.base import ControllerError
-try:
-    from fipwc_cli.sim.scenario import Scenario, variant
-except ImportError:  # pragma: no cover - older layout
-    from fipwc_cli.sim.batch import Scenario, variant
 
 REPO = Path(__file__).resolve().parents[1]
 PLANT = PlantParams()

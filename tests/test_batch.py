@@ -7,13 +7,14 @@ import numpy as np
 import pytest
 
 import fipwc_cli
-from fipwc_cli.controllers import PredictorAdapter
 from fipwc_cli.controllers.linear import LinearFeedback, PDGains, pd, zero
 from fipwc_cli.disturbances import OUDisturbance, Uncertainty
 from fipwc_cli.model.params import PlantParams, SimParams
-from fipwc_cli.sim.batch import Scenario, rollout
+from fipwc_cli.sim.batch import rollout
 from fipwc_cli.sim.episode import episode
+from fipwc_cli.sim.scenario import Scenario
 from fipwc_cli.transition import RewardSpec
+from tests.helpers import PredictorAdapter
 
 # 100 steps keeps the tests quick; F_max = 16 N (a power of two) so that the env's action u / F_max,
 # scaled back by F_max, is exactly u and env and batch can be compared bit for bit.

@@ -14,6 +14,7 @@ import math
 import numpy as np
 import pytest
 
+from fipwc_cli import builders as B
 from fipwc_cli import config as C
 from fipwc_cli.disturbances import OUDisturbance, Uncertainty
 from fipwc_cli.model.params import PlantParams, SimParams
@@ -47,7 +48,7 @@ def cfg():
 def test_plant_is_the_appendix(cfg):
     for key in ("m_t", "m_b", "m_c", "L", "k1", "k2", "b1", "b2", "b3", "g"):
         assert cfg.plant[key] == APPENDIX[key][0], key
-    p = C.build_plant(cfg)
+    p = B.build_plant(cfg)
     assert isinstance(p, PlantParams)
     for key in ("m_t", "m_b", "m_c", "L", "k1", "k2", "b1", "b2", "b3", "g"):
         assert getattr(p, key) == APPENDIX[key][0], key
@@ -65,7 +66,7 @@ def test_disturbance_is_the_appendix_with_units(cfg, channel):
     assert c.sigma == APPENDIX[f"sigma_{channel}"][0]
     assert c.y0 == 0.0
     # Built: SI units, deg/s converted to rad/s.
-    built = getattr(C.build_disturbance(cfg), channel)
+    built = getattr(B.build_disturbance(cfg), channel)
     scale = DEG if unit == "deg/s" else 1.0
     assert built.kappa == APPENDIX[f"kappa_{channel}"][0]
     assert built.mu == APPENDIX[f"mu_{channel}"][0] * scale
@@ -74,7 +75,7 @@ def test_disturbance_is_the_appendix_with_units(cfg, channel):
 
 
 def test_angular_sigma_is_one_degree_per_second_in_rad_per_second(cfg):
-    d = C.build_disturbance(cfg)
+    d = B.build_disturbance(cfg)
     assert d.zdot.sigma == 0.1  # m/s, no conversion
     assert d.phidot.sigma == pytest.approx(0.017453292519943295, rel=1e-15)  # 1 deg/s
     assert d.thetadot.sigma == pytest.approx(0.017453292519943295, rel=1e-15)
@@ -87,9 +88,9 @@ def test_sim_and_reward_are_the_paper(cfg):
     assert cfg.sim.reward.force_weight == PAPER_FORCE_WEIGHT
     assert cfg.sim.reward.bound == PAPER_BOUND
     assert cfg.sim.reward.diverged_reward == PAPER_DIVERGED_REWARD
-    s = C.build_sim(cfg)
+    s = B.build_sim(cfg)
     assert isinstance(s, SimParams) and s.dt == 0.01 and s.steps == 1000
-    r = C.build_reward(cfg)
+    r = B.build_reward(cfg)
     assert list(r.weights) == PAPER_WEIGHTS
     assert r.force_weight == PAPER_FORCE_WEIGHT
     assert r.bound == PAPER_BOUND
@@ -108,19 +109,19 @@ def test_interpretation_switches_are_the_documented_defaults(cfg):
     assert u.enabled is True and u.spread == "std" and u.scale == 0.5
     assert cfg.plant.tip_phi_gravity is False
     assert cfg.sim.F_max == 20.0
-    built = C.build_disturbance(cfg)
+    built = B.build_disturbance(cfg)
     assert built.sigma_is == "diffusion" and built.discretization == "exact"
-    unc = C.build_uncertainty(cfg)
+    unc = B.build_uncertainty(cfg)
     assert unc == Uncertainty(enabled=True, spread="std", scale=0.5)
     assert unc.std(2.0) == 1.0  # std = 0.5·nominal, not √(0.5·nominal)
-    assert C.build_plant(cfg).tip_phi_gravity is False
-    assert C.build_sim(cfg).F_max == 20.0
+    assert B.build_plant(cfg).tip_phi_gravity is False
+    assert B.build_sim(cfg).F_max == 20.0
     assert C.scenario_name(cfg) == "paper"  # the label of a study with no non-default reading
 
 
 def test_ou_update_is_the_exact_discretisation_of_the_diffusion_reading(cfg):
     """The meaning of the switches, not only their strings: y ← e^{−κΔt} y + σ √((1 − e^{−2κΔt}) / 2κ) ξ."""
-    a, c, s, on = C.build_disturbance(cfg).coefficients(0.01)
+    a, c, s, on = B.build_disturbance(cfg).coefficients(0.01)
     kappa = np.array([0.01, 10.0, 10.0])
     sigma = np.array([0.1, DEG, DEG])
     np.testing.assert_allclose(a, np.exp(-kappa * 0.01), rtol=1e-15)
@@ -144,15 +145,15 @@ def test_no_zdot_switches_off_only_the_cart_channel(cfg):
         assert nz.disturbance[ch] == cfg.disturbance[ch], ch
     assert nz.disturbance.sigma_is == cfg.disturbance.sigma_is
     assert nz.disturbance.discretization == cfg.disturbance.discretization
-    built = C.build_disturbance(nz)
+    built = B.build_disturbance(nz)
     assert not built.zdot.enabled and built.phidot.enabled and built.thetadot.enabled
     assert C.scenario_name(nz) == "no_zdot"
 
 
 def test_model_dataclass_defaults_are_the_paper_too(cfg):
     """The dataclasses' own defaults (used by library callers and tests) equal the built paper config."""
-    assert PlantParams() == C.build_plant(cfg)
-    assert OUDisturbance() == C.build_disturbance(cfg)
-    assert Uncertainty() == C.build_uncertainty(cfg)
-    assert SimParams() == C.build_sim(cfg)
-    assert RewardSpec() == C.build_reward(cfg)
+    assert PlantParams() == B.build_plant(cfg)
+    assert OUDisturbance() == B.build_disturbance(cfg)
+    assert Uncertainty() == B.build_uncertainty(cfg)
+    assert SimParams() == B.build_sim(cfg)
+    assert RewardSpec() == B.build_reward(cfg)

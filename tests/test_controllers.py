@@ -4,13 +4,23 @@ import control
 import numpy as np
 import pytest
 
-from fipwc_cli.controllers import KEYS, ControllerError, PredictorAdapter, build, saturate
+from fipwc_cli.controllers.base import saturate
 from fipwc_cli.controllers.linear import PDGains, lqr_gain, pd, zero
+from fipwc_cli.controllers.registry import CONTROLLERS, build
+from fipwc_cli.errors import ControllerError
 from fipwc_cli.model.linearize import linearize
 from fipwc_cli.model.params import PlantParams, SimParams
 from fipwc_cli.transition import RewardSpec
+from tests.helpers import PredictorAdapter
 
 P, S, R = PlantParams(), SimParams(), RewardSpec()
+
+
+def _sc(plant, sim, reward):
+    from fipwc_cli.disturbances import OUDisturbance, Uncertainty
+    from fipwc_cli.sim.scenario import Scenario
+
+    return Scenario(plant, OUDisturbance(), Uncertainty(), sim, reward)
 
 
 def test_pd_pushes_towards_the_lean():
@@ -45,7 +55,7 @@ def test_lqr_matches_python_control_dlqr_on_zoh_model():
 
 
 def test_lqr_built_from_config_uses_reward_weights_by_default():
-    c = build({"name": "lqr", "Q": None, "R": None, "discrete": True, "design": "nominal"}, P, S, R)
+    c = build({"name": "lqr", "Q": None, "R": None, "discrete": True, "design": "nominal"}, _sc(P, S, R))
     K, _, _ = lqr_gain(P, S.dt, np.diag(R.weights), R.force_weight)
     np.testing.assert_allclose(c.K, K)
     x = np.random.default_rng(1).normal(size=(5, 6))
@@ -80,10 +90,10 @@ def test_predictor_adapter_normalises_and_clips():
 ])
 def test_bad_controller_configs_fail_with_a_named_value(conf, fragment):
     with pytest.raises(ControllerError) as e:
-        build(conf, P, S, R)
+        build(conf, _sc(P, S, R))
     assert fragment in str(e.value)
     assert "\n" not in str(e.value)
 
 
 def test_every_shipped_controller_kind_is_known():
-    assert set(KEYS) == {"zero", "pd", "lqr", "nonlinear", "policy"}
+    assert {"zero", "pd", "lqr", "nonlinear", "policy"} <= set(CONTROLLERS)

@@ -1,4 +1,4 @@
-"""Tests for fipwc_cli.env (the Gymnasium env) and fipwc_cli.render (its rgb_array frames)."""
+"""Tests for fipwc_cli.env (the Gymnasium env) and fipwc_cli.frame (its rgb_array frames)."""
 
 from __future__ import annotations
 
@@ -12,10 +12,11 @@ from gymnasium.utils.env_checker import check_env
 import fipwc_cli
 from fipwc_cli.disturbances import OUChannel, OUDisturbance, Uncertainty, draw_runs
 from fipwc_cli.env import FIPWCEnv
+from fipwc_cli.frame import geometry
 from fipwc_cli.model.dynamics import mass_matrix
 from fipwc_cli.model.params import UNCERTAIN, PlantParams, SimParams
-from fipwc_cli.render import geometry
-from fipwc_cli.transition import RewardSpec, transition
+from fipwc_cli.sim.kernel import transition
+from fipwc_cli.transition import RewardSpec
 
 ZERO = np.zeros(1, dtype=np.float32)
 WEIGHTS = np.array([0.1, 0.5, 1.0, 1.0, 1.2, 1.0])

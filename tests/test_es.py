@@ -3,12 +3,11 @@
 import numpy as np
 import pytest
 
-from fipwc_cli.controllers.policy import controller_from_model, load_policy_controller
-from fipwc_cli.study import scenario_from_cfg
+from fipwc_cli.builders import action_function, policy_from_model, scenario_from_cfg
 from fipwc_cli.train import es
-from fipwc_cli.train.presets import action_map
 from fipwc_cli.train.run import load_info, train
 from fipwc_cli.validate import compose
+from tests.helpers import load_policy
 
 TINY_ES = ["agent=es", "agent.es.generations=3", "agent.es.pairs=2", "agent.es.runs=3", "agent.es.eval_every=2",
            "train.eval_runs=3", "sim.duration=0.5", "train.progress=false", "agent.actor_layers=[4]"]
@@ -27,7 +26,7 @@ def test_es_run_is_reproducible_by_seed_and_writes_a_loadable_model(tmp_path):
         assert (d1 / f).stat().st_size > 0, f
     assert load_info(d1)["algo"] == "es"
     cfg = compose([*TINY_ES])
-    ctrl = load_policy_controller(str(d1 / "model.zip"), scenario_from_cfg(cfg).sim, scenario_from_cfg(cfg).reward)
+    ctrl = load_policy(str(d1 / "model.zip"), scenario_from_cfg(cfg).sim, scenario_from_cfg(cfg).reward)
     assert ctrl.features == ("state", "angles", "delta", "last_action", "time")
 
 
@@ -48,9 +47,9 @@ def test_numpy_population_mlp_matches_the_saved_torch_actor():
     shapes = es.layer_shapes(18, [16, 8])
     rng = np.random.default_rng(0)
     th = rng.normal(0, 0.4, es.n_params(shapes))
-    ctrl = controller_from_model(es.to_sb3(th, cfg, sc, shapes), sc.sim, sc.reward, plant=sc.plant)
+    ctrl = policy_from_model(es.to_sb3(th, cfg, sc, shapes), sc)
     pop = es.PopulationMLP(th[None], shapes, "tanh", cfg.agent.features,
-                           action_map(cfg).build(sc.plant, sc.sim, sc.reward), 1000, 40)
+                           action_function(cfg, sc), 1000, 40)
     x = rng.normal(0, 1, (40, 6))
     ctrl.reset(40)
     f = ctrl.inputs(x)

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from fipwc_cli import features as F
+from fipwc_cli import policy_inputs as F
 
 
 def test_columns_and_scales():
@@ -54,7 +54,7 @@ def test_bad_feature_lists(bad, msg):
 
 def _numpy_reference(names, x, x_prev, a_prev, k, steps):
     """The inputs as plain numpy expressions (the implementation the compiled one replaced)."""
-    from fipwc_cli.features import GROUPS
+    from fipwc_cli.policy_inputs import GROUPS
 
     clean = lambda v: np.nan_to_num(np.asarray(v, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)  # noqa: E731
     x, xp, n = clean(x), clean(x_prev), len(x)
@@ -69,7 +69,7 @@ def _numpy_reference(names, x, x_prev, a_prev, k, steps):
 @pytest.mark.parametrize("names", [["state", "angles", "delta", "last_action", "time"], ["time", "angles"],
                                    ["delta", "state"]])
 def test_compiled_inputs_equal_the_numpy_expressions_bit_for_bit(names):
-    from fipwc_cli.features import compute
+    from fipwc_cli.policy_inputs import compute
 
     rng = np.random.default_rng(1)
     x = rng.normal(0, 3, (3000, 6))

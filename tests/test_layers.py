@@ -13,10 +13,11 @@ PKG = Path(__file__).resolve().parents[1] / "fipwc_cli"
 COMMAND_CODE = ("fipwc_cli.cli", "fipwc_cli.tasks", "fipwc_cli.validate", "fipwc_cli.commands")
 # Services and the model: none of them may reach up into command code.
 BELOW = ("fipwc_cli.report", "fipwc_cli.sim", "fipwc_cli.model", "fipwc_cli.results", "fipwc_cli.controllers",
-         "fipwc_cli.study", "fipwc_cli.train", "fipwc_cli.search", "fipwc_cli.composition", "fipwc_cli.logs",
+         "fipwc_cli.builders", "fipwc_cli.errors", "fipwc_cli.paths", "fipwc_cli.algorithms", "fipwc_cli.tune",
+         "fipwc_cli.montecarlo", "fipwc_cli.train", "fipwc_cli.composition", "fipwc_cli.logs",
          "fipwc_cli.progress", "fipwc_cli.config")
 # The modules of the old circle (cli, tasks, validate, report/compare, report/render) and their neighbours.
-ACYCLIC = (*COMMAND_CODE, "fipwc_cli.report", "fipwc_cli.results", "fipwc_cli.study", "fipwc_cli.composition",
+ACYCLIC = (*COMMAND_CODE, "fipwc_cli.report", "fipwc_cli.results", "fipwc_cli.montecarlo", "fipwc_cli.composition",
            "fipwc_cli.logs", "fipwc_cli.progress")
 
 
@@ -68,7 +69,7 @@ def test_services_and_model_never_import_command_code():
 def test_report_renders_without_command_code_or_simulation():
     for m, deps in GRAPH.items():
         if _under(m, ("fipwc_cli.report",)):
-            assert not [d for d in deps if _under(d, (*COMMAND_CODE, "fipwc_cli.study", "fipwc_cli.sim"))], m
+            assert not [d for d in deps if _under(d, (*COMMAND_CODE, "fipwc_cli.montecarlo", "fipwc_cli.sim"))], m
 
 
 def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
@@ -100,7 +101,7 @@ def test_the_checker_sees_cycles_and_lazy_imports():
     """The old circle (validate imported cli lazily; report.render and report.compare imported each other)
     would be caught: function-local imports count, and a cycle is found."""
     assert "fipwc_cli.paths" in GRAPH["fipwc_cli.composition"]  # a lazy import inside compose()
-    assert "fipwc_cli.commands.compare" in GRAPH["fipwc_cli.validate"]
+    assert "fipwc_cli.commands" in GRAPH["fipwc_cli.validate"]  # a lazy import inside check_config()
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
     assert find_cycle({"a": {"b"}, "b": set()}) is None
 
@@ -114,5 +115,20 @@ def test_no_import_cycles_between_packages():
     for m, deps in GRAPH.items():
         pkgs.setdefault(top(m), set()).update(top(d) for d in deps if top(d) != top(m))
     assert find_cycle(pkgs) is None, " -> ".join(find_cycle(pkgs))
-    assert not pkgs["fipwc_cli.controllers"] & {"fipwc_cli.sim", "fipwc_cli.search", "fipwc_cli.train",
+    assert not pkgs["fipwc_cli.controllers"] & {"fipwc_cli.sim", "fipwc_cli.train",
                                                 "fipwc_cli.tune"}
+
+
+def test_no_import_cycle_between_any_two_modules():
+    """Issue 20: module by module, across the whole package, imports inside functions included, there is no
+    cycle (the old ones: controllers ↔ controllers.action ↔ controllers.policy; train.es ↔ train.evaluation ↔
+    train.presets)."""
+    assert find_cycle(GRAPH) is None, " -> ".join(find_cycle(GRAPH))
+
+
+def test_no_two_modules_share_a_file_name():
+    names: dict[str, list[str]] = {}
+    for m, p in MODULES.items():
+        if p.name != "__init__.py":
+            names.setdefault(p.name, []).append(m)
+    assert not {n: ms for n, ms in names.items() if len(ms) > 1}

@@ -8,9 +8,9 @@ from stable_baselines3 import SAC, TD3
 
 import fipwc_cli
 from fipwc_cli.controllers.mlp import BLOCK, MAX_WIDTH, from_sb3_actor
-from fipwc_cli.controllers.policy import controller_from_model
 from fipwc_cli.model.params import SimParams
 from fipwc_cli.transition import RewardSpec
+from tests.helpers import from_model
 
 ACT = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh, "elu": torch.nn.ELU}
 
@@ -67,11 +67,12 @@ def test_shipped_policies_act_as_predict_on_their_own_states(name):
     from fipwc_cli.controllers.policy import load_sb3_model
     from fipwc_cli.disturbances import OUDisturbance, Uncertainty
     from fipwc_cli.model.params import PlantParams
-    from fipwc_cli.sim.batch import Scenario, rollout
+    from fipwc_cli.sim.batch import rollout
+    from fipwc_cli.sim.scenario import Scenario
 
     m, _ = load_sb3_model(f"shipped:{name}")
     sc = Scenario(PlantParams(), OUDisturbance(), Uncertainty(), SimParams(duration=3.0), RewardSpec())
-    ctrl = controller_from_model(m, sc.sim, sc.reward, plant=sc.plant)
+    ctrl = from_model(m, sc.sim, sc.reward)
     seen = []
     ctrl_call = ctrl.actions
     ctrl.actions = lambda f: (seen.append(f.copy()), ctrl_call(f))[1]
@@ -89,9 +90,9 @@ def test_wide_or_unusual_actors_stay_in_torch():
 def test_policy_controller_uses_numpy_and_keeps_torch_as_a_fallback():
     m = model()
     sim, reward = SimParams(), RewardSpec()
-    fast = controller_from_model(m, sim, reward)
+    fast = from_model(m, sim, reward)
     assert fast.mlp is not None
-    slow = controller_from_model(m, sim, reward)
+    slow = from_model(m, sim, reward)
     slow.mlp = None
     x = inputs(700).astype(np.float64)
     fast.reset(700)
@@ -113,14 +114,15 @@ def test_a_row_does_not_depend_on_its_batch():
 def test_file_read_straight_into_numpy_equals_the_loaded_model(tmp_path, cls, layers, act, kw):
     """load_policy_controller reads a plain MLP's weights from the file without building the model; the result
     is the same computation as wrapping the loaded model. Files it cannot read that way load the model."""
-    from fipwc_cli.controllers.policy import load_policy_controller, load_sb3_model
+    from fipwc_cli.controllers.policy import load_sb3_model
+    from tests.helpers import load_policy
 
     m = model(cls, layers, act, scale=0.2, **kw)
     path = tmp_path / "m.zip"
     m.save(path)
     sim, reward = SimParams(), RewardSpec()
-    light = load_policy_controller(str(path), sim, reward)
-    full = controller_from_model(load_sb3_model(str(path))[0], sim, reward)
+    light = load_policy(str(path), sim, reward)
+    full = from_model(load_sb3_model(str(path))[0], sim, reward)
     plain = not kw and max(layers) <= MAX_WIDTH
     assert (light.actor is None) == plain
     assert (light.mlp is None) == (full.mlp is None) == (not plain)

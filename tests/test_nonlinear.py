@@ -3,14 +3,22 @@
 import numpy as np
 import pytest
 
-from fipwc_cli.controllers import ControllerError, build
 from fipwc_cli.controllers.nonlinear import NAMES, NonlinearLaw
+from fipwc_cli.controllers.registry import build
+from fipwc_cli.errors import ControllerError
 from fipwc_cli.model.params import PlantParams, SimParams
-from fipwc_cli.search.population import evaluate
 from fipwc_cli.sim.batch import rollout
+from fipwc_cli.sim.population import evaluate
 from fipwc_cli.transition import RewardSpec
 from fipwc_cli.tune.nonlinear_cma import tune
 from fipwc_cli.tune.pd_paper_fit import scenarios
+
+
+def _sc(plant, sim, reward):
+    from fipwc_cli.disturbances import OUDisturbance, Uncertainty
+    from fipwc_cli.sim.scenario import Scenario
+
+    return Scenario(plant, OUDisturbance(), Uncertainty(), sim, reward)
 
 
 def test_terms_are_the_documented_formula():
@@ -46,13 +54,13 @@ def test_preset_builds_and_bad_params_fail_with_one_line():
     from fipwc_cli.config import controller_preset
 
     conf = controller_preset("nonlinear")
-    c = build(conf, PlantParams(), SimParams(), RewardSpec())
+    c = build(conf, _sc(PlantParams(), SimParams(), RewardSpec()))
     assert isinstance(c, NonlinearLaw) and c.name == "nonlinear" and c.params.shape == (10,)
     with pytest.raises(ControllerError, match="missing"):
-        build({"name": "nonlinear", "params": {"sin_phi": 1.0}}, PlantParams(), SimParams(), RewardSpec())
+        build({"name": "nonlinear", "params": {"sin_phi": 1.0}}, _sc(PlantParams(), SimParams(), RewardSpec()))
     bad = dict.fromkeys(NAMES, 0.0) | {"z": float("nan")}
     with pytest.raises(ControllerError, match="finite"):
-        build({"name": "nonlinear", "params": bad}, PlantParams(), SimParams(), RewardSpec())
+        build({"name": "nonlinear", "params": bad}, _sc(PlantParams(), SimParams(), RewardSpec()))
 
 
 def test_population_evaluation_equals_separate_rollouts():

@@ -35,18 +35,22 @@ def test_the_reading_applies_to_every_study():
 
 
 def test_pd_presets_are_pd_rows_beside_the_paper():
-    for c in ("pd_paper_fit", "pd_textbook"):
-        assert tables.kind(c) == "pd"
-    assert tables.kind("ddpg") == "drl" and tables.kind("best") == "drl"
-    assert tables.row_label("pd_textbook", "no_zdot+unbounded") == "PD (textbook) no d_ż [unbounded]"
+    """The row kind comes from the study's controller kind (its identity's controller.name), not its label."""
+    assert tables.kind("pd") == "pd" and tables.kind("policy") == "drl" and tables.kind("lqr") == "lqr"
+    assert tables.row_label("pd_textbook", "no_zdot+unbounded", "pd") == "PD (textbook) no d_ż [unbounded]"
     # fipwc tune's presets are the classical law they tune, not a learned policy
-    assert tables.kind("pd_tuned") == "pd" and tables.kind("nonlinear_tuned") == "nonlinear"
-    assert tables.row_label("pd_tuned", "paper") == "PD (tuned)"
-    assert tables.kind("es_tuned") == "drl" and tables.row_label("ddpg_tuned", "paper") == "DRL (ddpg_tuned)"
-    df = pd.DataFrame({"controller": ["pd_paper_fit"] * 3 + ["pd_textbook"] * 3, "scenario": "paper+unbounded",
-                       "reward": [-1.0, -2.0, -3.0] * 2, "diverged": False, "run": [0, 1, 2] * 2})
+    assert tables.row_label("pd_tuned", "paper", "pd") == "PD (tuned)"
+    assert tables.row_label("nonlinear_tuned", "paper", "nonlinear") == "Nonlinear feedback (tuned)"
+    assert tables.row_label("ddpg_tuned", "paper", "policy") == "DRL (ddpg_tuned)"
+    # a PD preset with a name of its own is a PD row (it was "DRL (stiff_pd)" when read from the label)
+    assert tables.row_label("stiff_pd", "paper", "pd") == "PD (stiff_pd)"
+    assert tables.row_label("best", "paper", "policy") == "Best learned (ES)"
+    df = pd.DataFrame({"controller": ["pd_paper_fit"] * 3 + ["pd_textbook"] * 3 + ["stiff_pd"] * 3,
+                       "law": "pd", "scenario": "paper+unbounded",
+                       "reward": [-1.0, -2.0, -3.0] * 3, "diverged": False, "run": [0, 1, 2] * 3})
     t = tables.table1(df, resamples=0)
-    assert t["Control System"].tolist() == ["PD (fitted to the paper) [unbounded]", "PD (textbook) [unbounded]"]
+    assert t["Control System"].tolist() == ["PD (fitted to the paper) [unbounded]", "PD (textbook) [unbounded]",
+                                            "PD (stiff_pd) [unbounded]"]
     assert (t["Paper Average"] == -79005.72).all()
 
 

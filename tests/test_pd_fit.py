@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from fipwc_cli.config import controller_preset
-from fipwc_cli.controllers import build
 from fipwc_cli.controllers.linear import PDGains
+from fipwc_cli.controllers.registry import build
 from fipwc_cli.controllers.textbook import design, target_poles
 from fipwc_cli.model.linearize import linearize
 from fipwc_cli.model.params import PlantParams, SimParams
@@ -18,6 +18,13 @@ from fipwc_cli.tune import pd_paper_fit as T
 from tests.conftest import REPO
 
 TINY = {"runs": 6, "maxfev": 8, "eval_runs": 6, "duration": 0.3, "starts": T.PAPER_STARTS[:2]}
+
+
+def _sc(plant, sim, reward):
+    from fipwc_cli.disturbances import OUDisturbance, Uncertainty
+    from fipwc_cli.sim.scenario import Scenario
+
+    return Scenario(plant, OUDisturbance(), Uncertainty(), sim, reward)
 
 
 # ---------------------------------------------------------------- pd_textbook
@@ -48,7 +55,7 @@ def test_pd_textbook_preset_holds_the_designed_gains():
 def test_pd_paper_fit_preset_builds():
     conf = controller_preset("pd_paper_fit")
     assert conf["name"] == "pd" and conf["label"] == "pd_paper_fit" and set(conf["gains"]) == set(T.NAMES)
-    assert build(conf, PlantParams(), SimParams(F_max=None), RewardSpec()).name == "pd_paper_fit"
+    assert build(conf, _sc(PlantParams(), SimParams(F_max=None), RewardSpec())).name == "pd_paper_fit"
 
 
 # ---------------------------------------------------------------- the fit target

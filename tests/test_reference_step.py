@@ -28,11 +28,13 @@ import pytest
 import sympy as sp
 from scipy.integrate import solve_ivp
 
-from fipwc_cli import config as C
+from fipwc_cli import builders as B
 from fipwc_cli.model.derivation import derive
 from fipwc_cli.model.params import PlantParams
-from fipwc_cli.sim.batch import Scenario, rollout
-from fipwc_cli.transition import RewardSpec, transition  # under test only: the reference above never calls it
+from fipwc_cli.sim.batch import rollout
+from fipwc_cli.sim.kernel import transition
+from fipwc_cli.sim.scenario import Scenario
+from fipwc_cli.transition import RewardSpec  # under test only: the reference above never calls it
 from fipwc_cli.validate import compose
 
 # The paper's numbers, written down here rather than read from the engine.
@@ -331,8 +333,8 @@ def test_rollout_of_the_shipped_config_equals_the_reference_study():
     sample of step k is added after step k; F is clipped at ±20 N."""
     seed, runs, steps = 3, np.arange(5, 21), 100
     cfg = compose(["sim.duration=1.0"])
-    sc = Scenario(plant=C.build_plant(cfg), disturbance=C.build_disturbance(cfg),
-                  uncertainty=C.build_uncertainty(cfg), sim=C.build_sim(cfg), reward=C.build_reward(cfg))
+    sc = Scenario(plant=B.build_plant(cfg), disturbance=B.build_disturbance(cfg),
+                  uncertainty=B.build_uncertainty(cfg), sim=B.build_sim(cfg), reward=B.build_reward(cfg))
     ctrl = _Linear()
     res = rollout(ctrl, sc, seed, runs)
 

@@ -1,10 +1,10 @@
-"""GIF frames (fipwc_cli/render.py) and the falls-over caption of episode figures (issue 12, point 9)."""
+"""GIF frames (fipwc_cli/frame.py) and the falls-over caption of episode figures (issue 12, point 9)."""
 
 import numpy as np
 import pandas as pd
 
+from fipwc_cli.frame import draw_frame
 from fipwc_cli.model.params import PlantParams
-from fipwc_cli.render import draw_frame
 
 TIP = (170, 30, 30)
 

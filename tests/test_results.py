@@ -7,10 +7,10 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
+from fipwc_cli.montecarlo import run_study, spec_from_cfg
 from fipwc_cli.results import store
 from fipwc_cli.results.schema import COLUMNS
 from fipwc_cli.results.summary import bootstrap_mean_ci, reward_stats
-from fipwc_cli.study import run_study, spec_from_cfg
 from fipwc_cli.validate import compose
 
 

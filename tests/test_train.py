@@ -4,13 +4,14 @@ import numpy as np
 import pytest
 import torch
 
-from fipwc_cli.controllers.policy import PolicyError, controller_from_model, load_policy_controller
+from fipwc_cli.errors import PolicyError
 from fipwc_cli.model.params import SimParams
 from fipwc_cli.train.features import ScaledObs
 from fipwc_cli.train.noise import AnnealedOUActionNoise
 from fipwc_cli.train.run import latest_checkpoint, load_info, train
 from fipwc_cli.transition import RewardSpec
 from fipwc_cli.validate import compose
+from tests.helpers import from_model, load_policy
 
 TINY = ["agent.total_timesteps=320", "agent.learning_starts=100", "agent.actor_layers=[8]",
         "agent.critic_layers=[8]", "agent.batch_size=32", "train.eval_freq=160", "train.eval_runs=4",
@@ -140,8 +141,8 @@ def test_policy_controller_equals_model_predict(tmp_path, algo, setup):
     from stable_baselines3 import DDPG, SAC, TD3
 
     from fipwc_cli.controllers.linear import PDGains, pd
-    from fipwc_cli.train.presets import make_model
     from fipwc_cli.train.run import make_vec_env
+    from fipwc_cli.train.sb3_model import make_model
 
     extra = LEGACY if setup == "legacy raw" else []
     cfg = compose([*TINY, f"agent={algo}", f"train.out_dir={tmp_path}", *extra])
@@ -150,7 +151,7 @@ def test_policy_controller_equals_model_predict(tmp_path, algo, setup):
     loaded = {"ddpg": DDPG, "td3": TD3, "sac": SAC}[algo].load(tmp_path / "m.zip")
     rng = np.random.default_rng(0)
     x = rng.normal(size=(64, 6)) * np.array([1, 1, 0.3, 3, 0.3, 3])
-    ctrl = load_policy_controller(str(tmp_path / "m.zip"), SimParams(), RewardSpec())
+    ctrl = load_policy(str(tmp_path / "m.zip"), SimParams(), RewardSpec())
     ctrl.reset(64)
     ctrl(x * 0.5)  # one step of history, so delta and last_action are not trivial
     obs = ctrl.inputs(x)
@@ -160,7 +161,7 @@ def test_policy_controller_equals_model_predict(tmp_path, algo, setup):
     base = 0.0 if extra else pd(PDGains(**dict(cfg.controller.gains)))(x)
     scale = 20.0 if extra else 10.0
     np.testing.assert_allclose(ctrl(x), base + expected[:, 0].astype(np.float64) * scale, rtol=1e-6, atol=1e-5)
-    in_mem = controller_from_model(loaded, SimParams(), RewardSpec())
+    in_mem = from_model(loaded, SimParams(), RewardSpec())
     np.testing.assert_array_equal(in_mem.actions(obs), ctrl.actions(obs))
 
 
@@ -180,7 +181,7 @@ def test_bad_model_files_fail_with_one_line(tmp_path, tiny_run):
     cases["shipped unknown"] = ("shipped:nonexistent", "no shipped policy 'nonexistent'")
     for name, (path, fragment) in cases.items():
         with pytest.raises(PolicyError) as e:
-            load_policy_controller(path, S, R)
+            load_policy(path, S, R)
         assert fragment in str(e.value), name
         assert "\n" not in str(e.value), name
 
@@ -191,10 +192,10 @@ def test_wrong_algorithm_and_wrong_observation_space(tmp_path):
 
     PPO("MlpPolicy", gym.make("Pendulum-v1"), n_steps=16, batch_size=16).save(tmp_path / "ppo.zip")
     with pytest.raises(PolicyError, match="fipwc evaluates DDPG, TD3 or SAC"):
-        load_policy_controller(str(tmp_path / "ppo.zip"), SimParams(), RewardSpec())
+        load_policy(str(tmp_path / "ppo.zip"), SimParams(), RewardSpec())
     TD3("MlpPolicy", gym.make("Pendulum-v1"), policy_kwargs={"net_arch": [8]}).save(tmp_path / "pend.zip")
     with pytest.raises(PolicyError, match=r"expects inputs of shape \(3,\)"):
-        load_policy_controller(str(tmp_path / "pend.zip"), SimParams(), RewardSpec())
+        load_policy(str(tmp_path / "pend.zip"), SimParams(), RewardSpec())
 
 
 def test_the_shipped_policy_loads_and_matches_its_own_predict():
@@ -202,7 +203,7 @@ def test_the_shipped_policy_loads_and_matches_its_own_predict():
 
     model, path = load_sb3_model("shipped:ddpg")
     assert path.name == "model.zip" and path.stat().st_size < 3 * 2**20
-    ctrl = load_policy_controller("shipped:ddpg", SimParams(), RewardSpec())
+    ctrl = load_policy("shipped:ddpg", SimParams(), RewardSpec())
     assert ctrl.features == ("state", "angles", "delta", "last_action", "time")
     rng = np.random.default_rng(3)
     ctrl.reset(32)
@@ -212,7 +213,7 @@ def test_the_shipped_policy_loads_and_matches_its_own_predict():
 
 
 def test_policy_actions_do_not_depend_on_the_batch():
-    ctrl = load_policy_controller("shipped:ddpg", SimParams(), RewardSpec())
+    ctrl = load_policy("shipped:ddpg", SimParams(), RewardSpec())
     obs = np.random.default_rng(5).normal(size=(2500, 18)).astype(np.float32)
     full = ctrl.actions(obs)
     for start, size in ((0, 1), (3, 1), (7, 993), (100, 2400)):
@@ -222,17 +223,18 @@ def test_policy_actions_do_not_depend_on_the_batch():
 def test_policy_study_does_not_depend_on_chunking():
     from fipwc_cli.disturbances import OUDisturbance, Uncertainty
     from fipwc_cli.model.params import PlantParams
-    from fipwc_cli.sim.batch import Scenario, rollout
+    from fipwc_cli.sim.batch import rollout
+    from fipwc_cli.sim.scenario import Scenario
 
     sc = Scenario(PlantParams(), OUDisturbance(), Uncertainty(), SimParams(duration=0.5), RewardSpec())
-    ctrl = load_policy_controller("shipped:ddpg", SimParams(), RewardSpec())
+    ctrl = load_policy("shipped:ddpg", SimParams(), RewardSpec())
     whole = rollout(ctrl, sc, 0, np.arange(12)).reward
     parts = np.concatenate([rollout(ctrl, sc, 0, np.arange(a, b)).reward for a, b in ((0, 1), (1, 5), (5, 12))])
     np.testing.assert_array_equal(whole, parts)
 
 
 def test_an_existing_run_is_never_replaced_without_asking(tmp_path):
-    from fipwc_cli.config import ConfigError
+    from fipwc_cli.errors import ConfigError
 
     d = train(compose([*TINY, f"train.out_dir={tmp_path}"]))
     before = (d / "model.zip").read_bytes()
@@ -244,7 +246,7 @@ def test_an_existing_run_is_never_replaced_without_asking(tmp_path):
 
 
 def test_a_missing_device_fails_before_the_run_folder_is_touched(tmp_path):
-    from fipwc_cli.config import ConfigError
+    from fipwc_cli.errors import ConfigError
 
     d = train(compose([*TINY, f"train.out_dir={tmp_path}"]))
     files = sorted(p.name for p in d.iterdir())

@@ -7,16 +7,19 @@ import numpy as np
 import pandas
 import pytest
 
+from fipwc_cli import builders as B
 from fipwc_cli import config as C
-from fipwc_cli.controllers import PredictorAdapter, saturate
 from fipwc_cli.controllers.action import ActionMap
+from fipwc_cli.controllers.base import saturate
 from fipwc_cli.controllers.linear import PDGains, pd
 from fipwc_cli.disturbances import OUDisturbance, Uncertainty
 from fipwc_cli.env import FIPWCEnv
 from fipwc_cli.model.params import DEFAULT_ACTION_SCALE, PlantParams, SimParams
-from fipwc_cli.sim.batch import Scenario, rollout
+from fipwc_cli.sim.batch import rollout
+from fipwc_cli.sim.scenario import Scenario
 from fipwc_cli.transition import RewardSpec
 from fipwc_cli.validate import check_config, compose
+from tests.helpers import PredictorAdapter
 
 # Large gains: the requested force is far beyond 20 N, and runs diverge, yet |u| <= Σ|gains| · 1e9 < 1e12
 # (a live state never exceeds the 1e9 bound, and a diverged run keeps its last good state).
@@ -30,8 +33,8 @@ def scenario(F_max, duration=2.0):
 
 def test_sim_params_accept_none_as_no_limit():
     s = SimParams(F_max=None)
-    assert not s.bounded and s.action_scale == DEFAULT_ACTION_SCALE == 20.0
-    assert SimParams(F_max=16.0).action_scale == 16.0 and SimParams().bounded
+    assert s.F_max is None and s.action_scale == DEFAULT_ACTION_SCALE == 20.0
+    assert SimParams(F_max=16.0).action_scale == 16.0 and SimParams().F_max == 20.0
 
 
 @pytest.mark.parametrize("value", [0.0, -5.0, math.nan, math.inf, "20"])
@@ -99,12 +102,12 @@ def test_env_and_batch_agree_without_limit():
 
 def test_action_map_keeps_the_policy_bound_and_falls_back_to_20_newtons():
     x, a = np.zeros((3, 6)), np.array([-1.0, 0.5, 1.0])
-    plant, reward = PlantParams(), RewardSpec()
+
     free, lim16 = SimParams(F_max=None), SimParams(F_max=16.0)
-    np.testing.assert_array_equal(ActionMap(scale=7.0).build(plant, free, reward)(x, a), 7.0 * a)
-    np.testing.assert_array_equal(ActionMap(scale=7.0).build(plant, lim16, reward)(x, a), 7.0 * a)
-    np.testing.assert_array_equal(ActionMap().build(plant, lim16, reward)(x, a), 16.0 * a)  # old model
-    np.testing.assert_array_equal(ActionMap().build(plant, free, reward)(x, a), 20.0 * a)  # old model, no limit
+    np.testing.assert_array_equal(ActionMap(scale=7.0).function(free)(x, a), 7.0 * a)
+    np.testing.assert_array_equal(ActionMap(scale=7.0).function(lim16)(x, a), 7.0 * a)
+    np.testing.assert_array_equal(ActionMap().function(lim16)(x, a), 16.0 * a)  # old model
+    np.testing.assert_array_equal(ActionMap().function(free)(x, a), 20.0 * a)  # old model, no limit
 
 
 @pytest.mark.parametrize("name", ["ddpg", "best"])
@@ -112,8 +115,8 @@ def test_shipped_policies_evaluate_without_limit(name):
     """A shipped policy runs with no limit and applies its own action map unclipped: bit for bit what it does
     under a limit it never reaches (1e12 N). A model that records no bound (old ones) acts as a · 20 N,
     exactly its forces at F_max = 20 N."""
+    from fipwc_cli.builders import controller_from_cfg, scenario_from_cfg
     from fipwc_cli.controllers.policy import SHIPPED_DIR, load_sb3_model, model_inputs
-    from fipwc_cli.study import controller_from_cfg, scenario_from_cfg
 
     if not (SHIPPED_DIR / name / "model.zip").is_file():
         pytest.skip(f"no shipped policy {name!r}")
@@ -134,7 +137,7 @@ def test_shipped_policies_evaluate_without_limit(name):
 
 def test_unbounded_preset_is_paper_without_a_limit():
     cfg, paper = compose(["sim=unbounded"]), compose([])
-    assert cfg.sim.F_max is None and C.build_sim(cfg).F_max is None
+    assert cfg.sim.F_max is None and B.build_sim(cfg).F_max is None
     assert {k: v for k, v in cfg.sim.items() if k != "F_max"} == {k: v for k, v in paper.sim.items() if k != "F_max"}
     assert C.scenario_name(cfg) == "paper+unbounded" and C.scenario_name(paper) == "paper"
     assert compose(["sim.F_max=null"]).sim.F_max is None
@@ -165,7 +168,7 @@ def test_cli_mc_and_simulate_without_limit(cli):
 def test_a_plain_policy_trained_without_limit_records_20_N_per_unit_action(tmp_path):
     """With sim.F_max=null a plain (non-residual) policy's unit action is 20 N, recorded in its action map,
     and the training config passes the pre-run checks."""
-    from fipwc_cli.train.presets import action_map
+    from fipwc_cli.builders import action_map
 
     cfg = compose(["sim=unbounded", "agent.residual.base=null", f"train.out_dir={tmp_path}/m"])
     check_config("train", cfg)

@@ -3,7 +3,7 @@
 * ``mc.workers=2`` (two spawned worker processes) and ``mc.workers=1`` (in process) write identical Parquet
   rows, part by part, and identical summaries (the README: "results do not depend on it").
 * The numba parallel step kernel equals the serial one bit for bit on ≥ 512 runs with 2 threads, and
-  ``transition()`` (which picks the parallel kernel for such batches) gives the same bits with 1 thread.
+  the engine's per-step kernel (parallel for such batches when a core is free) gives the same bits with 1 thread.
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ import sys
 import numpy as np
 import pandas as pd
 
+from fipwc_cli.montecarlo import run_study
 from fipwc_cli.results import store
-from fipwc_cli.study import run_study
 from fipwc_cli.validate import compose
 from tests.conftest import REPO
 
@@ -45,11 +45,15 @@ def test_two_workers_write_the_same_rows_as_one(tmp_path):
 
 def _parallel_equals_serial() -> None:
     """The check itself; needs numba's pool to allow 2 threads (NUMBA_NUM_THREADS ≥ 2)."""
+    from types import SimpleNamespace
+
     import numba
 
-    from fipwc_cli.model.dynamics import m_phi_of
-    from fipwc_cli.model.params import PlantParams
-    from fipwc_cli.transition import PARALLEL_MIN_RUNS, RewardSpec, _step_parallel, _step_serial, transition
+    from fipwc_cli.disturbances import OUDisturbance
+    from fipwc_cli.model.params import PlantParams, SimParams
+    from fipwc_cli.sim import kernel
+    from fipwc_cli.sim.kernel import PARALLEL_MIN_RUNS, transition
+    from fipwc_cli.transition import RewardSpec
 
     assert N_PARALLEL >= PARALLEL_MIN_RUNS
     rng = np.random.default_rng(512)
@@ -67,28 +71,32 @@ def _parallel_equals_serial() -> None:
     p = nom.replace(**{k: np.abs(getattr(nom, k) * (1 + 0.5 * rng.standard_normal(n)))
                        for k in ("k1", "k2", "b1", "b2", "b3")})
     spec = RewardSpec()
-    args = (x, F, p.k1, p.k2, p.b1, p.b2, p.b3, p.m_t, p.m_b, p.m_c, p.L, p.g, m_phi_of(p), 0.01, y,
-            np.asarray(spec.weights), spec.force_weight, spec.bound, spec.diverged_reward)
 
-    def run(kernel):
-        xn, r, div = np.empty_like(x), np.empty(n), np.empty(n, dtype=np.bool_)
-        kernel(*args, xn, r, div)
-        return xn, r, div
+    def run(parallel: bool):
+        """transition() through the engine's per-step kernel, forced parallel or serial."""
+        old = kernel.Chunk._parallel_steps
+        kernel.Chunk._parallel_steps = lambda self: parallel
+        try:
+            got = transition(x, F, p, y, 0.01, spec)
+            assert (kernel.Chunk(SimpleNamespace(sim=SimParams(), reward=spec, disturbance=OUDisturbance()), p,
+                                 np.zeros((n, 1, 3)))._parallel_steps() is parallel)
+            return got
+        finally:
+            kernel.Chunk._parallel_steps = old
 
     before = numba.get_num_threads()
     try:
         numba.set_num_threads(2)
         assert numba.get_num_threads() == 2
-        par = run(_step_parallel)
+        par = run(True)
         assert numba.threading_layer()  # the parallel pool really ran (raises if it never started)
-        via_transition_2 = transition(x, F, p, y, 0.01, spec)
         numba.set_num_threads(1)
-        ser = run(_step_serial)
-        via_transition_1 = transition(x, F, p, y, 0.01, spec)
+        ser = run(False)
+        par_1 = run(True)
     finally:
         numba.set_num_threads(before)
     assert ser[2][:9].all() and not ser[2][9:].any()
-    for got in (par, via_transition_2, via_transition_1):
+    for got in (par, par_1):
         np.testing.assert_array_equal(got[0].view(np.uint64), ser[0].view(np.uint64))  # bit for bit, NaN too
         np.testing.assert_array_equal(got[1].view(np.uint64), ser[1].view(np.uint64))
         np.testing.assert_array_equal(got[2], ser[2])

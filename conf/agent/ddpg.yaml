@@ -5,7 +5,7 @@
 name: ddpg
 algo: ddpg
 total_timesteps: 4000000      # transitions (decisions summed over all envs) = 20,000 episodes (paper: 100,000 steps)
-features: [state, angles, delta, last_action, time]   # fipwc_cli/features.py: wide fixed scales, never clipped
+features: [state, angles, delta, last_action, time]   # fipwc_cli/policy_inputs.py: wide fixed scales, never clipped
 scenarios: [paper, no_zdot]   # half the envs train without the ż drift; checkpoints are chosen on both
 residual:
   base: pd                    # F = PD(x) + 10 N · a: the agent learns a bounded correction to the tuned PD

@@ -4,6 +4,9 @@
 # scheduled steps; the nonlinear law (conf/controller/nonlinear.yaml) takes over at large angles and,
 # for the rest of the run, once the cart drift is large. Constants tuned on seed 1000 only
 # (docs/experiments/adaptive.log); evaluation seed 0 was never used for tuning.
+defaults:
+  - adaptive_schema  # its keys and types: fipwc_cli/controllers/registry.py
+  - _self_
 name: adaptive
 label: null                # name in results; null: adaptive
 Q: null                    # LQR state weights, 6 numbers on [z, ż, φ, φ̇, θ, θ̇] (1/m², s²/m², 1/rad², ...); null: reward weights

@@ -4,6 +4,9 @@
 # (popsize 16, from the tuned PD gains) on the mean reward over both of the paper's scenarios, 200 runs of
 # tuning seed 1000 (disjoint from evaluation seed 0), F_max = 20 N; log in docs/nonlinear_tuning.log.
 # It is the "best classical" row that the learned policies are measured against.
+defaults:
+  - nonlinear_schema  # its keys and types: fipwc_cli/controllers/registry.py
+  - _self_
 name: nonlinear
 params:
   sin_phi: 138.22              # N per unit sin φ (pushes towards the lean)

@@ -4,6 +4,9 @@
 # paper's scenarios on 200 runs of tuning seed 1000, F_max = 20 N); see README "How the PD gains were found".
 # The search settled on small gains of the "wrong" sign for φ: the springs already hold the pendulum up
 # for ~89% of the draws, and pushing against the lean damps the cart-driven swing better than pushing with it.
+defaults:
+  - pd_schema  # its keys and types: fipwc_cli/controllers/registry.py
+  - _self_
 name: pd
 gains:
   kp_phi: -1.013

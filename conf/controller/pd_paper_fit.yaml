@@ -9,6 +9,9 @@
 #   disturbance.sigma_is=diffusion uncertainty.spread=variance sim.F_max=null
 # Seed 0 there (10,000 runs): -119.45 ± 6,395.87 without d_ż, -75,525.67 ± 112,183.38 with it. Three numbers
 # are within a factor of 1.19 of the paper's; the std without d_ż is 35× too large: NOT within 2× on all four.
+defaults:
+  - pd_schema  # its keys and types: fipwc_cli/controllers/registry.py
+  - _self_
 name: pd
 label: pd_paper_fit
 gains:

@@ -6,6 +6,9 @@
 # cart-friction pole, move the cart-position pole from 0 to -1 rad/s. Closed-loop poles (nominal plant):
 # -66.14, -13.90±14.18j, -5.388±5.497j, -1. python-control `place`, full state feedback u = -K x, gains = -K.
 # The design sees only the nominal plant: not the parameter spread, the disturbances, F_max or the paper.
+defaults:
+  - pd_schema  # its keys and types: fipwc_cli/controllers/registry.py
+  - _self_
 name: pd
 label: pd_textbook
 gains:

@@ -20,21 +20,15 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from fipwc_cli.builders import controller_from_cfg, scenario_from_cfg
 from fipwc_cli.config import register_configs
 from fipwc_cli.controllers.adaptive import build_adaptive
 from fipwc_cli.disturbances import draw_runs
 from fipwc_cli.model.linearize import open_loop_stable
 from fipwc_cli.model.params import UNCERTAIN
 from fipwc_cli.sim.batch import rollout
+from fipwc_cli.sim.scenario import variant
 from fipwc_cli.validate import compose
-
-try:  # the layout after the refactor of the builders and scenarios
-    from fipwc_cli.builders import controller_from_cfg, scenario_from_cfg
-    from fipwc_cli.sim.scenario import variant
-except ImportError:  # pragma: no cover - older layout (commit b85cb18)
-    from fipwc_cli.study import controller_from_cfg, scenario_from_cfg
-
-    from fipwc_cli.sim.batch import variant
 
 HERE = Path(__file__).resolve().parent
 CONF = HERE.parents[1] / "conf" / "controller" / "adaptive.yaml"

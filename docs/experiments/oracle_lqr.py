@@ -14,13 +14,14 @@ import argparse
 
 import numpy as np
 
+from fipwc_cli.builders import controller_from_cfg, scenario_from_cfg
 from fipwc_cli.config import register_configs
 from fipwc_cli.controllers.linear import LinearFeedback, lqr_gain
 from fipwc_cli.disturbances import draw_runs
 from fipwc_cli.model.linearize import open_loop_stable
 from fipwc_cli.model.params import UNCERTAIN
-from fipwc_cli.sim.batch import rollout, variant
-from fipwc_cli.study import controller_from_cfg, scenario_from_cfg
+from fipwc_cli.sim.batch import rollout
+from fipwc_cli.sim.scenario import variant
 from fipwc_cli.validate import compose
 
 

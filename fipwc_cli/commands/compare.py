@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from fipwc_cli.config import ConfigError
+from fipwc_cli.errors import ConfigError
 from fipwc_cli.logs import info
 from fipwc_cli.results import store
 
@@ -92,8 +92,8 @@ def representative_run(df) -> int:
 
 
 def compute(cfg: DictConfig, out: Path, base: list[str]) -> None:
+    from fipwc_cli.montecarlo import controller_from_cfg, run_study, scenario_from_cfg, spec_from_cfg
     from fipwc_cli.sim.episode import episode
-    from fipwc_cli.study import controller_from_cfg, run_study, scenario_from_cfg, spec_from_cfg
 
     for ovs in study_overrides(cfg, base):
         scfg = _compose(ovs)
@@ -135,3 +135,21 @@ def compare(cfg: DictConfig, out: Path, base_overrides: list[str] | None = None)
                resamples=int(cfg.mc.bootstrap))
     info(f"Report written to {out} (README.md links the tables and figures)")
     return out
+
+
+def check(cfg: DictConfig) -> None:
+    """The comparison's own options, then every study of it as ``fipwc mc`` would check it."""
+    from fipwc_cli.builders import scenario_from_cfg
+    from fipwc_cli.commands import mc
+    from fipwc_cli.paths import check_writable
+
+    check_writable(str(cfg.mc.studies_dir), "mc.studies_dir")
+    check_compare_config(cfg)
+    if cfg.compare.from_dir is None:
+        for ovs in study_overrides(cfg, []):
+            sub = _compose(ovs)
+            scenario_from_cfg(sub)
+            mc.check(sub)
+
+
+run = compare

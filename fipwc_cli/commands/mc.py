@@ -8,8 +8,8 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from fipwc_cli.logs import info
+from fipwc_cli.montecarlo import run_study
 from fipwc_cli.results import store
-from fipwc_cli.study import run_study
 
 
 def mc(cfg: DictConfig, hydra_dir: Path | None) -> Path:
@@ -46,3 +46,17 @@ def print_summary(d: Path) -> None:
               f"{r['p95']:,.2f}", str(r["diverged"]), f"[{r['ci95_low']:,.1f}, {r['ci95_high']:,.1f}]")
     Console(width=max(Console().width, 110)).print(t)
     info(summary_line(s), file_only=True)
+
+
+def check(cfg: DictConfig) -> None:
+    """Runs, chunking, workers and seed are valid, the studies folder can be written, the controller builds."""
+    from fipwc_cli.builders import controller_from_cfg
+    from fipwc_cli.config import check_mc
+    from fipwc_cli.paths import check_writable
+
+    check_mc(cfg)
+    check_writable(str(cfg.mc.studies_dir), "mc.studies_dir")
+    controller_from_cfg(cfg)
+
+
+run = mc

@@ -7,11 +7,11 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
+from fipwc_cli.builders import controller_from_cfg, scenario_from_cfg
 from fipwc_cli.logs import info
 from fipwc_cli.report import figures
 from fipwc_cli.results.store import atomic_write, write_text
 from fipwc_cli.sim.episode import episode
-from fipwc_cli.study import controller_from_cfg, scenario_from_cfg
 
 
 def simulate(cfg: DictConfig, out: Path) -> Path:
@@ -39,3 +39,14 @@ def simulate(cfg: DictConfig, out: Path) -> Path:
          f"{res.steps[0]} steps{', diverged' if res.diverged[0] else ''}; {params})")
     info(f"Trajectory and figures written to {out}")
     return out
+
+
+def check(cfg: DictConfig) -> None:
+    from fipwc_cli.errors import ConfigError
+
+    if cfg.simulate.run < 0:
+        raise ConfigError(f"simulate.run must be a non-negative integer, got {cfg.simulate.run}")
+    controller_from_cfg(cfg)
+
+
+run = simulate

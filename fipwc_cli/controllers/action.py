@@ -4,7 +4,7 @@
 * residual (``base`` a controller config, e.g. the tuned PD): ``u = base(x) + scale · a`` [N].
   The policy learns a bounded correction (±``scale`` newtons) on top of a classical law.
 
-The caller saturates ``u`` at F_max in both cases (with ``sim.F_max = null`` it applies ``u`` as is).
+The engine saturates ``u`` at F_max in both cases (with ``sim.F_max = null`` it applies ``u`` as is).
 A plain policy's ``scale`` is the bound it trained with (recorded for newly trained policies), so it keeps
 its own action bound under any ``sim.F_max``, none included. Old models record ``scale = None``: they use
 the current ``sim.F_max``, or 20 N (``DEFAULT_ACTION_SCALE``) when ``sim.F_max`` is null. The action map
@@ -35,26 +35,24 @@ class ActionMap:
         d = d or {}
         return cls(base=d.get("base"), scale=None if d.get("scale") is None else float(d["scale"]))
 
-    def build(self, plant, sim, reward):
-        """The map as a function ``(x (N, 6), a (N,)) → u (N,)`` for this plant and sim.
+    def function(self, sim, base=None):
+        """The map as a function ``(x (N, 6), a (N,)) → u (N,)`` [N] under ``sim``.
 
-        ``scale = None`` (models that record no bound) falls back to ``sim.F_max``, or to 20 N
-        (:data:`~fipwc_cli.model.params.DEFAULT_ACTION_SCALE`) when ``sim.F_max`` is null (no limit).
+        ``base`` is the residual's base law, already built (``None`` for a plain map). A plain map is
+        ``u = a · scale``, with ``a`` not clipped (the engine saturates ``u`` at ``F_max``; with no limit
+        ``a = 3`` gives ``3 · scale``, as the env does). A residual's correction is bounded:
+        ``u = base(x) + scale · clip(a, −1, 1)``. ``scale = None`` (models that record no bound) falls back to
+        ``sim.action_scale``: ``sim.F_max``, or 20 N when ``sim.F_max`` is null (no limit).
         """
         scale = float(sim.action_scale if self.scale is None else self.scale)
         if self.base is None:
             return lambda x, a: a * scale
-        from fipwc_cli.controllers import build
-
-        base = build(dict(self.base), plant, sim, reward)
-        return lambda x, a: base(x) + scale * a
+        if base is None:
+            raise ValueError("a residual action map needs its base law: pass base=the built controller")
+        return lambda x, a: base(x) + scale * np.clip(a, -1.0, 1.0)
 
 
 def label(m: ActionMap) -> str:
     if m.base is None:
         return "a·F_max"
     return f"{m.base.get('label') or m.base.get('name')} + {m.scale:g} N·a"
-
-
-def as_array(a) -> np.ndarray:
-    return np.clip(np.asarray(a, dtype=np.float64).reshape(-1), -1.0, 1.0)

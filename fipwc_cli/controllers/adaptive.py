@@ -72,12 +72,9 @@ import numpy as np
 from numba import njit, prange
 from numba.extending import register_jitable
 
-try:  # the error's home moved to fipwc_cli.errors; older checkouts define it in controllers.base
-    from fipwc_cli.errors import ControllerError
-except ImportError:  # pragma: no cover - older layout
-    from fipwc_cli.errors import ControllerError
 from fipwc_cli.controllers.nonlinear import NAMES as NL_NAMES
 from fipwc_cli.controllers.nonlinear import NonlinearLaw
+from fipwc_cli.errors import ControllerError
 from fipwc_cli.model.dynamics import m_phi_of
 from fipwc_cli.model.integrators import rk4_one
 from fipwc_cli.model.params import UNCERTAIN

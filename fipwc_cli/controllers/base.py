@@ -1,4 +1,4 @@
-"""The controller interface shared by every control law, and an SB3-style adapter.
+"""The controller interface shared by every control law, and the saturation rule as numpy.
 
 A controller maps a batch of full states ``x`` (N, 6) [SI, rad] to requested cart
 forces ``u`` (N,) [N], positive towards +z. The caller saturates:
@@ -12,9 +12,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-
-class ControllerError(ValueError):
-    """A bad controller config; one line naming the value and the fix."""
+from fipwc_cli.errors import ControllerError  # noqa: F401  (re-exported)
 
 
 @runtime_checkable
@@ -35,30 +33,3 @@ def saturate(u: np.ndarray, F_max: float | None) -> tuple[np.ndarray, np.ndarray
     if F_max is None:
         return u.copy(), np.zeros(u.shape, dtype=bool)
     return np.clip(u, -F_max, F_max), np.abs(u) >= F_max
-
-
-class PredictorAdapter:
-    """Wrap a :class:`Controller` so SB3-style evaluation can call ``predict``.
-
-    ``predict(obs)`` returns normalised actions ``clip(u / F_max, −1, 1)`` of shape
-    (N, 1) (the env's action space) and ``None`` as the recurrent state, like
-    ``stable_baselines3.common.policies.BasePolicy.predict``. With ``F_max = None`` (no limit) it
-    returns ``u / 20 N`` unclipped (:data:`~fipwc_cli.model.params.DEFAULT_ACTION_SCALE`), which the
-    unbounded env turns back into ``F = a · 20 N = u``.
-    """
-
-    def __init__(self, controller: Controller, F_max: float | None) -> None:
-        self.controller = controller
-        self.F_max = F_max
-
-    def predict(self, observation: np.ndarray, state=None, episode_start=None, deterministic: bool = True):
-        obs = np.asarray(observation, dtype=float)
-        single = obs.ndim == 1
-        u = self.controller(np.atleast_2d(obs))
-        if self.F_max is None:
-            from fipwc_cli.model.params import DEFAULT_ACTION_SCALE
-
-            a = (u / DEFAULT_ACTION_SCALE).astype(np.float32)[:, None]
-        else:
-            a = np.clip(u / self.F_max, -1.0, 1.0).astype(np.float32)[:, None]
-        return (a[0] if single else a), None

@@ -9,10 +9,11 @@ cart *towards* the lean: ``F = kp_φ φ + kd_φ φ̇ + kp_θ θ + kd_θ θ̇ + k
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from fipwc_cli.errors import ControllerError
 from fipwc_cli.model.linearize import linearize
 from fipwc_cli.model.params import PlantParams
 from fipwc_cli.numerics import rowdot
@@ -95,3 +96,59 @@ def lqr_gain(plant: PlantParams, dt: float, Q: np.ndarray, R: float, discrete: b
 def lqr(plant: PlantParams, dt: float, Q: np.ndarray, R: float, discrete: bool = True) -> LinearFeedback:
     K, _, _ = lqr_gain(plant, dt, Q, R, discrete)
     return LinearFeedback(K, "lqr")
+
+
+# -- config schemas (registered per option of the ``controller`` group) and builders ----------------------
+
+@dataclass
+class ZeroConf:
+    name: str = "zero"
+    label: str | None = None
+
+
+@dataclass
+class PDConf:
+    name: str = "pd"
+    label: str | None = None
+    gains: dict[str, float] = field(default_factory=dict)  # PDGains fields [N/rad, N·s/rad, N/m, N·s/m]
+
+
+@dataclass
+class LQRConf:
+    name: str = "lqr"
+    label: str | None = None
+    Q: list[float] | None = None  # diagonal of Q; null: the reward weights
+    R: float | None = None  # null: the reward's force weight
+    discrete: bool = True
+    design: str = "nominal"
+
+
+def build_zero(conf: dict, sc) -> LinearFeedback:
+    return zero()
+
+
+def build_pd(conf: dict, sc) -> LinearFeedback:
+    gains = dict(conf.get("gains") or {})
+    bad = set(gains) - set(PDGains.__dataclass_fields__)
+    if bad:
+        raise ControllerError(f"unknown PD gain(s) {sorted(bad)}; allowed: {sorted(PDGains.__dataclass_fields__)}")
+    try:
+        return pd(PDGains(**{k: float(v) for k, v in gains.items()}))
+    except (TypeError, ValueError) as e:
+        raise ControllerError(str(e)) from None
+
+
+def build_lqr(conf: dict, sc) -> LinearFeedback:
+    """The discrete LQR designed on the nominal plant, with Q = diag(reward weights), R = the force weight
+    unless the config gives them."""
+    Qd = conf.get("Q")
+    Q = np.diag(np.asarray(sc.reward.weights if Qd is None else Qd, dtype=float))
+    R = float(sc.reward.force_weight if conf.get("R") is None else conf["R"])
+    if Q.shape != (6, 6) or not np.all(np.isfinite(Q)) or np.any(np.diag(Q) < 0):
+        raise ControllerError(f"controller.Q must be 6 non-negative finite numbers, got {Qd!r}")
+    if not (np.isfinite(R) and R > 0):
+        raise ControllerError(f"controller.R must be a positive number, got {conf.get('R')!r}")
+    design = conf.get("design", "nominal")
+    if design != "nominal":
+        raise ControllerError(f"controller.design must be 'nominal', got {design!r}")
+    return lqr(sc.plant, sc.sim.dt, Q, R, bool(conf.get("discrete", True)))

@@ -43,10 +43,6 @@ class MLP:
         self.act_name = act
         self.act = ACTS[act]
 
-    @property
-    def in_dim(self) -> int:
-        return self.layers[0][0].shape[1]
-
     def forward(self, f: np.ndarray) -> np.ndarray:
         """Actions (N,) for inputs (N, d), N a multiple of the group count (rows grouped in order)."""
         h = f.astype(np.float64).reshape(self.groups, -1, f.shape[-1])

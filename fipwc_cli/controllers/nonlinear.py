@@ -20,7 +20,11 @@ population is evaluated as one batch.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
+
+from fipwc_cli.errors import ControllerError
 
 NAMES = ("sin_phi", "phidot_cos_phi", "sin_theta", "thetadot_cos_theta", "phidot", "thetadot", "z", "zdot",
          "sin_phi_up", "sin_theta_up")
@@ -57,3 +61,22 @@ class NonlinearLaw:
 
     def __repr__(self) -> str:
         return f"NonlinearLaw({np.array2string(np.asarray(self.params), precision=4)})"
+
+
+@dataclass
+class NonlinearConf:
+    name: str = "nonlinear"
+    label: str | None = None
+    params: dict[str, float] = field(default_factory=dict)  # one coefficient per term of NAMES
+
+
+def build_nonlinear(conf: dict, sc) -> NonlinearLaw:
+    params = dict(conf.get("params") or {})
+    if set(params) != set(NAMES):
+        missing, bad = sorted(set(NAMES) - set(params)), sorted(set(params) - set(NAMES))
+        raise ControllerError(f"controller.params must give exactly {list(NAMES)}"
+                              f"{f'; missing {missing}' if missing else ''}{f'; unknown {bad}' if bad else ''}")
+    try:
+        return NonlinearLaw([float(params[k]) for k in NAMES])
+    except (TypeError, ValueError) as e:
+        raise ControllerError(str(e)) from None

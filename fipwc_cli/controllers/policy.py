@@ -18,23 +18,20 @@ from __future__ import annotations
 
 import json
 import zipfile
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
-from fipwc_cli import features as feats
+from fipwc_cli import policy_inputs as feats
+from fipwc_cli.algorithms import ACTOR_LOADERS
 from fipwc_cli.controllers.action import ActionMap
-from fipwc_cli.controllers.base import ControllerError
+from fipwc_cli.errors import ControllerError, PolicyError
 from fipwc_cli.model.params import DEFAULT_ACTION_SCALE
 from fipwc_cli.transition import observe
 
 SHIPPED_DIR = Path(__file__).resolve().parent.parent / "policies"
-POLICY_MODULES = {"stable_baselines3.td3.policies": "td3", "stable_baselines3.sac.policies": "sac"}
-
-
-class PolicyError(ControllerError):
-    """A missing, corrupt or unsuitable model file."""
 
 
 def resolve_path(path: str | None) -> Path:
@@ -83,7 +80,7 @@ def _inspect(p: Path) -> str:
         raise PolicyError(f"{str(p)!r} is not a readable stable-baselines3 model ({type(e).__name__}); "
                           f"it may be truncated — retrain or copy it again") from None
     module = (data.get("policy_class") or {}).get("__module__", "")
-    kind = POLICY_MODULES.get(module)
+    kind = ACTOR_LOADERS.get(module)
     if kind is None:
         raise PolicyError(f"{str(p)!r} holds a {module or 'unknown'} policy; fipwc evaluates DDPG, TD3 or SAC "
                           f"actors (stable_baselines3 td3/sac policies)")
@@ -146,11 +143,15 @@ def _check_spaces(features, obs_shape, act_shape, source: str) -> None:
         raise PolicyError(f"{source or 'the model'} has actions of shape {tuple(act_shape)}, FIPWC needs (1,)")
 
 
-def _build_map(amap: ActionMap, plant, sim, reward, source: str):
-    from fipwc_cli.model.params import PlantParams
-
+def _build_map(amap: ActionMap, sim, build_base, source: str):
+    """The model's recorded action map under ``sim``; ``build_base(conf)`` builds a residual's base law."""
+    if amap.base is None:
+        return amap.function(sim)
+    if build_base is None:
+        raise PolicyError(f"{source or 'the model'} is a residual policy: its base law must be built "
+                          f"(load it through fipwc_cli.builders)")
     try:
-        return amap.build(plant or PlantParams(), sim, reward)
+        return amap.function(sim, build_base(dict(amap.base)))
     except ControllerError as e:
         raise PolicyError(f"{source or 'the model'}: its base law is invalid ({e})") from None
 
@@ -162,7 +163,7 @@ class PolicyController:
     the model's weights (:mod:`fipwc_cli.controllers.mlp`; it matches ``model.predict`` to better than 1e-6,
     tested); ``numpy=False`` or any other actor uses torch.
 
-    The inputs are :func:`fipwc_cli.features.compute` of the state, the previous state and the last
+    The inputs are :func:`fipwc_cli.policy_inputs.compute` of the state, the previous state and the last
     action, so the controller remembers the previous step; the batch engine calls :meth:`reset`
     before each rollout.
     """
@@ -221,13 +222,13 @@ class PolicyController:
         return f"PolicyController({self.source})"
 
 
-def controller_from_model(model, sim, reward, source: str = "", plant=None) -> PolicyController:
+def controller_from_model(model, sim, reward, source: str = "", build_base=None) -> PolicyController:
     """Wrap an in-memory SB3 model's actor (used for evaluation during training too)."""
     from stable_baselines3 import SAC
 
     features, amap = model_inputs(model)
     _check_spaces(features, model.observation_space.shape, model.action_space.shape, source)
-    u = _build_map(amap, plant, sim, reward, source)
+    u = _build_map(amap, sim, build_base, source)
     return PolicyController(model.policy.actor, sim.F_max, reward.bound, deterministic_kw=isinstance(model, SAC),
                             source=source, features=features, action_map=u, steps=sim.steps)
 
@@ -251,7 +252,7 @@ def _load_light(path: str, size: int, mtime_ns: int):
     return data, mlp
 
 
-def load_policy_controller(path: str | None, sim, reward, device: str = "cpu", plant=None) -> PolicyController:
+def load_policy_controller(path: str | None, sim, reward, device: str = "cpu", build_base=None) -> PolicyController:
     """The policy in the model file ``path`` as a batch controller.
 
     A plain MLP actor is read straight from the file's weights (:func:`~fipwc_cli.controllers.mlp.from_sb3_state_dict`);
@@ -264,10 +265,24 @@ def load_policy_controller(path: str | None, sim, reward, device: str = "cpu", p
         light = _load_light(str(p.resolve()), st.st_size, st.st_mtime_ns)
     if light is None:
         model, p = load_sb3_model(path, device=device)
-        return controller_from_model(model, sim, reward, source=str(p), plant=plant)
+        return controller_from_model(model, sim, reward, source=str(p), build_base=build_base)
     data, mlp = light
     features, amap = model_inputs(data.get("policy_kwargs") or {})
     _check_spaces(features, data["observation_space"].shape, data["action_space"].shape, str(p))
-    u = _build_map(amap, plant, sim, reward, str(p))
+    u = _build_map(amap, sim, build_base, str(p))
     return PolicyController(None, sim.F_max, reward.bound, source=str(p), features=features, action_map=u,
                             steps=sim.steps, mlp=mlp)
+
+
+@dataclass
+class PolicyConf:
+    name: str = "policy"
+    label: str | None = None
+    path: str | None = None  # a model .zip, its run folder, or shipped:NAME
+    device: str = "cpu"
+
+
+def build_policy(conf: dict, sc, build_base=None) -> PolicyController:
+    """A trained policy from ``conf.path``; ``build_base(conf)`` builds a residual's base law."""
+    return load_policy_controller(conf.get("path"), sim=sc.sim, reward=sc.reward, device=conf.get("device") or "cpu",
+                                  build_base=build_base)

@@ -164,11 +164,6 @@ class SimParams:
         return max(1, round(self.duration / self.dt))
 
     @property
-    def bounded(self) -> bool:
-        """True when there is a force limit (``F_max`` is a number)."""
-        return self.F_max is not None
-
-    @property
     def action_scale(self) -> float:
         """Newtons per unit normalised action ``a ∈ [−1, 1]``: ``F_max``, or :data:`DEFAULT_ACTION_SCALE`
         (20 N) when there is no limit."""

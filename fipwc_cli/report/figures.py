@@ -16,8 +16,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
+from fipwc_cli.frame import geometry
 from fipwc_cli.model.params import PlantParams
-from fipwc_cli.render import geometry
 
 PAPER_SIZE = (6.4, 3.6)  # inches: readable at a journal column's width
 
@@ -111,10 +111,10 @@ def disturbances(traj: pd.DataFrame, title: str, path: Path) -> Path:
 
 
 def gif(traj: pd.DataFrame, plant: PlantParams, path: Path, stride: int = 5, dt: float = 0.01) -> Path:
-    """Animated GIF of the episode (every ``stride``-th step), drawn by :func:`fipwc_cli.render.draw_frame`."""
+    """Animated GIF of the episode (every ``stride``-th step), drawn by :func:`fipwc_cli.frame.draw_frame`."""
     from PIL import Image
 
-    from fipwc_cli.render import draw_frame
+    from fipwc_cli.frame import draw_frame
 
     x = traj[["z", "zdot", "phi", "phidot", "theta", "thetadot"]].to_numpy()
     t = traj["t"].to_numpy()

@@ -48,7 +48,11 @@ def load_results(src: Path, allow_mixed: bool) -> tuple[pd.DataFrame, dict[str, 
     if not studies:
         raise store.StudyError(f"no studies (results.parquet) under {src}; run `fipwc compare` or `fipwc mc` first")
     frames = [store.read_results(d) for d in studies.values()]
-    check_mixing(load_identities(studies), allow_mixed)
+    idents = load_identities(studies)
+    check_mixing(idents, allow_mixed)
+    for (sid, _), f in zip(studies.items(), frames, strict=True):
+        # The controller kind from the study's stored identity: the report never guesses it from a label.
+        f["law"] = str(((idents.get(sid) or {}).get("controller") or {}).get("name") or "policy")
     df = pd.concat(frames, ignore_index=True)
     dup = df.groupby(["controller", "scenario"])["study"].nunique()
     if (dup > 1).any():
@@ -98,9 +102,10 @@ def render_figures(df: pd.DataFrame, out: Path, tdir: Path) -> list[tuple[str, s
         meta = json.loads(mf.read_text())
         traj = pd.read_parquet(mf.with_suffix(".parquet"))
         plant = PlantParams(**meta["plant"])
-        key = (tables.kind(meta["controller"]), tables.base_scenario(meta["scenario"]))
+        law = meta.get("law") or tables.laws(df).get(meta["controller"], "policy")
+        key = (tables.kind(law), tables.base_scenario(meta["scenario"]))
         nums = PAPER_FIGURES.get(key, (None, None, None))
-        who = f"{tables.row_label(meta['controller'], meta['scenario'])}: run {meta['run']} " \
+        who = f"{tables.row_label(meta['controller'], meta['scenario'], law)}: run {meta['run']} " \
               f"(reward {meta['reward']:,.2f}, study mean {meta['study_mean']:,.2f})"
         stem = f"{meta['controller']}-{meta['scenario']}"
         for what, fn, num in (("angles", F.angles, nums[0]), ("force", F.force, nums[1]),

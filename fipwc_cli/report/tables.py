@@ -1,9 +1,10 @@
 """Table 1 and the paired comparisons, computed from results tables only.
 
 Rows follow the paper's order (PD no d_ż, DRL no d_ż, PD, DRL), then any extra
-rows. ``DRL`` is any policy controller (label other than the classical laws); the
-paper's figures appear beside the matching rows. The shipped ``best`` policy (found by an
-evolution strategy, not by DRL) is labelled "Best learned".
+rows. Whether a row is classical or learned comes from its study's stored identity (the controller kind,
+``controller.name``, looked up in :mod:`fipwc_cli.controllers.registry`), never from its label: the paper's
+PD numbers appear beside every PD law, its DRL numbers beside every learned policy. The shipped ``best``
+policy (found by an evolution strategy, not by DRL) is labelled "Best learned".
 """
 
 from __future__ import annotations
@@ -22,64 +23,82 @@ PAPER_TABLE1 = {  # (kind, scenario) -> (average, standard deviation), the paper
     ("drl", "paper"): (-212.35, 105.79),
 }
 PAPER_ORDER = [("pd", "no_zdot"), ("drl", "no_zdot"), ("pd", "paper"), ("drl", "paper")]
-CLASSICAL = ("zero", "pd", "pd_paper_fit", "pd_textbook", "lqr", "nonlinear")
-NAMES = {"pd": "PD", "pd_paper_fit": "PD (fitted to the paper)", "pd_textbook": "PD (textbook)", "lqr": "LQR",
-         "zero": "Zero force", "nonlinear": "Nonlinear feedback"}
-KINDS = {"pd_paper_fit": "pd", "pd_textbook": "pd"}
-"""Classical labels that are a PD law: the paper's PD numbers are shown beside them."""
 SCENARIO_TEXT = {"paper": "", "no_zdot": " no d_ż", "none": " no disturbance"}
+NAMES = {"pd_paper_fit": "PD (fitted to the paper)", "pd_textbook": "PD (textbook)", "best": "Best learned (ES)"}
+"""Labels of shipped presets whose row names say more than their law's title."""
+ORDER = ("zero", "pd", "lqr", "nonlinear", "adaptive")
+"""Classical laws in the order their rows appear (others follow, by name)."""
 
 
-def classical_base(controller: str) -> str | None:
-    """The classical law a label names: itself, or ``pd`` for ``pd_tuned`` (a ``fipwc tune`` preset); None for
-    a learned policy."""
-    base = controller[:-len("_tuned")] if controller.endswith("_tuned") else controller
-    return base if base in CLASSICAL else None
+def law_kind(law: str) -> tuple[bool, str]:
+    """``(learned, title)`` of the controller kind ``law`` (a study's ``controller.name``), from the registry."""
+    from fipwc_cli.controllers.registry import CONTROLLERS
+
+    k = CONTROLLERS.get(law)
+    return (k.learned, k.title) if k is not None else (True, law)
 
 
-def kind(controller: str) -> str:
-    """``pd`` (any PD preset, tuned ones included), ``zero``, ``lqr``, ``nonlinear``, or ``drl`` for a learned
-    policy."""
-    base = classical_base(controller)
-    return "drl" if base is None else KINDS.get(base, base)
+def kind(law: str) -> str:
+    """The paper's row kind of controller kind ``law``: ``pd``, ``drl`` (any learned policy), or the law."""
+    learned, _ = law_kind(law)
+    return "drl" if learned else law
 
 
 def base_scenario(scenario: str) -> str:
     return scenario.split("+", 1)[0]
 
 
-def row_label(controller: str, scenario: str) -> str:
-    base = classical_base(controller)
-    if base is not None:
-        name = NAMES[base] + (" (tuned)" if base != controller else "")
+def row_label(controller: str, scenario: str, law: str) -> str:
+    """The row's name: the law's title, with the label when it is not the law's own (``PD (stiff_pd)``);
+    ``PD (tuned)`` for a ``fipwc tune`` preset; ``DRL (label)`` for a learned policy."""
+    learned, title = law_kind(law)
+    if controller in NAMES:
+        name = NAMES[controller]
+    elif learned:
+        name = f"DRL ({controller})"
+    elif controller == law:
+        name = title
+    elif controller == f"{law}_tuned":
+        name = f"{title} (tuned)"
     else:
-        name = "Best learned (ES)" if controller == "best" else f"DRL ({controller})"
+        name = f"{title} ({controller})"
     extra = scenario.split("+", 1)[1] if "+" in scenario else ""
     return name + SCENARIO_TEXT.get(base_scenario(scenario), f" {base_scenario(scenario)}") + \
         (f" [{extra}]" if extra else "")
 
 
-def _order_key(controller: str, scenario: str) -> tuple:
-    k = (kind(controller), base_scenario(scenario))
+def _order_key(controller: str, scenario: str, law: str) -> tuple:
+    k = (kind(law), base_scenario(scenario))
     paper_pos = PAPER_ORDER.index(k) if k in PAPER_ORDER else len(PAPER_ORDER)
-    base = classical_base(controller)
-    return (paper_pos, scenario, CLASSICAL.index(base) if base is not None else -1, controller)
+    learned, _ = law_kind(law)
+    pos = -1 if learned else (ORDER.index(law) if law in ORDER else len(ORDER))
+    return (paper_pos, scenario, pos, controller)
+
+
+def laws(results: pd.DataFrame) -> dict[str, str]:
+    """Label → controller kind (``law``) of each study in ``results`` (the column ``law`` that
+    :func:`fipwc_cli.report.render.load_results` adds from each study's stored identity)."""
+    if "law" not in results.columns:
+        raise ValueError("results need a 'law' column (the controller kind of each study's identity); "
+                         "load studies with fipwc_cli.report.render.load_results")
+    return dict(zip(results["controller"], results["law"], strict=True))
 
 
 def table1(results: pd.DataFrame, resamples: int = 2000) -> pd.DataFrame:
     """One row per (controller, scenario) with our statistics and the paper's beside them."""
     rows = []
+    law = laws(results)
     for (ctrl, scen), g in results.groupby(["controller", "scenario"], sort=False):
         s = reward_stats(g["reward"].to_numpy(), g["diverged"].to_numpy(), resamples)
-        paper = PAPER_TABLE1.get((kind(ctrl), base_scenario(scen)), (np.nan, np.nan))
+        paper = PAPER_TABLE1.get((kind(law[ctrl]), base_scenario(scen)), (np.nan, np.nan))
         rows.append({
-            "Control System": row_label(ctrl, scen), "controller": ctrl, "scenario": scen,
+            "Control System": row_label(ctrl, scen, law[ctrl]), "controller": ctrl, "scenario": scen,
             "Average": s["mean"], "Standard Deviation": s["std"],
             "Paper Average": paper[0], "Paper Standard Deviation": paper[1],
             "Median": s["median"], "P5": s["p05"], "P95": s["p95"], "Diverged": s["diverged"],
             "CI95 low": s["ci95_low"], "CI95 high": s["ci95_high"], "Runs": s["runs"],
         })
-    rows.sort(key=lambda r: _order_key(r["controller"], r["scenario"]))
+    rows.sort(key=lambda r: _order_key(r["controller"], r["scenario"], law[r["controller"]]))
     return pd.DataFrame(rows)
 
 
@@ -87,9 +106,10 @@ def paired(results: pd.DataFrame, resamples: int = 2000) -> pd.DataFrame:
     """For each scenario and pair of controllers (A, B): mean of (reward_A − reward_B) over the same runs,
     its 95% bootstrap CI, and the share of runs where A scores higher than B."""
     rows = []
+    law = laws(results)
     for scen, g in results.groupby("scenario", sort=False):
         wide = g.pivot(index="run", columns="controller", values="reward")
-        ctrls = sorted(wide.columns, key=lambda c: _order_key(c, scen))
+        ctrls = sorted(wide.columns, key=lambda c: _order_key(c, scen, law[c]))
         for a, b in combinations(ctrls, 2):
             both = wide[[a, b]].dropna()
             diff = (both[a] - both[b]).to_numpy()

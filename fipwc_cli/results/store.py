@@ -30,6 +30,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from fipwc_cli.errors import StudyError
 from fipwc_cli.results.schema import SCHEMA
 
 RESULTS = "results.parquet"
@@ -94,10 +95,6 @@ def read_results(study_dir: Path) -> pd.DataFrame:
     if not f.exists():
         raise StudyError(f"{study_dir} has no results.parquet (unfinished study); rerun it with --resume")
     return read_part(f)
-
-
-class StudyError(RuntimeError):
-    """A study folder that is missing, unfinished or corrupt; one-line message."""
 
 
 def finite_check(df: pd.DataFrame) -> None:

@@ -9,8 +9,6 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-STAT_KEYS = ("runs", "mean", "std", "median", "p05", "p95", "diverged", "ci95_low", "ci95_high")
-
 
 def bootstrap_mean_ci(x: np.ndarray, resamples: int, seed: int = 0, level: float = 0.95
                       ) -> tuple[float, float]:

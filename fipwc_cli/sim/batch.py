@@ -18,39 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from fipwc_cli.controllers.base import Controller
-from fipwc_cli.disturbances import OUDisturbance, Uncertainty, draw_runs
-from fipwc_cli.model.params import UNCERTAIN, PlantParams, SimParams
+from fipwc_cli.disturbances import draw_runs
+from fipwc_cli.model.params import UNCERTAIN
 from fipwc_cli.numerics import RAD2DEG
-from fipwc_cli.transition import RewardSpec
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """Everything that defines the plant and its environment, apart from the controller."""
-
-    plant: PlantParams
-    disturbance: OUDisturbance
-    uncertainty: Uncertainty
-    sim: SimParams
-    reward: RewardSpec
-
-
-VARIANTS = ("paper", "no_zdot")
-"""Scenario variants a learner trains and is validated on: the configured disturbances, or the same with
-the ż channel off (the paper's "no d_ż" rows)."""
-
-
-def variant(sc: Scenario, name: str) -> Scenario:
-    """``sc`` itself for ``paper``; ``sc`` with the ż disturbance switched off for ``no_zdot``."""
-    import dataclasses
-
-    if name == "paper":
-        return sc
-    if name == "no_zdot":
-        d = sc.disturbance
-        return dataclasses.replace(sc, disturbance=dataclasses.replace(d, zdot=dataclasses.replace(d.zdot,
-                                                                                                 enabled=False)))
-    raise ValueError(f"unknown scenario variant {name!r}; choose from {list(VARIANTS)}")
+from fipwc_cli.sim.scenario import Scenario
 
 
 @dataclass

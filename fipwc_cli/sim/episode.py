@@ -14,7 +14,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from fipwc_cli.sim.batch import BatchResult, Scenario, rollout
+from fipwc_cli.sim.batch import BatchResult, rollout
+from fipwc_cli.sim.scenario import Scenario
 
 STATE_COLUMNS = ["z", "zdot", "phi", "phidot", "theta", "thetadot"]
 

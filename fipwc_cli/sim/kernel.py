@@ -30,7 +30,11 @@ from numba.extending import register_jitable
 
 from fipwc_cli.disturbances import ou_update
 from fipwc_cli.threads import spare_core
-from fipwc_cli.transition import PARALLEL_MIN_RUNS, step_scalar
+from fipwc_cli.transition import step_scalar
+
+PARALLEL_MIN_RUNS = 512
+"""Batches at least this large may use numba's thread pool (``threads`` config); smaller ones run serially,
+where a thread pool costs more than it saves (the env steps N = 1)."""
 
 
 @register_jitable(inline="always")
@@ -66,12 +70,13 @@ def _linear_run(i, K, k1, k2, b1, b2, b3, pc, oxi, yinit, ou, w, fw, bound, div_
     nk = 0
     bad = False
     g0, g1, g2, g3, g4, g5 = K[i, 0], K[i, 1], K[i, 2], K[i, 3], K[i, 4], K[i, 5]
+    oi = ou[i]
     for k in range(oxi.shape[1]):
         # −(Σ_j x_j K_j) summed left to right, as numerics.rowdot does for the numpy path.
         u = -(((((x0 * g0 + x1 * g1) + x2 * g2) + x3 * g3) + x4 * g4) + x5 * g5)
         F, sat, y0, y1, y2, s0, s1, s2, s3, s4, s5, r, bad = _advance_one(
             u, x0, x1, x2, x3, x4, x5, y0, y1, y2, oxi[i, k, 0], oxi[i, k, 1], oxi[i, k, 2], k1[i], k2[i], b1[i],
-            b2[i], b3[i], pc, ou, w, fw, bound, div_r, fmax, bounded)
+            b2[i], b3[i], pc, oi, w, fw, bound, div_r, fmax, bounded)
         tot += r
         nk += 1
         f2 += F * F
@@ -104,17 +109,22 @@ def _linear_parallel(K, k1, k2, b1, b2, b3, pc, oxi, yinit, ou, w, fw, bound, di
 
 @register_jitable(inline="always")
 def _step_run(i, u, x, y, oxi, k, alive, k1, k2, b1, b2, b3, pc, ou, w, fw, bound, div_r, fmax, bounded,
-              total, nsteps, max_abs, sumF2, maxF, nsat, F_out, r_out):
-    """Step k of run i in a batch (arrays updated in place). A frozen run still advances its OU state, as
-    the numpy engine did, so recorded disturbances do not depend on when a run diverged."""
+              total, nsteps, max_abs, sumF2, maxF, nsat, F_out, r_out, xn_out):
+    """Step ``k[i]`` of run i in a batch (arrays updated in place). ``ou`` is (N, 4, 3): each run may have its
+    own channel mask (the training envs mix scenarios). A frozen run still advances its OU state, as the numpy
+    engine did, so recorded disturbances do not depend on when a run diverged. ``xn_out[i]`` gets the raw
+    next state even when it diverges (the Gymnasium env returns it), while ``x[i]`` keeps the last good one."""
+    oi = ou[i]
     F, sat, y0, y1, y2, s0, s1, s2, s3, s4, s5, r, bad = _advance_one(
-        u[i], x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], y[i, 0], y[i, 1], y[i, 2], oxi[i, k, 0],
-        oxi[i, k, 1], oxi[i, k, 2], k1[i], k2[i], b1[i], b2[i], b3[i], pc, ou, w, fw, bound, div_r, fmax, bounded)
+        u[i], x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], y[i, 0], y[i, 1], y[i, 2], oxi[i, k[i], 0],
+        oxi[i, k[i], 1], oxi[i, k[i], 2], k1[i], k2[i], b1[i], b2[i], b3[i], pc, oi, w, fw, bound, div_r, fmax,
+        bounded)
     y[i, 0], y[i, 1], y[i, 2] = y0, y1, y2
     if not alive[i]:
         F_out[i] = 0.0
         r_out[i] = 0.0
         return
+    xn_out[i, 0], xn_out[i, 1], xn_out[i, 2], xn_out[i, 3], xn_out[i, 4], xn_out[i, 5] = s0, s1, s2, s3, s4, s5
     F_out[i] = F
     r_out[i] = r
     total[i] += r
@@ -134,25 +144,31 @@ def _step_run(i, u, x, y, oxi, k, alive, k1, k2, b1, b2, b3, pc, ou, w, fw, boun
 
 @njit(cache=True)
 def _step_serial(u, x, y, oxi, k, alive, k1, k2, b1, b2, b3, pc, ou, w, fw, bound, div_r, fmax, bounded, total,
-                 nsteps, max_abs, sumF2, maxF, nsat, F_out, r_out):  # pragma: no cover - jit
+                 nsteps, max_abs, sumF2, maxF, nsat, F_out, r_out, xn_out):  # pragma: no cover - jit
     for i in range(x.shape[0]):
         _step_run(i, u, x, y, oxi, k, alive, k1, k2, b1, b2, b3, pc, ou, w, fw, bound, div_r, fmax, bounded, total,
-                  nsteps, max_abs, sumF2, maxF, nsat, F_out, r_out)
+                  nsteps, max_abs, sumF2, maxF, nsat, F_out, r_out, xn_out)
 
 
 @njit(cache=True, parallel=True)
 def _step_parallel(u, x, y, oxi, k, alive, k1, k2, b1, b2, b3, pc, ou, w, fw, bound, div_r, fmax, bounded, total,
-                   nsteps, max_abs, sumF2, maxF, nsat, F_out, r_out):  # pragma: no cover - jit
+                   nsteps, max_abs, sumF2, maxF, nsat, F_out, r_out, xn_out):  # pragma: no cover - jit
     for i in prange(x.shape[0]):
         _step_run(i, u, x, y, oxi, k, alive, k1, k2, b1, b2, b3, pc, ou, w, fw, bound, div_r, fmax, bounded, total,
-                  nsteps, max_abs, sumF2, maxF, nsat, F_out, r_out)
+                  nsteps, max_abs, sumF2, maxF, nsat, F_out, r_out, xn_out)
 
 
 class Chunk:
     """The state and running statistics of N runs, and the constants every kernel call needs.
 
     ``oxi`` (N, steps, 3) holds the runs' OU normals as :func:`~fipwc_cli.disturbances.draw_runs` returns
-    them (each run's draws contiguous: the fused kernel reads them in order).
+    them (each run's draws contiguous: the fused kernel reads them in order). ``ou`` (N, 4, 3) holds each run's
+    OU coefficients (a, c, s, on: :meth:`~fipwc_cli.disturbances.OUDisturbance.coefficients`); every run gets
+    the scenario's unless :meth:`set_rows` gives a run another scenario's (training envs mix scenarios).
+
+    The Monte Carlo engine, the Gymnasium env (N = 1) and the training envs (N rows restarted run by run,
+    :mod:`fipwc_cli.sim.episodes`) all step through this class: one saturation, one OU update, one
+    transition and one bookkeeping for every path.
     """
 
     def __init__(self, sc, p, oxi: np.ndarray) -> None:
@@ -162,9 +178,10 @@ class Chunk:
         n = oxi.shape[0]
         self.n = n
         self.oxi = np.ascontiguousarray(oxi, dtype=np.float64)
-        self.params = tuple(per_run(getattr(p, nm), n) for nm in ("k1", "k2", "b1", "b2", "b3"))
+        self.params = tuple(per_run(getattr(p, nm), n).copy() for nm in ("k1", "k2", "b1", "b2", "b3"))
         self.pc = np.array([p.m_t, p.m_b, p.m_c, p.L, p.g, m_phi_of(p), sc.sim.dt], dtype=np.float64)
-        self.ou = np.ascontiguousarray(np.stack(sc.disturbance.coefficients(sc.sim.dt)), dtype=np.float64)
+        coef = np.ascontiguousarray(np.stack(sc.disturbance.coefficients(sc.sim.dt)), dtype=np.float64)
+        self.ou = np.broadcast_to(coef, (n, 4, 3)).copy()
         self.yinit = np.ascontiguousarray(sc.disturbance.initial(1)[0])
         spec = sc.reward
         self.reward = (np.asarray(spec.weights, dtype=np.float64), float(spec.force_weight), float(spec.bound),
@@ -182,17 +199,34 @@ class Chunk:
         self.nsat = np.zeros(n, dtype=np.int64)
         self.F = np.zeros(n)
         self.r = np.zeros(n)
+        self.x_next = np.zeros((n, 6))
+        self._k = np.zeros(n, dtype=np.int64)
         self._step_kernel = None  # chosen at the first step, kept for the chunk
+
+    def set_rows(self, idx: np.ndarray, p, oxi: np.ndarray, ou: np.ndarray | None = None,
+                 y: np.ndarray | None = None) -> None:
+        """Start new runs in rows ``idx``: their plants (``p``'s uncertain parameters, one per row), OU normals
+        (len(idx), steps, 3), optional OU coefficients (len(idx), 4, 3) and OU state (len(idx), 3); state at
+        rest, statistics cleared."""
+        for arr, nm in zip(self.params, ("k1", "k2", "b1", "b2", "b3"), strict=True):
+            arr[idx] = getattr(p, nm)
+        self.oxi[idx] = oxi
+        if ou is not None:
+            self.ou[idx] = ou
+        self.y[idx] = self.yinit if y is None else y
+        self.x[idx] = 0.0
+        self.x_next[idx] = 0.0
+        self.alive[idx] = True
+        for arr in (self.total, self.nsteps, self.max_abs, self.sumF2, self.maxF, self.nsat):
+            arr[idx] = 0
 
     def _parallel(self) -> bool:
         return self.n >= PARALLEL_MIN_RUNS and numba.get_num_threads() > 1
 
     def _parallel_steps(self) -> bool:
         """Per-step calls run in parallel only when a core is idle as the chunk starts: each call is a
-        thread-pool region, and a region waits for its slowest thread. With the other core busy, 1,000
-        regions per chunk cost 5.1 ms each against 0.4 ms serial (1,000 runs, measured), where the fused
-        kernel's one region per chunk loses only its share of the busy core. With a core idle, parallel
-        steps make a 1,000-run policy chunk 12-21% faster and a 3,200-row ES population 23-35% faster."""
+        thread-pool region, and a region waits for its slowest thread, so with the other core busy a thousand
+        regions per chunk cost more than they save (benchmarks/mc_throughput.py measures both)."""
         return self._parallel() and spare_core()
 
     def run_linear(self, K: np.ndarray) -> None:
@@ -204,11 +238,46 @@ class Chunk:
              self.nsteps, diverged, self.max_abs, self.sumF2, self.maxF, self.nsat)
         self.alive = ~diverged
 
-    def advance(self, u: np.ndarray, k: int) -> None:
-        """Step ``k`` of every run for requested forces ``u`` (N,); ``self.F``/``self.r`` get the step's
-        applied force and reward (0 for runs that diverged earlier)."""
+    def advance(self, u: np.ndarray, k) -> None:
+        """One step of every run for requested forces ``u`` (N,) [N]: step ``k`` of each run's OU normals
+        (an int for all runs, or (N,) per run); ``self.F``/``self.r`` get the step's applied force and reward
+        (0 for runs that diverged earlier), ``self.x_next`` the raw next state of the runs that were alive."""
         u = np.ascontiguousarray(u, dtype=np.float64).reshape(self.n)
+        if np.ndim(k) == 0:
+            self._k.fill(int(k))
+            kk = self._k
+        else:
+            kk = np.ascontiguousarray(k, dtype=np.int64)
         if self._step_kernel is None:
             self._step_kernel = _step_parallel if self._parallel_steps() else _step_serial
-        self._step_kernel(u, self.x, self.y, self.oxi, int(k), self.alive, *self.params, self.pc, self.ou, *self.reward,
-             *self.limit, self.total, self.nsteps, self.max_abs, self.sumF2, self.maxF, self.nsat, self.F, self.r)
+        self._step_kernel(u, self.x, self.y, self.oxi, kk, self.alive, *self.params, self.pc, self.ou,
+                          *self.reward, *self.limit, self.total, self.nsteps, self.max_abs, self.sumF2, self.maxF,
+                          self.nsat, self.F, self.r, self.x_next)
+
+
+def transition(x: np.ndarray, F: np.ndarray | float, p, y: np.ndarray, dt: float, spec
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Advance (N, 6) states by one step with forces ``F`` and OU samples ``y`` (N, 3) already drawn; returns
+    ``(x_next, reward (N,), diverged (N,))``, ``x_next`` raw (non-finite where a run diverged).
+
+    The same per-step kernel as every engine, with the OU update made the identity on ``y``
+    (``a = c = 0, s = on = 1``: ``y ← 0·y + 0 + 1·y`` is exact) and no force limit (``F`` is applied as is).
+    A reference API for tests and for code that keeps its own state.
+    """
+    from types import SimpleNamespace
+
+    from fipwc_cli.disturbances import OUDisturbance
+    from fipwc_cli.model.params import SimParams
+
+    x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1, 6)
+    n = x.shape[0]
+    sc = SimpleNamespace(sim=SimParams(dt=float(dt), duration=float(dt), F_max=None), reward=spec,
+                         disturbance=OUDisturbance())
+    ch = Chunk(sc, p, np.ascontiguousarray(np.broadcast_to(y, (n, 3)), dtype=np.float64)[:, None, :])
+    ch.ou[:] = np.array([[0.0] * 3, [0.0] * 3, [1.0] * 3, [1.0] * 3])
+    ch.y[:] = 0.0
+    ch.x[:] = x
+    from fipwc_cli.model.integrators import per_run
+
+    ch.advance(per_run(F, n), 0)
+    return ch.x_next.copy(), ch.r.copy(), ~ch.alive

@@ -1,4 +1,4 @@
-"""SB3's DDPG, TD3 and SAC with two training aids on the actor's learning rate.
+"""The SB3 algorithms of :data:`fipwc_cli.algorithms.ALGORITHMS` with two training aids on the actor's learning rate.
 
 * ``actor_lr_scale``: the actor learns at ``learning_rate × actor_lr_scale`` while the critic learns
   at ``learning_rate``. A critic that moves faster than the actor gives the actor better gradients.
@@ -12,9 +12,9 @@ Everything else is SB3's algorithm unchanged; the saved files are ordinary SB3 m
 
 from __future__ import annotations
 
-from stable_baselines3 import DDPG as _DDPG
-from stable_baselines3 import SAC as _SAC
-from stable_baselines3 import TD3 as _TD3
+import functools
+
+from fipwc_cli.algorithms import ALGORITHMS
 
 
 class _ActorRate:
@@ -30,17 +30,8 @@ class _ActorRate:
             group["lr"] = group["lr"] * scale
 
 
-class DDPG(_ActorRate, _DDPG):
-    pass
-
-
-class TD3(_ActorRate, _TD3):
-    pass
-
-
-class SAC(_ActorRate, _SAC):
-    pass
-
-
-SB3_CLASSES = {"ddpg": _DDPG, "td3": _TD3, "sac": _SAC}
-"""The unmodified SB3 classes (their signatures list what ``agent.extra`` may set)."""
+@functools.cache
+def trainer_class(name: str):
+    """The SB3 class of algorithm ``name`` (:data:`fipwc_cli.algorithms.ALGORITHMS`) with the actor-rate aids."""
+    base = ALGORITHMS[name].sb3()
+    return type(base.__name__, (_ActorRate, base), {"__module__": __name__, "__doc__": base.__doc__})

@@ -25,8 +25,8 @@ import numpy as np
 def diagnose(run_dir: Path, model_path: Path | None = None, runs: int = 100) -> None:
     from omegaconf import OmegaConf
 
+    from fipwc_cli.builders import build_base_law, scenario_from_cfg
     from fipwc_cli.controllers.policy import load_sb3_model, model_inputs
-    from fipwc_cli.study import scenario_from_cfg
     from fipwc_cli.train.vecenv import FIPWCVecEnv
 
     cfg = OmegaConf.load(run_dir / "config.yaml")
@@ -37,9 +37,9 @@ def diagnose(run_dir: Path, model_path: Path | None = None, runs: int = 100) -> 
     repeat = int(a.aids.action_repeat) if a.algo != "es" else 1
     scale = float(a.aids.reward_scale) if a.algo != "es" else 1.0
     gamma = float(a.gamma)
-    env = FIPWCVecEnv(sc, runs, int(cfg.train.eval_seed), features=list(features), action_map=amap,
+    u_map = amap.function(sc.sim, None if amap.base is None else build_base_law(amap.base, sc))
+    env = FIPWCVecEnv(sc, runs, int(cfg.train.eval_seed), features=list(features), action_fn=u_map,
                       action_repeat=repeat, reward_scale=scale)
-    u_map = amap.build(sc.plant, sc.sim, sc.reward)
     from fipwc_cli.controllers.base import saturate
     from fipwc_cli.model.params import DEFAULT_ACTION_SCALE
 

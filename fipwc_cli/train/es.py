@@ -1,7 +1,7 @@
 r"""``agent=es``: policy search directly on the episode reward with the batch MC engine.
 
 OpenAI-style evolution strategy (Salimans et al., 2017) over the flat weights θ of a small MLP
-actor ``a = tanh(W₂ act(W₁ f + b₁) + b₂)`` on the policy inputs f (:mod:`fipwc_cli.features`),
+actor ``a = tanh(W₂ act(W₁ f + b₁) + b₂)`` on the policy inputs f (:mod:`fipwc_cli.policy_inputs`),
 optionally residual on a base law (``F = base(x) + scale · a``, :mod:`fipwc_cli.controllers.action`).
 
 Each generation g:
@@ -26,19 +26,19 @@ from __future__ import annotations
 
 import json
 import pickle
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from fipwc_cli import features as feats
-from fipwc_cli.config import ConfigError
+from fipwc_cli import logs
+from fipwc_cli import policy_inputs as feats
 from fipwc_cli.controllers.mlp import ACTS, MLP
+from fipwc_cli.errors import ConfigError
 from fipwc_cli.results.store import atomic_write, write_text
-from fipwc_cli.search.population import evaluate as evaluate_population
-from fipwc_cli.sim.batch import Scenario, variant
+from fipwc_cli.sim.population import evaluate as evaluate_population
+from fipwc_cli.sim.scenario import Scenario, variant
 
 ES_DEFAULTS = {
     "method": "openai",  # openai (antithetic ES + Adam) or cma (CMA-ES, for small policies)
@@ -150,12 +150,12 @@ def to_sb3(theta: np.ndarray, cfg: DictConfig, sc: Scenario, shapes):
     import torch
     from stable_baselines3 import TD3
 
-    from fipwc_cli.train.presets import action_map
+    from fipwc_cli.builders import action_map
     from fipwc_cli.train.vecenv import FIPWCVecEnv
 
     a = cfg.agent
     amap = action_map(cfg)
-    env = FIPWCVecEnv(sc, 1, 0, features=list(a.features), action_map=amap)
+    env = FIPWCVecEnv(sc, 1, 0, features=list(a.features))  # only its spaces are used
     from fipwc_cli.train.features import PolicyInputs
 
     act = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "elu": torch.nn.ELU}[a.activation]
@@ -245,10 +245,8 @@ def make_optimizer(s: dict, theta: np.ndarray, seed: int):
 # ------------------------------------------------------------------------------------------------
 def train_es(cfg: DictConfig, d: Path, resume: bool, progress: bool = True) -> dict:
     """Run the ES of ``cfg`` in run folder ``d`` (created by the caller); returns train_info fields."""
-    from fipwc_cli.controllers.policy import controller_from_model
-    from fipwc_cli.study import scenario_from_cfg
+    from fipwc_cli.builders import action_function, policy_from_model, scenario_from_cfg
     from fipwc_cli.train.evaluation import append_evaluation, best_so_far, score, write_baselines
-    from fipwc_cli.train.presets import action_map
     from fipwc_cli.train.vecenv import TRAIN_STREAM_BASE
 
     s = es_settings(cfg)
@@ -256,7 +254,7 @@ def train_es(cfg: DictConfig, d: Path, resume: bool, progress: bool = True) -> d
     sc = scenario_from_cfg(cfg)
     names = feats.check(list(a.features))
     shapes = layer_shapes(feats.dim(names), [int(h) for h in a.actor_layers])
-    u_map = action_map(cfg).build(sc.plant, sc.sim, sc.reward)
+    u_map = action_function(cfg, sc)
     scs = [variant(sc, n) for n in a.scenarios]
     stream = TRAIN_STREAM_BASE + int(cfg.seed)
     R = int(s["runs"])
@@ -268,7 +266,7 @@ def train_es(cfg: DictConfig, d: Path, resume: bool, progress: bool = True) -> d
             st = pickle.load(fh)
         opt, gen0 = st["optimizer"], int(st["generation"])
         np.random.set_state(st["numpy_global"])  # noqa: NPY002 - cma samples from numpy's global generator
-        print(f"Resuming {d.name} from generation {gen0}.", file=sys.stderr)
+        logs.info(f"Resuming {d.name} from generation {gen0}.")
     csv = d / "evaluations.csv"
     best = best_so_far(csv)
     if gen0 == 0:
@@ -278,7 +276,7 @@ def train_es(cfg: DictConfig, d: Path, resume: bool, progress: bool = True) -> d
     def evaluate(th: np.ndarray, gen: int) -> float:
         nonlocal best
         model = to_sb3(th, cfg, sc, shapes)
-        reward, div, means = score(controller_from_model(model, sc.sim, sc.reward, plant=sc.plant), cfg, sc)
+        reward, div, means = score(policy_from_model(model, sc), cfg, sc)
         mean, _ = append_evaluation(csv, gen, reward, div, means)
         save_model(model, d / "model.zip")
         if mean > best:
@@ -316,8 +314,8 @@ def train_es(cfg: DictConfig, d: Path, resume: bool, progress: bool = True) -> d
                         pickle.dump({"optimizer": opt, "generation": gg, "numpy_global": state}, fh)
 
                 atomic_write(ck, _w)
-                print(f"generation {g + 1}/{gens}: training fitness {fit.mean():.1f}, "
-                      f"validation mean {val:.1f} (best {best:.1f})", file=sys.stderr, flush=True)
+                logs.info(f"generation {g + 1}/{gens}: training fitness {fit.mean():.1f}, "
+                          f"validation mean {val:.1f} (best {best:.1f})")
             advance(1)
     theta = opt.theta
     write_text(d / "theta.json", json.dumps({"shapes": shapes, "theta": theta.tolist()}))

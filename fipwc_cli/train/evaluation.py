@@ -23,7 +23,8 @@ from fipwc_cli.results.store import write_json
 
 def score(ctrl, cfg: DictConfig, sc) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
     """Pooled rewards and divergence flags over the validation runs of every scenario, and each one's mean."""
-    from fipwc_cli.sim.batch import rollout, variant
+    from fipwc_cli.sim.batch import rollout
+    from fipwc_cli.sim.scenario import variant
 
     runs = np.arange(int(cfg.train.eval_runs))
     rewards, div, means = [], [], {}
@@ -36,16 +37,15 @@ def score(ctrl, cfg: DictConfig, sc) -> tuple[np.ndarray, np.ndarray, dict[str, 
 
 
 def write_baselines(cfg: DictConfig, sc, d: Path) -> None:
+    from fipwc_cli.builders import action_map, controller_from_cfg
     from fipwc_cli.controllers.linear import zero
-    from fipwc_cli.study import controller_from_cfg
-    from fipwc_cli.train.presets import action_map
 
     ctrls = [zero(), controller_from_cfg(cfg, sc)]
     amap = action_map(cfg)
     if amap.base is not None and amap.base.get("label") not in [c.name for c in ctrls]:
-        from fipwc_cli.controllers import build
+        from fipwc_cli.controllers.registry import build
 
-        ctrls.append(build(dict(amap.base), sc.plant, sc.sim, sc.reward))
+        ctrls.append(build(dict(amap.base), sc))
     out = {}
     for ctrl in ctrls:
         r, _, means = score(ctrl, cfg, sc)

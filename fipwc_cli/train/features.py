@@ -30,7 +30,7 @@ class ScaledObs(BaseFeaturesExtractor):
 class PolicyInputs(BaseFeaturesExtractor):
     """The identity on pre-computed policy inputs, carrying the policy's input and action spec.
 
-    The inputs themselves are computed outside the network by :func:`fipwc_cli.features.compute`
+    The inputs themselves are computed outside the network by :func:`fipwc_cli.policy_inputs.compute`
     (they need the previous state and action). This extractor exists so that the model file
     records which ``features`` it was trained on and its ``action_map`` (plain or residual on a
     base law): both are saved in the SB3 zip with the policy's kwargs, and
@@ -39,7 +39,7 @@ class PolicyInputs(BaseFeaturesExtractor):
 
     def __init__(self, observation_space: gym.spaces.Box, features: list[str], action_map: dict | None = None
                  ) -> None:
-        from fipwc_cli.features import dim
+        from fipwc_cli.policy_inputs import dim
 
         super().__init__(observation_space, features_dim=int(observation_space.shape[0]))
         if dim(features) != observation_space.shape[0]:

@@ -26,9 +26,11 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from fipwc_cli import logs
-from fipwc_cli.config import ConfigError
+from fipwc_cli.errors import ConfigError
 from fipwc_cli.results.store import atomic_write, write_json, write_text
-from fipwc_cli.train.presets import algo_class, check_train_config, make_model, resolve_device
+from fipwc_cli.train.algos import trainer_class
+from fipwc_cli.train.checks import check_train_config, resolve_device
+from fipwc_cli.train.sb3_model import make_model
 
 CKPT = re.compile(r"ckpt_(\d+)_steps\.zip$")
 
@@ -40,8 +42,8 @@ def run_dir(cfg: DictConfig) -> Path:
 def make_env(cfg: DictConfig, d: Path, index: int):
     from stable_baselines3.common.monitor import Monitor
 
+    from fipwc_cli.builders import scenario_from_cfg
     from fipwc_cli.env import FIPWCEnv
-    from fipwc_cli.study import scenario_from_cfg
     from fipwc_cli.train.wrappers import TrainingAids
 
     sc = scenario_from_cfg(cfg)
@@ -68,15 +70,17 @@ def make_vec_env(cfg: DictConfig, d: Path):
     """The training envs: the batched :class:`FIPWCVecEnv` (see ``uses_batched_env``), else Gymnasium envs."""
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from fipwc_cli.train.presets import action_map, uses_batched_env
+    from fipwc_cli.builders import action_function
+    from fipwc_cli.train.checks import uses_batched_env
 
     if uses_batched_env(cfg):
-        from fipwc_cli.study import scenario_from_cfg
+        from fipwc_cli.builders import scenario_from_cfg
         from fipwc_cli.train.vecenv import TRAIN_STREAM_BASE, FIPWCVecEnv
 
         aids = cfg.agent.aids
-        return FIPWCVecEnv(scenario_from_cfg(cfg), int(cfg.train.n_envs), TRAIN_STREAM_BASE + int(cfg.seed),
-                           features=list(cfg.agent.features), action_map=action_map(cfg),
+        sc = scenario_from_cfg(cfg)
+        return FIPWCVecEnv(sc, int(cfg.train.n_envs), TRAIN_STREAM_BASE + int(cfg.seed),
+                           features=list(cfg.agent.features), action_fn=action_function(cfg, sc),
                            action_repeat=int(aids.action_repeat), reward_scale=float(aids.reward_scale),
                            reward_clip=None if aids.reward_clip is None else float(aids.reward_clip),
                            action_penalty=float(aids.action_penalty), variants=list(cfg.agent.scenarios),
@@ -88,8 +92,7 @@ def mc_eval_callback(cfg: DictConfig, d: Path, total: int):
     """An SB3 callback that evaluates the current actor with the batch MC engine on fixed seeds."""
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from fipwc_cli.controllers.policy import controller_from_model
-    from fipwc_cli.study import scenario_from_cfg
+    from fipwc_cli.builders import policy_from_model, scenario_from_cfg
     from fipwc_cli.train.evaluation import append_evaluation, best_so_far, score, write_baselines
 
     sc = scenario_from_cfg(cfg)
@@ -114,7 +117,7 @@ def mc_eval_callback(cfg: DictConfig, d: Path, total: int):
             return True
 
         def evaluate(self) -> float:
-            ctrl = controller_from_model(self.model, sc.sim, sc.reward, plant=sc.plant)
+            ctrl = policy_from_model(self.model, sc)
             reward, div, means = score(ctrl, cfg, sc)
             self.model.policy.set_training_mode(False)
             mean, med = append_evaluation(csv, self.num_timesteps, reward, div, means)
@@ -253,7 +256,7 @@ def train(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
         done = 0
     else:
         path, done = ckpt
-        model = algo_class(cfg.agent.algo).load(path, env=env, device=resolve_device(cfg.train.device),
+        model = trainer_class(cfg.agent.algo).load(path, env=env, device=resolve_device(cfg.train.device),
                                                 tensorboard_log=tb)
         buf = path.with_name(f"ckpt_replay_buffer_{done}_steps.pkl")
         if buf.exists():
@@ -274,9 +277,9 @@ def train(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
     except KeyboardInterrupt:
         steps = int(model.num_timesteps)
         save_checkpoint(model, d, steps)
-        from fipwc_cli.study import StudyInterrupted
+        from fipwc_cli.errors import Interrupted
 
-        raise StudyInterrupted(f"training interrupted at {steps:,} decisions; checkpoint saved in {d / 'checkpoints'}; "
+        raise Interrupted(f"training interrupted at {steps:,} decisions; checkpoint saved in {d / 'checkpoints'}; "
                                f"to continue, rerun the same command with --resume") from None
     wall = time.perf_counter() - t0
     if remaining:

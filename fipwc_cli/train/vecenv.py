@@ -1,21 +1,23 @@
-"""A batched SB3 ``VecEnv`` over the project's own step kernel (``train.n_envs``).
+"""A batched SB3 ``VecEnv`` over the engine's chunk (``train.n_envs``): a view of
+:class:`fipwc_cli.sim.episodes.Episodes`, the rows that the Gymnasium env and vector env are views of too.
 
-All N episodes advance as one (N, 6) call of :func:`fipwc_cli.transition.transition` per
-simulation step, instead of N Python env objects. Each env j runs its own episodes; its e-th
-episode replays run ``e·N + j`` of the training stream seed ``stream_seed`` (plant draw and OU
+All N episodes advance as one kernel call per simulation step, instead of N Python env objects.
+Each env j runs its own episodes; its e-th episode replays run ``e·N + j`` of the training stream seed
+``stream_seed`` (plant draw and OU
 gusts exactly as ``fipwc/FIPWC-v0`` with ``reset(seed=stream_seed, options={"run": e·N + j})``,
 tested bit for bit), so training is reproducible and never touches the evaluation seeds. With
 ``variants=("paper", "no_zdot")`` (``agent.scenarios``) env j runs ``variants[j % len(variants)]``: half
 the envs then train without the ż drift, as the paper's "no d_ż" rows are scored.
 
-Per decision, with action ``a`` (N, 1) in [−1, 1]:
+Per decision, with action ``a`` (N, 1) (an SB3 actor's, in [−1, 1]; anything else is applied as the
+Gymnasium env applies it):
 
-1. ``u = ActionMap(x, a)`` (plain ``a·F_max`` or residual ``base(x) + scale·a``), ``F = clip(u, ±F_max)``;
-2. ``action_repeat`` simulation steps with that force held (the OU sample drawn and added per step);
-3. reward ``reward_scale · Σ r_k`` (the paper's per-step reward summed over the repeat), floored at
-   ``−reward_clip`` only when that aid is set, minus ``action_penalty · a²`` (keeps a residual small
-   where the critic has not seen larger actions; 0 by default);
-4. observation: the policy inputs of :mod:`fipwc_cli.features` at the new state.
+1. ``u = ActionMap(x, a)`` (plain ``a · scale``, unclipped, or residual ``base(x) + scale · clip(a, ±1)``),
+   saturated by the kernel: ``F = clip(u, ±F_max)`` (no limit: ``F = u``);
+2. ``action_repeat`` simulation steps with ``a`` held (the OU sample drawn and added per step);
+3. the training reward :func:`fipwc_cli.train.aids.shape_reward` of the paper's rewards summed over the
+   repeat (scaled, penalised, floored: the one implementation of the aids);
+4. observation: the policy inputs of :mod:`fipwc_cli.policy_inputs` at the new state.
 
 Episodes end on divergence (``dones`` with no truncation flag) or after ``sim.steps`` simulation
 steps (``infos[i]["TimeLimit.truncated"] = True``), with ``infos[i]["terminal_observation"]``
@@ -33,12 +35,10 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from fipwc_cli import features as feats
-from fipwc_cli.controllers.action import ActionMap
-from fipwc_cli.controllers.base import saturate
-from fipwc_cli.disturbances import draw_runs
-from fipwc_cli.sim.batch import Scenario, variant
-from fipwc_cli.transition import transition
+from fipwc_cli import policy_inputs as feats
+from fipwc_cli.sim.episodes import Episodes
+from fipwc_cli.sim.scenario import Scenario
+from fipwc_cli.train.aids import shape_reward
 
 TRAIN_STREAM_BASE = 1_000_000
 """Training episodes use stream seed ``TRAIN_STREAM_BASE + seed``: disjoint from ``fipwc mc``'s seed 0,
@@ -46,20 +46,20 @@ the tuning seed 1000 and the validation seed 10000."""
 
 
 class FIPWCVecEnv(VecEnv):
-    """N FIPWC episodes stepped together (module docstring)."""
+    """N FIPWC episodes stepped together (module docstring). ``action_fn(x, a) → u`` is the action map
+    (:func:`fipwc_cli.builders.action_function`); None is the plain ``u = a · sim.action_scale``."""
 
-    def __init__(self, sc: Scenario, n_envs: int, stream_seed: int, features=feats.RAW,
-                 action_map: ActionMap | None = None, action_repeat: int = 1, reward_scale: float = 1.0,
-                 reward_clip: float | None = None, action_penalty: float = 0.0,
-                 variants=("paper",), monitor: str | Path | None = None) -> None:
+    def __init__(self, sc: Scenario, n_envs: int, stream_seed: int, features=feats.RAW, action_fn=None,
+                 action_repeat: int = 1, reward_scale: float = 1.0, reward_clip: float | None = None,
+                 action_penalty: float = 0.0, variants=("paper",), monitor: str | Path | None = None) -> None:
         if int(n_envs) < 1:
             raise ValueError(f"train.n_envs must be a positive integer, got {n_envs}")
         if int(action_repeat) < 1:
             raise ValueError(f"agent.aids.action_repeat must be a positive integer, got {action_repeat}")
         self.sc = sc
         self.features = feats.check(features)
-        self.action_map = action_map or ActionMap()
-        self._u = self.action_map.build(sc.plant, sc.sim, sc.reward)
+        scale = float(sc.sim.action_scale)
+        self._u = action_fn or (lambda x, a: a * scale)
         self.stream_seed = int(stream_seed)
         self.repeat = int(action_repeat)
         self.reward_scale = float(reward_scale)
@@ -72,22 +72,10 @@ class FIPWCVecEnv(VecEnv):
         self.render_mode = None
         super().__init__(n, obs_space, act_space)
         self.steps = sc.sim.steps
-        # Env j runs scenario variants[j % len(variants)]: only the OU channels' on/off mask differs.
         self.variants = tuple(variants)
-        a_, c_, s_, _ = sc.disturbance.coefficients(sc.sim.dt)
-        on = np.stack([variant(sc, self.variants[j % len(self.variants)]).disturbance.coefficients(sc.sim.dt)[3]
-                       for j in range(n)])
-        self._ou = (a_, c_, s_, on)
-        self._y0 = np.stack([variant(sc, self.variants[j % len(self.variants)]).disturbance.initial(1)[0]
-                             for j in range(n)])
-        self.episode = np.zeros(n, dtype=np.int64)  # episodes started per env
-        self._pxi = np.zeros((n, 5))
-        self._oxi = np.zeros((n, self.steps, 3))
-        self.x = np.zeros((n, 6))
+        self.ep = Episodes(sc, n, self.stream_seed, self.variants)
         self.x_prev = np.zeros((n, 6))
         self.a_prev = np.zeros(n)
-        self.y = np.zeros((n, 3))
-        self.k = np.zeros(n, dtype=np.int64)
         self.ret = np.zeros(n)
         self.decisions = np.zeros(n, dtype=np.int64)
         self._actions = np.zeros(n)
@@ -98,24 +86,32 @@ class FIPWCVecEnv(VecEnv):
             if self._monitor.tell() == 0:
                 self._monitor.write("#" + json.dumps({"t_start": self._t0, "env_id": "FIPWCVecEnv"}) + "\n")
                 self._monitor.write("r,l,t\n")
-        self.params = None
 
     # -- episodes -------------------------------------------------------------------------------
     def run_of(self, j: int, e: int) -> int:
         """The stream run index of env j's e-th episode."""
-        return e * self.num_envs + j
+        return self.ep.run_of(j, e)
+
+    @property
+    def x(self) -> np.ndarray:
+        return self.ep.x
+
+    @property
+    def k(self) -> np.ndarray:
+        return self.ep.k
+
+    @property
+    def episode(self) -> np.ndarray:
+        return self.ep.episode
+
+    @property
+    def params(self):
+        return self.ep.params
 
     def _start(self, idx: np.ndarray) -> None:
-        runs = np.array([self.run_of(int(j), int(self.episode[j])) for j in idx], dtype=np.int64)
-        pxi, oxi = draw_runs(self.stream_seed, runs, self.steps)
-        self._pxi[idx], self._oxi[idx] = pxi, oxi
-        self.episode[idx] += 1
-        self.params = self.sc.uncertainty.apply(self.sc.plant, self._pxi)
-        self.x[idx] = 0.0
+        self.ep.start(idx)
         self.x_prev[idx] = 0.0
         self.a_prev[idx] = 0.0
-        self.y[idx] = self._y0[idx]
-        self.k[idx] = 0
         self.ret[idx] = 0.0
         self.decisions[idx] = 0
 
@@ -130,29 +126,24 @@ class FIPWCVecEnv(VecEnv):
 
     # -- stepping -------------------------------------------------------------------------------
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.clip(np.asarray(actions, dtype=np.float64).reshape(self.num_envs), -1.0, 1.0)
+        self._actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs).copy()
 
     def step_wait(self):
-        n, sc, dt = self.num_envs, self.sc, self.sc.sim.dt
+        n = self.num_envs
         a = self._actions
         rew = np.zeros(n)
         running = np.ones(n, dtype=bool)
         diverged = np.zeros(n, dtype=bool)
-        rows = np.arange(n)
         for _ in range(self.repeat):
-            F, _ = saturate(self._u(self.x, a), sc.sim.F_max)
-            self.y = sc.disturbance.step(self.y, self._oxi[rows, np.minimum(self.k, self.steps - 1)], dt, self._ou)
-            xn, r, div = transition(self.x, F, self.params, self.y, dt, sc.reward)
-            rew += np.where(running, r, 0.0)
-            ok = running & ~div
-            self.x_prev = np.where(running[:, None], self.x, self.x_prev)
-            self.x = np.where(ok[:, None], xn, self.x)
-            diverged |= running & div
-            self.k += running
-            running = ok & (self.k < self.steps)
+            x_before = self.x.copy()
+            r, div = self.ep.step(self._u(x_before, a), running)
+            rew += r
+            self.x_prev = np.where(running[:, None], x_before, self.x_prev)
+            diverged |= div
+            running = running & ~div & (self.k < self.steps)
             if not running.any():
                 break
-        self.a_prev = a.copy()
+        self.a_prev = np.clip(a, -1.0, 1.0)  # the last_action input, as a policy records its (clipped) output
         self.ret += rew
         self.decisions += 1
         obs = self._obs()
@@ -170,9 +161,7 @@ class FIPWCVecEnv(VecEnv):
         if len(ended):
             self._start(ended)
             obs[ended] = self._obs(ended)
-        shaped = self.reward_scale * rew - self.action_penalty * a * a
-        if self.reward_clip is not None:
-            shaped = np.maximum(shaped, -self.reward_clip)
+        shaped = shape_reward(rew, a, self.reward_scale, self.reward_clip, self.action_penalty)
         return obs, shaped.astype(np.float32), done, infos
 
     # -- VecEnv plumbing ------------------------------------------------------------------------

@@ -1,4 +1,5 @@
-"""Training-only aids (off in evaluation, which always uses the paper's reward and divergence rule).
+"""Training-only aids for the single Gymnasium env (off in evaluation, which always uses the paper's reward
+and divergence rule). The reward aids are :func:`fipwc_cli.train.aids.shape_reward`, shared with the batched env.
 
 * ``reward_scale``: multiply each reward by a constant.
 * ``reward_clip``: floor each (scaled) reward, so a −1e7 divergence step does not
@@ -17,6 +18,8 @@ import math
 
 import gymnasium as gym
 import numpy as np
+
+from fipwc_cli.train.aids import shape_reward
 
 
 class TrainingAids(gym.Wrapper):
@@ -39,9 +42,7 @@ class TrainingAids(gym.Wrapper):
             r += ri
             if term or trunc:
                 break
-        r = r * self.reward_scale
-        if self.reward_clip is not None:
-            r = max(r, -self.reward_clip)
+        r = float(shape_reward(r, 0.0, self.reward_scale, self.reward_clip))
         if self.limit is not None and not term and (abs(obs[2]) > self.limit or abs(obs[4]) > self.limit):
             term, r = True, float(self.terminate_penalty)
             info = {**info, "early_termination": True}

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from omegaconf import DictConfig
 
-from fipwc_cli.config import ConfigError
+from fipwc_cli.errors import ConfigError
 from fipwc_cli.tune import CONTROLLER_TARGETS, TARGETS
 
 SAMPLERS = ("tpe", "random", "nelder_mead")
@@ -18,9 +18,9 @@ EVALUATION_SEED = 0  # `fipwc mc` and `fipwc compare`'s default study seed: neve
 
 def check_tune_config(cfg: DictConfig) -> None:
     """Domain checks of ``cfg.tune`` and of what a trial will run (module docstring)."""
+    from fipwc_cli.paths import check_writable
     from fipwc_cli.tune.space import load_space
     from fipwc_cli.tune.storage import check_storage, storage_url
-    from fipwc_cli.validate import check_writable
 
     t = cfg.get("tune")
     if t is None:
@@ -45,7 +45,7 @@ def check_tune_config(cfg: DictConfig) -> None:
     if t.objective not in ("mean", "paper") or (t.objective == "paper" and t.target != "pd"):
         raise ConfigError(f"tune.objective must be mean{' or paper' if t.target == 'pd' else ''} for target "
                           f"{t.target!r}, got {t.objective!r}")
-    from fipwc_cli.sim.batch import VARIANTS
+    from fipwc_cli.sim.scenario import VARIANTS
 
     bad = [s for s in t.scenarios if s not in VARIANTS]
     if bad or not t.scenarios:
@@ -63,11 +63,11 @@ def check_tune_config(cfg: DictConfig) -> None:
         raise ConfigError(f"tune.preset={t.preset!r} would replace a shipped preset; choose a new name "
                           f"(e.g. tune.preset={t.target}_tuned)")
     if t.target in CONTROLLER_TARGETS:
-        from fipwc_cli.study import controller_from_cfg, scenario_from_cfg
+        from fipwc_cli.builders import controller_from_cfg, scenario_from_cfg
 
         controller_from_cfg(cfg, scenario_from_cfg(cfg))
     else:
-        from fipwc_cli.train.presets import check_train_config
+        from fipwc_cli.train.checks import check_train_config
 
         check_train_config(cfg)
 
@@ -95,13 +95,3 @@ def preset_root(cfg: DictConfig):
     from fipwc_cli.paths import conf_dir
 
     return Path(str(cfg.tune.preset_dir)) if cfg.tune.preset_dir else conf_dir()
-
-
-def check_overrides(overrides: list[str], multirun: bool) -> None:
-    """Compose every job of the command (each value of a sweep) and check it (cli.py calls this)."""
-    from fipwc_cli.validate import check_config, compose, expand
-
-    for ovs in expand(overrides, multirun):
-        cfg = compose(ovs)
-        check_config("tune", cfg)
-        check_tune_config(cfg)

@@ -10,7 +10,7 @@ Procedure (``python -m fipwc_cli.tune.nonlinear_cma``):
 3. Search: CMA-ES (the ``cma`` package) over the 10 coefficients of
    :mod:`fipwc_cli.controllers.nonlinear`, started from the tuned PD gains mapped onto the law's
    linear terms, with a fixed seed. Each generation's candidates are evaluated together in one
-   batch on the same runs (:func:`fipwc_cli.search.population.evaluate`).
+   batch on the same runs (:func:`fipwc_cli.sim.population.evaluate`).
 
 The best point is printed as YAML for ``conf/controller/nonlinear.yaml``; ``--log`` keeps the
 per-generation record (docs/nonlinear_tuning.log).
@@ -25,7 +25,7 @@ import time
 import numpy as np
 
 from fipwc_cli.controllers.nonlinear import NAMES, NonlinearLaw
-from fipwc_cli.search.population import evaluate
+from fipwc_cli.sim.population import evaluate
 from fipwc_cli.tune.pd_paper_fit import scenarios
 
 # Tuned PD (conf/controller/pd.yaml) on the linear terms: kp_phi, kd_phi, kp_theta, kd_theta, kp_z, kd_z.

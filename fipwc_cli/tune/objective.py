@@ -39,9 +39,9 @@ class Scorer:
     """Scores a controller on the tuning runs: the mean reward over ``tune.scenarios`` (or the paper fit)."""
 
     def __init__(self, cfg: DictConfig) -> None:
+        from fipwc_cli.builders import scenario_from_cfg
         from fipwc_cli.disturbances import draw_runs
-        from fipwc_cli.sim.batch import variant
-        from fipwc_cli.study import scenario_from_cfg
+        from fipwc_cli.sim.scenario import variant
 
         self.cfg = cfg
         self.sc = scenario_from_cfg(cfg)
@@ -76,7 +76,7 @@ class ControllerObjective:
         self.scorer = Scorer(cfg)
 
     def evaluate(self, values: dict[str, Any]) -> tuple[float, dict[str, float]]:
-        from fipwc_cli.study import controller_from_cfg
+        from fipwc_cli.builders import controller_from_cfg
 
         c = apply(self.cfg, values)
         return self.scorer.score(controller_from_cfg(c, self.scorer.sc))
@@ -119,7 +119,7 @@ class TrainingObjective:
         import pandas as pd
 
         from fipwc_cli.controllers.policy import load_policy_controller
-        from fipwc_cli.train.presets import check_train_config
+        from fipwc_cli.train.checks import check_train_config
         from fipwc_cli.train.run import run_dir, train
 
         c = apply(self.cfg, suggest(trial, self.params))
@@ -147,9 +147,11 @@ class TrainingObjective:
         finally:
             # The resume state is only needed between segments; models and logs stay.
             shutil.rmtree(d / "checkpoints", ignore_errors=True)
+        from fipwc_cli.builders import build_base_law
+
         sc = self.scorer.sc
         v, attrs = self.scorer.score(load_policy_controller(str(d / "best_model.zip"), sc.sim, sc.reward,
-                                                            plant=sc.plant))
+                                                            build_base=lambda c: build_base_law(c, sc)))
         for k, a in attrs.items():
             trial.set_user_attr(k, a)
         return v

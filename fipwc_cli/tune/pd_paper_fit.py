@@ -40,8 +40,10 @@ import numpy as np
 
 from fipwc_cli.controllers.linear import PDGains, pd
 from fipwc_cli.disturbances import OUDisturbance, Uncertainty
+from fipwc_cli.errors import FipwcError
 from fipwc_cli.model.params import PlantParams, SimParams
-from fipwc_cli.sim.batch import Scenario, rollout
+from fipwc_cli.sim.batch import rollout
+from fipwc_cli.sim.scenario import Scenario
 from fipwc_cli.transition import RewardSpec
 
 NAMES = ("kp_phi", "kd_phi", "kp_theta", "kd_theta", "kp_z", "kd_z")
@@ -78,7 +80,7 @@ STEP = np.array([2.0, 0.2, 2.0, 0.2, 1.0, 1.0])
 EVAL_CHUNK = 2000
 
 
-class TargetError(ValueError):
+class TargetError(FipwcError, ValueError):
     """A fit target that cannot be fitted (a scenario missing, a non-positive std, ...); one line."""
 
 

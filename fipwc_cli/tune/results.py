@@ -61,7 +61,8 @@ def write_presets(cfg: DictConfig, best, params: list[Param], url: str) -> list[
     if t.target in CONTROLLER_TARGETS:
         ctrl = OmegaConf.to_container(tuned.controller, resolve=True)
         ctrl["label"] = str(t.preset)
-        ctrl = {"name": ctrl.pop("name"), "label": ctrl.pop("label"), **ctrl}
+        ctrl = {"defaults": [f"{ctrl['name']}_schema", "_self_"], "name": ctrl.pop("name"), "label": ctrl.pop("label"),
+                **ctrl}
         out.append(_write(root / "controller" / f"{t.preset}.yaml", head, ctrl))
         return out
     agent = OmegaConf.to_container(tuned.agent, resolve=True)
@@ -77,7 +78,8 @@ def write_presets(cfg: DictConfig, best, params: list[Param], url: str) -> list[
                       agent))
     model = Path(best.user_attrs.get("run_dir", "")) / "best_model.zip"
     if model.is_file():
-        ctrl = {"name": "policy", "label": str(t.preset), "path": str(model.resolve()), "device": "cpu"}
+        ctrl = {"defaults": ["policy_schema", "_self_"], "name": "policy", "label": str(t.preset),
+                "path": str(model.resolve()), "device": "cpu"}
         out.append(_write(root / "controller" / f"{t.preset}.yaml",
                           head + "# The best trial's own model, trained with the tuning budget.\n", ctrl))
     return out

@@ -13,7 +13,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from fipwc_cli.config import ConfigError
+from fipwc_cli.errors import ConfigError
 
 SPEC_KEYS = {"key", "low", "high", "log", "type", "step", "choices"}
 

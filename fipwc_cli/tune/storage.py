@@ -14,7 +14,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from fipwc_cli.config import ConfigError
+from fipwc_cli.errors import ConfigError
 
 SQLITE_TIMEOUT_S = 60  # seconds a writer waits for another process's lock before failing
 SCHEMA_RETRIES = 5  # attempts to open a storage whose schema another process may be creating
@@ -67,7 +67,7 @@ def check_storage(url: str) -> None:
         if not os.access(p, os.R_OK | os.W_OK):
             raise ConfigError(f"tune.storage={url!r}: {p} is not writable; {hint}")
         return
-    from fipwc_cli.validate import check_writable
+    from fipwc_cli.paths import check_writable
 
     try:
         check_writable(str(p.parent), "tune.storage")

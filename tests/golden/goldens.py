@@ -24,8 +24,8 @@ SEED = 0
 
 
 def compute() -> dict[str, float]:
+    from fipwc_cli.builders import controller_from_cfg, scenario_from_cfg
     from fipwc_cli.sim.batch import rollout
-    from fipwc_cli.study import controller_from_cfg, scenario_from_cfg
     from fipwc_cli.validate import compose
 
     out = {}

@@ -28,6 +28,8 @@ from functools import lru_cache
 import numpy as np
 from numba import njit
 
+from fipwc_cli.errors import FeatureError
+
 GROUPS: dict[str, tuple[float, ...]] = {
     "state": (1.0, 1.0, math.pi, 10.0, math.pi, 10.0),
     "angles": (1.0, 1.0, 1.0, 1.0),
@@ -39,10 +41,6 @@ GROUPS: dict[str, tuple[float, ...]] = {
 
 RAW = ("raw",)
 """The legacy input: the state as the env observes it (``transition.observe``), no features."""
-
-
-class FeatureError(ValueError):
-    """An unknown feature name or a feature set that does not match a model."""
 
 
 def check(names) -> tuple[str, ...]:

@@ -12,7 +12,8 @@ from collections.abc import Callable
 import numpy as np
 
 from fipwc_cli.disturbances import draw_runs
-from fipwc_cli.sim.batch import Scenario, rollout
+from fipwc_cli.sim.batch import rollout
+from fipwc_cli.sim.scenario import Scenario
 
 
 def evaluate(make: Callable[[np.ndarray], object], thetas: np.ndarray, scenarios: list[Scenario], seed: int,

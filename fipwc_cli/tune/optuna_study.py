@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from fipwc_cli.config import ConfigError
+from fipwc_cli.errors import ConfigError
 from fipwc_cli.tune import CONTROLLER_TARGETS
 from fipwc_cli.tune.space import Param, current, load_space
 

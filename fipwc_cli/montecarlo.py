@@ -24,29 +24,17 @@ import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
 from fipwc_cli import config as C
-from fipwc_cli.controllers import build as build_controller
-from fipwc_cli.controllers import default_label
+from fipwc_cli.builders import controller_from_cfg, scenario_from_cfg
+from fipwc_cli.controllers.registry import default_label
+from fipwc_cli.errors import Interrupted
 from fipwc_cli.logs import info
 from fipwc_cli.model.linearize import open_loop_stable
 from fipwc_cli.results import store
 from fipwc_cli.results.summary import study_summary, summary_markdown
-from fipwc_cli.sim.batch import BatchResult, Scenario, rollout
+from fipwc_cli.sim.batch import BatchResult, rollout
+from fipwc_cli.sim.scenario import Scenario
 
 IDENTITY_KEYS = ("seed", "plant", "disturbance", "uncertainty", "sim", "controller")
-
-
-class StudyInterrupted(RuntimeError):
-    """Raised after the current chunk when the user pressed Ctrl-C; the message is the resume hint."""
-
-
-def scenario_from_cfg(cfg: DictConfig) -> Scenario:
-    return Scenario(plant=C.build_plant(cfg), disturbance=C.build_disturbance(cfg),
-                    uncertainty=C.build_uncertainty(cfg), sim=C.build_sim(cfg), reward=C.build_reward(cfg))
-
-
-def controller_from_cfg(cfg: DictConfig, sc: Scenario):
-    conf = OmegaConf.to_container(cfg.controller, resolve=True)
-    return build_controller(conf, sc.plant, sc.sim, sc.reward)
 
 
 def _file_digest(path: str) -> str:
@@ -240,7 +228,7 @@ def run_study(cfg: DictConfig, resume_hint: str = "rerun the same command with -
         advance(sum(len(_chunk_runs(c, chunk, spec.runs)) for c in done) * steps)
 
         def stop(c_done: int) -> None:
-            raise StudyInterrupted(f"study {spec.study} stopped with {c_done}/{n_chunks} chunks written; "
+            raise Interrupted(f"study {spec.study} stopped with {c_done}/{n_chunks} chunks written; "
                                    f"to continue, {resume_hint}")
 
         if workers <= 1:

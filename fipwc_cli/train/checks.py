@@ -1,4 +1,5 @@
-"""From the ``agent`` and ``train`` config to a stable-baselines3 model, with clear errors."""
+"""Checks of the ``agent`` and ``train`` config (one-line :class:`~fipwc_cli.errors.ConfigError` naming the key),
+before anything is written."""
 
 from __future__ import annotations
 
@@ -6,9 +7,10 @@ import math
 
 from omegaconf import DictConfig
 
-from fipwc_cli.config import ConfigError
+from fipwc_cli.algorithms import ALGORITHMS
+from fipwc_cli.errors import ConfigError
+from fipwc_cli.sim.scenario import VARIANTS
 
-ALGOS = ("ddpg", "td3", "sac", "es")
 ACTIVATIONS = ("relu", "tanh", "elu")
 NOISES = ("annealed_ou", "gaussian", "none")
 DEVICES = ("cpu", "cuda", "auto")
@@ -17,8 +19,9 @@ DEVICES = ("cpu", "cuda", "auto")
 def check_train_config(cfg: DictConfig) -> None:
     """Validate the agent and train nodes (one-line :class:`ConfigError` naming the key)."""
     a, t = cfg.agent, cfg.train
-    if a.algo not in ALGOS:
-        raise ConfigError(f"unknown agent algorithm {a.algo!r}; choose agent=ddpg, ddpg_paper, td3, sac or es")
+    if a.algo not in ALGORITHMS:
+        raise ConfigError(f"unknown agent algorithm {a.algo!r}; choose agent.algo from {sorted(ALGORITHMS)} "
+                          f"(presets: agent=ddpg, ddpg_paper, td3, sac or es)")
     if a.activation not in ACTIVATIONS:
         raise ConfigError(f"agent.activation must be one of {list(ACTIVATIONS)}, got {a.activation!r}")
     if a.noise.kind not in NOISES:
@@ -53,7 +56,7 @@ def check_train_config(cfg: DictConfig) -> None:
             raise ConfigError(f"agent.aids.obs_scale must be 6 positive numbers or null, got {sc}")
     if int(a.aids.action_repeat) < 1:
         raise ConfigError(f"agent.aids.action_repeat must be a positive integer, got {a.aids.action_repeat}")
-    from fipwc_cli.features import FeatureError, check
+    from fipwc_cli.policy_inputs import FeatureError, check
 
     try:
         names = check(list(a.features))
@@ -63,8 +66,9 @@ def check_train_config(cfg: DictConfig) -> None:
         raise ConfigError("agent.aids.obs_scale applies to raw observations only; the feature groups in "
                           "agent.features are already scaled: set agent.aids.obs_scale=null")
     scen = list(a.scenarios)
-    if not scen or len(set(scen)) != len(scen) or any(x not in ("paper", "no_zdot") for x in scen):
-        raise ConfigError(f"agent.scenarios must list 'paper' and/or 'no_zdot' once each, got {scen}")
+    if not scen or len(set(scen)) != len(scen) or any(x not in VARIANTS for x in scen):
+        raise ConfigError(f"agent.scenarios must list each of {list(VARIANTS)} at most once (at least one), "
+                          f"got {scen}")
     if scen != ["paper"] and not uses_batched_env(cfg):
         raise ConfigError("agent.scenarios other than [paper] need the batched env (train.n_envs > 1)")
     ap = float(a.aids.action_penalty)
@@ -99,9 +103,7 @@ def check_train_config(cfg: DictConfig) -> None:
     elif a.extra:
         import inspect
 
-        from fipwc_cli.train.algos import SB3_CLASSES
-
-        allowed = set(inspect.signature(SB3_CLASSES[a.algo].__init__).parameters) - {"self", "policy", "env"}
+        allowed = set(inspect.signature(ALGORITHMS[a.algo].sb3().__init__).parameters) - {"self", "policy", "env"}
         bad = sorted(set(a.extra) - allowed)
         if bad:
             raise ConfigError(f"agent.extra has key(s) {bad} that {a.algo.upper()} does not accept; "
@@ -115,29 +117,6 @@ def uses_batched_env(cfg: DictConfig) -> bool:
     return int(cfg.train.n_envs) > 1 or list(a.features) != ["raw"] or a.residual.base is not None
 
 
-def action_map(cfg: DictConfig):
-    """The :class:`~fipwc_cli.controllers.action.ActionMap` of ``cfg.agent`` (base law resolved to its config)."""
-    from fipwc_cli.config import controller_preset
-    from fipwc_cli.controllers.action import ActionMap
-
-    r = cfg.agent.residual
-    if r.base is None:
-        # The policy's own bound travels with it: evaluating under another sim.F_max (or none) keeps it.
-        # Trained with no limit (sim.F_max=null), a plain policy's unit action is DEFAULT_ACTION_SCALE (20 N).
-        from fipwc_cli.model.params import DEFAULT_ACTION_SCALE
-
-        return ActionMap(scale=float(DEFAULT_ACTION_SCALE if cfg.sim.F_max is None else cfg.sim.F_max))
-    base = controller_preset(str(r.base))
-    base.setdefault("label", str(r.base))
-    return ActionMap(base=base, scale=float(r.scale))
-
-
-def algo_class(name: str):
-    from fipwc_cli.train.algos import DDPG, SAC, TD3
-
-    return {"ddpg": DDPG, "td3": TD3, "sac": SAC}[name]
-
-
 def resolve_device(name: str) -> str:
     """``auto`` picks cuda when a GPU is visible, else cpu; ``cuda`` without a GPU is an error."""
     import torch
@@ -149,89 +128,3 @@ def resolve_device(name: str) -> str:
     return name
 
 
-def action_noise(a: DictConfig, seed: int, n_envs: int):
-    from stable_baselines3.common.noise import VectorizedActionNoise
-
-    from fipwc_cli.train.noise import AnnealedOUActionNoise, GaussianActionNoise
-
-    n = a.noise
-    if n.kind == "none":
-        return None
-    # Each env's noise is annealed over its own share of the steps.
-    steps = max(1, int(float(n.anneal_fraction) * int(a.total_timesteps) / n_envs))
-
-    def make(i: int):
-        if n.kind == "gaussian":
-            return GaussianActionNoise(1, float(n.sigma), seed=seed * 1000 + i)
-        return AnnealedOUActionNoise(1, float(n.sigma), float(n.sigma_min), steps, theta=float(n.theta),
-                                     dt=float(n.dt), seed=seed * 1000 + i)
-
-    if n_envs == 1:
-        return make(0)
-    vec = VectorizedActionNoise(make(0), n_envs)
-    vec.noises = [make(i) for i in range(n_envs)]
-    return vec
-
-
-def policy_kwargs(a: DictConfig, cfg: DictConfig | None = None) -> dict:
-    import torch.nn as nn
-
-    from fipwc_cli.train.features import PolicyInputs, ScaledObs
-
-    act = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}[a.activation]
-    kw: dict = {"net_arch": {"pi": [int(x) for x in a.actor_layers], "qf": [int(x) for x in a.critic_layers]},
-                "activation_fn": act}
-    if cfg is not None and uses_batched_env(cfg):
-        kw["features_extractor_class"] = PolicyInputs
-        kw["features_extractor_kwargs"] = {"features": [str(f) for f in a.features],
-                                           "action_map": action_map(cfg).to_dict()}
-    elif a.aids.obs_scale is not None:
-        kw["features_extractor_class"] = ScaledObs
-        kw["features_extractor_kwargs"] = {"scale": [float(v) for v in a.aids.obs_scale],
-                                           "clip": float(a.aids.obs_clip)}
-    return kw
-
-
-def make_model(cfg: DictConfig, env, tensorboard_log: str | None):
-    """A fresh SB3 model for ``cfg.agent`` on ``env`` (a VecEnv), seeded by ``cfg.seed``."""
-    a = cfg.agent
-    cls = algo_class(a.algo)
-    extra = dict(a.extra or {})
-    kwargs = {
-        "learning_rate": float(a.learning_rate), "buffer_size": int(a.buffer_size),
-        "learning_starts": int(a.learning_starts), "batch_size": int(a.batch_size), "tau": float(a.tau),
-        "gamma": float(a.gamma), "train_freq": int(a.train_freq), "gradient_steps": int(a.gradient_steps),
-        "policy_kwargs": policy_kwargs(a, cfg), "seed": int(cfg.seed), "device": resolve_device(cfg.train.device),
-        "tensorboard_log": tensorboard_log, "verbose": 0,
-        "actor_lr_scale": float(a.actor_lr_scale), "actor_warmup": int(a.actor_warmup),
-    }
-    noise = action_noise(a, int(cfg.seed), env.num_envs)
-    if noise is not None:
-        kwargs["action_noise"] = noise
-    try:
-        model = cls("MlpPolicy", env, **kwargs, **extra)
-    except TypeError as e:
-        raise ConfigError(f"agent.extra has a key {a.algo.upper()} does not accept: {e}") from None
-    if a.final_layer_init is not None:
-        init_final_layer(model, float(a.final_layer_init), int(cfg.seed))
-    return model
-
-
-def init_final_layer(model, v: float, seed: int) -> None:
-    """Draw the actor's output layer from U(−v, v), as DDPG's authors do (Lillicrap et al., 2016).
-
-    The first policy is then close to F = 0, which is a fair start here (the open-loop plant is
-    stable for ~89% of the draws), instead of a random state feedback that can destabilise it.
-    """
-    import torch
-
-    actor = model.actor
-    last = actor.mu if isinstance(actor.mu, torch.nn.Linear) else \
-        [m for m in actor.mu if isinstance(m, torch.nn.Linear)][-1]
-    g = torch.Generator().manual_seed(seed)
-    with torch.no_grad():
-        for t in (last.weight, last.bias):
-            t.copy_(torch.rand(t.shape, generator=g) * 2 * v - v)
-    target = getattr(model, "actor_target", None)
-    if target is not None:
-        target.load_state_dict(actor.state_dict())

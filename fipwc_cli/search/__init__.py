@@ -1,1 +1,0 @@
-"""Direct policy search on the batch MC engine: population evaluation, CMA-ES and evolution strategies."""

@@ -1,0 +1,115 @@
+"""Issue 20: a new controller and a new agent through the documented path alone (README "Development"):
+one module, one registry entry, one YAML. The module and the YAML are written to a temporary folder, the
+registry entry is made as the line in the registry would make it, and the real CLI runs in a subprocess."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import textwrap
+
+import pandas as pd
+
+from tests.conftest import REPO
+
+TOY_MODULE = '''
+"""A toy law: brake the cart, u = -gain * zdot [N]."""
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class CartBrakeConf:
+    name: str = "cart_brake"
+    label: str | None = None
+    gain: float = 1.0  # N*s/m
+
+
+class CartBrake:
+    def __init__(self, gain):
+        self.gain = float(gain)
+        self.name = "cart_brake"
+
+    def __call__(self, x):
+        return -self.gain * np.asarray(x)[:, 1]
+
+
+def build(conf, sc):
+    return CartBrake(conf.get("gain", 1.0))
+'''
+
+LAUNCHER = '''
+import sys
+sys.path.insert(0, {tmp!r})
+import toy_law
+from fipwc_cli.algorithms import ALGORITHMS, Algorithm
+from fipwc_cli.controllers.registry import CONTROLLERS, ControllerKind
+
+# the registry entries, as one line each in fipwc_cli/controllers/registry.py and fipwc_cli/algorithms.py
+CONTROLLERS["cart_brake"] = ControllerKind("cart_brake", toy_law.CartBrakeConf, toy_law.build, title="Cart brake")
+ALGORITHMS["td3_slow"] = Algorithm("td3_slow", "TD3", actor="td3", policy_module="stable_baselines3.td3.policies",
+                                   defaults={{"policy_delay": 4}})
+from fipwc_cli.cli import main
+sys.argv = ["fipwc", *sys.argv[1:]]
+main()
+'''
+
+
+def _setup(tmp_path):
+    (tmp_path / "toy_law.py").write_text(TOY_MODULE)
+    conf = tmp_path / "conf"
+    shutil.copytree(REPO / "conf", conf)
+    (conf / "controller" / "brake_hard.yaml").write_text(textwrap.dedent("""\
+        defaults:
+          - cart_brake_schema
+          - _self_
+        name: cart_brake
+        label: brake_hard
+        gain: 3.0
+    """))
+    (conf / "agent" / "slow_td3.yaml").write_text(textwrap.dedent("""\
+        defaults:
+          - td3
+          - _self_
+        name: slow_td3
+        algo: td3_slow
+    """))
+    (tmp_path / "launch.py").write_text(LAUNCHER.format(tmp=str(tmp_path)))
+
+    def run(*args):
+        env = {"FIPWC_CONF_DIR": str(conf), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
+        return subprocess.run([sys.executable, str(tmp_path / "launch.py"), *args], cwd=tmp_path, env=env,
+                              capture_output=True, text=True, timeout=600)
+
+    return run
+
+
+def test_a_toy_controller_runs_in_mc_and_is_a_classical_row_of_compare(tmp_path):
+    run = _setup(tmp_path)
+    r = run("mc", "--controller", "brake_hard", "--runs", "6", "--no-progress", "sim.duration=0.3", "threads=1")
+    assert r.returncode == 0, r.stderr
+    (study,) = (tmp_path / "outputs" / "studies").glob("brake_hard-paper-*")
+    assert len(pd.read_parquet(study / "results.parquet")) == 6
+    bad = run("mc", "--controller", "brake_hard", "controller.gian=2", "--runs", "2", "--no-progress")
+    assert bad.returncode == 2 and "gian" in bad.stderr  # its schema is registered: a typo fails at composition
+    r = run("compare", "--runs", "6", "--controllers", "brake_hard,pd", "--no-progress", "sim.duration=0.3",
+            "mc.bootstrap=10", "compare.figures=false", "threads=1")
+    assert r.returncode == 0, r.stderr
+    (report,) = (tmp_path / "outputs" / "compare").glob("*/*")
+    t = pd.read_csv(report / "table1.csv")
+    rows = t[t["controller"] == "brake_hard"]["Control System"].tolist()
+    assert rows == ["Cart brake (brake_hard) no d_ż", "Cart brake (brake_hard)"]  # classical, its own label
+    assert t[t["controller"] == "brake_hard"]["Paper Average"].isna().all()  # no paper row is put beside it
+
+
+def test_a_toy_agent_trains_and_evaluates(tmp_path):
+    run = _setup(tmp_path)
+    r = run("train", "agent=slow_td3", "--steps", "300", "--no-progress", "agent.learning_starts=100",
+            "train.eval_freq=200", "train.eval_runs=4", "train.tensorboard=false", "threads=1")
+    assert r.returncode == 0, r.stderr
+    d = tmp_path / "outputs" / "models" / "slow_td3-seed0"
+    assert (d / "model.zip").is_file()
+    r = run("evaluate", str(d / "model.zip"), "--runs", "4", "--no-progress", "sim.duration=0.3", "threads=1")
+    assert r.returncode == 0, r.stderr
