@@ -173,7 +173,8 @@ class TrainConf:
 @dataclass
 class CompareConf:
     # controller presets (conf/controller/*.yaml) or LABEL@PATH for any trained SB3 policy
-    controllers: list[str] = field(default_factory=lambda: ["pd", "ddpg", "best", "nonlinear", "zero", "lqr"])
+    controllers: list[str] = field(default_factory=lambda: ["pd", "ddpg", "best", "nonlinear", "adaptive", "zero",
+                                                            "lqr"])
     scenarios: list[str] = field(default_factory=lambda: ["no_zdot", "paper"])  # disturbance presets
     from_dir: str | None = None  # re-render from Parquet studies only (a report or any folder of studies)
     allow_mixed: bool = False  # allow studies whose configs differ beyond controller and scenario

@@ -4,7 +4,6 @@ import control
 import numpy as np
 import pytest
 
-from fipwc_cli.controllers.base import saturate
 from fipwc_cli.controllers.linear import PDGains, lqr_gain, pd, zero
 from fipwc_cli.controllers.registry import CONTROLLERS, build
 from fipwc_cli.errors import ControllerError
@@ -62,10 +61,28 @@ def test_lqr_built_from_config_uses_reward_weights_by_default():
     np.testing.assert_allclose(c(x), -x @ K)
 
 
+def _one_step(u, F_max):
+    """The engine's saturation: one kernel step of five runs at rest, requested forces ``u``."""
+    from fipwc_cli.disturbances import OUDisturbance, Uncertainty
+    from fipwc_cli.sim.kernel import Chunk
+    from fipwc_cli.sim.scenario import Scenario
+
+    sc = Scenario(P, OUDisturbance(), Uncertainty(), SimParams(F_max=F_max), R)
+    ch = Chunk(sc, P, np.zeros((len(u), 1, 3)))
+    ch.advance(np.asarray(u, dtype=float), 0)
+    return ch.F, ch.nsat.astype(bool)
+
+
 def test_saturation_counts_hits():
-    F, sat = saturate(np.array([-30.0, -20.0, 0.0, 19.9, 25.0]), 20.0)
+    F, sat = _one_step([-30.0, -20.0, 0.0, 19.9, 25.0], 20.0)
     np.testing.assert_array_equal(F, [-20.0, -20.0, 0.0, 19.9, 20.0])
     np.testing.assert_array_equal(sat, [True, True, False, False, True])
+
+
+def test_no_limit_applies_the_request_bit_for_bit():
+    u = np.array([-1e11, -20.0, 0.0, 3.5, 7e10])
+    F, sat = _one_step(u, None)
+    assert F.tobytes() == u.tobytes() and not sat.any()
 
 
 def test_predictor_adapter_normalises_and_clips():

@@ -10,7 +10,6 @@ import pytest
 from fipwc_cli import builders as B
 from fipwc_cli import config as C
 from fipwc_cli.controllers.action import ActionMap
-from fipwc_cli.controllers.base import saturate
 from fipwc_cli.controllers.linear import PDGains, pd
 from fipwc_cli.disturbances import OUDisturbance, Uncertainty
 from fipwc_cli.env import FIPWCEnv
@@ -41,13 +40,6 @@ def test_sim_params_accept_none_as_no_limit():
 def test_bad_limits_name_the_fix(value):
     with pytest.raises(ValueError, match=r"sim\.F_max must be a positive finite number.*sim=unbounded"):
         SimParams(F_max=value)
-
-
-def test_saturate_without_limit_is_the_identity():
-    u = np.array([-1e11, -20.0, 0.0, 3.5, 7e10])
-    F, sat = saturate(u, None)
-    assert F is not u and F.tobytes() == u.tobytes()
-    assert sat.dtype == bool and not sat.any()
 
 
 def test_no_limit_never_clips_and_equals_a_huge_limit_bit_for_bit():

@@ -86,7 +86,10 @@ def figure(path: Path, sc, conf: dict, seed: int, res: dict) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+
+    import pandas as pd
+
+    from fipwc_cli.report.figures import parameter_estimates
 
     ra, st = res["adaptive"], res["stable"]
     unst = np.flatnonzero(~st)
@@ -96,33 +99,13 @@ def figure(path: Path, sc, conf: dict, seed: int, res: dict) -> None:
     r = rollout(ad, sc, seed, np.array([i]))
     th = np.array(ad.history["theta"])[:, 0]
     sd = np.array(ad.history["std"])[:, 0]
-    t = sc.sim.dt * np.arange(th.shape[0])
-    units = {"k1": "N/m", "k2": "N/m", "b1": "N·s/m", "b2": "N·s/m", "b3": "N·s/m"}
-    fig, axes = plt.subplots(5, 1, figsize=(7.5, 10), sharex=True)
-    for j, nm in enumerate(UNCERTAIN):
-        ax = axes[j]
-        true = float(r.params[nm][0])
-        ax.fill_between(t[1:], (th - 2 * sd)[1:, j], (th + 2 * sd)[1:, j], color="tab:blue", alpha=0.25,
-                        label="±2σ")
-        ax.plot(t[1:], th[1:, j], color="tab:blue", lw=1.5, label="estimate")
-        ax.axhline(true, color="k", ls="--", lw=1.2, label=f"truth {true:.4g}")
-        nom = float(ad.nominal[j])
-        ax.axhline(nom, color="tab:gray", ls=":", lw=1.0, label=f"nominal {nom:.4g}")
-        lo = min(true, nom, float(th[1, j] - 2 * sd[1, j]))
-        hi = max(true, nom, float(th[1, j] + 2 * sd[1, j]))
-        pad = 0.08 * (hi - lo)
-        ax.set_ylim(lo - pad, hi + pad)
-        ax.set_ylabel(f"{nm} [{units[nm]}]")
-        ax.set_xscale("log")
-        ax.legend(loc="upper right", fontsize=8, ncol=4, framealpha=0.9)
-        ax.grid(alpha=0.3, which="both")
-        for s in ad.schedule:
-            ax.axvline(s * sc.sim.dt, color="tab:red", lw=0.6, alpha=0.4)
-    axes[-1].set_xlabel("time [s] (log scale; red lines: LQR redesigns)")
-    fig.suptitle(f"adaptive controller, seed {seed} run {i} (open-loop unstable), {SCEN_LABEL}\n"
-                 f"cost {ra.reward[i]:.2f} (nonlinear law {res['nonlinear'].reward[i]:.2f})", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    est = pd.DataFrame({"t": sc.sim.dt * np.arange(th.shape[0]), **{nm: th[:, j] for j, nm in enumerate(UNCERTAIN)},
+                        **{f"{nm}_std": sd[:, j] for j, nm in enumerate(UNCERTAIN)}})
+    parameter_estimates(est, {nm: float(r.params[nm][0]) for nm in UNCERTAIN},
+                        {nm: float(ad.nominal[j]) for j, nm in enumerate(UNCERTAIN)},
+                        [s * sc.sim.dt for s in ad.schedule],
+                        f"adaptive controller, seed {seed} run {i} (open-loop unstable), {SCEN_LABEL}\n"
+                        f"cost {ra.reward[i]:.2f} (nonlinear law {res['nonlinear'].reward[i]:.2f})", path)
     truth = ", ".join(f"{n}={float(r.params[n][0]):.4g}" for n in UNCERTAIN)
     print(f"\nfigure: {path.name}: seed {seed} run {i}, cost {ra.reward[i]:.3f} vs nonlinear "
           f"{res['nonlinear'].reward[i]:.3f}; truth {truth}")

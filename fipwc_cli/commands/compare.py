@@ -92,7 +92,8 @@ def representative_run(df) -> int:
 
 
 def compute(cfg: DictConfig, out: Path, base: list[str]) -> None:
-    from fipwc_cli.montecarlo import controller_from_cfg, run_study, scenario_from_cfg, spec_from_cfg
+    from fipwc_cli.builders import controller_from_cfg, scenario_from_cfg
+    from fipwc_cli.montecarlo import run_study, spec_from_cfg
     from fipwc_cli.sim.episode import episode
 
     for ovs in study_overrides(cfg, base):
@@ -117,6 +118,35 @@ def compute(cfg: DictConfig, out: Path, base: list[str]) -> None:
             "study": spec.study, "controller": spec.controller, "scenario": spec.scenario, "run": run,
             "seed": spec.seed, "reward": float(res.reward[0]), "study_mean": float(df["reward"].mean()),
             "F_max": sc.sim.F_max, "plant": OmegaConf.to_container(scfg.plant, resolve=True)})
+        ctrl = controller_from_cfg(scfg, sc)
+        if hasattr(ctrl, "estimates") and hasattr(ctrl, "record") and not df["open_loop_stable"].all():
+            record_estimates(ctrl, sc, spec, df, tdir / "estimates")
+
+
+def record_estimates(ctrl, sc, spec, df, folder: Path) -> None:
+    """An online identifier's estimates over time on a representative open-loop-unstable run (the unstable run
+    with the median reward), for the report's estimates figure: ``<study>.parquet`` (t, each parameter and its
+    std) and ``<study>.json`` (the run, its true and nominal parameters, the redesign times)."""
+    import pandas as pd
+
+    from fipwc_cli.model.params import UNCERTAIN
+    from fipwc_cli.sim.batch import rollout
+
+    unst = df[~df["open_loop_stable"]].sort_values(["reward", "run"])
+    run = int(unst["run"].iloc[len(unst) // 2])
+    ctrl.record = True
+    res = rollout(ctrl, sc, spec.seed, np.array([run]))
+    th, sd = np.array(ctrl.history["theta"])[:, 0], np.array(ctrl.history["std"])[:, 0]
+    est = pd.DataFrame({"t": sc.sim.dt * np.arange(th.shape[0]),
+                        **{nm: th[:, j] for j, nm in enumerate(UNCERTAIN)},
+                        **{f"{nm}_std": sd[:, j] for j, nm in enumerate(UNCERTAIN)}})
+    store.atomic_write(folder / f"{spec.study}.parquet", lambda p: est.to_parquet(p, index=False))
+    store.write_json(folder / f"{spec.study}.json", {
+        "study": spec.study, "controller": spec.controller, "scenario": spec.scenario, "run": run,
+        "seed": spec.seed, "reward": float(res.reward[0]),
+        "truth": {nm: float(res.params[nm][0]) for nm in UNCERTAIN},
+        "nominal": {nm: float(sc.plant.nominal_of(nm)) for nm in UNCERTAIN},
+        "redesigns_s": [float(k * sc.sim.dt) for k in getattr(ctrl, "schedule", ())]})
 
 
 def compare(cfg: DictConfig, out: Path, base_overrides: list[str] | None = None) -> Path:

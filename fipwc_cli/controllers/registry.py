@@ -54,7 +54,7 @@ CONTROLLERS: dict[str, ControllerKind] = {k.name: k for k in (
     ControllerKind("pd", linear.PDConf, linear.build_pd, title="PD"),
     ControllerKind("lqr", linear.LQRConf, linear.build_lqr, title="LQR"),
     ControllerKind("nonlinear", nonlinear.NonlinearConf, nonlinear.build_nonlinear, title="Nonlinear feedback"),
-    ControllerKind("adaptive", adaptive.AdaptiveConf, adaptive.build_adaptive, title="Adaptive"),
+    ControllerKind("adaptive", adaptive.AdaptiveConf, adaptive.build_adaptive, title="Adaptive (classical)"),
     ControllerKind("policy", policy.PolicyConf, _policy, learned=True, title="DRL"),
 )}
 

@@ -255,3 +255,39 @@ def reward_vs_stiffness(results: pd.DataFrame, path: Path) -> Path:
         row[1].legend(fontsize=7, markerscale=3, loc="lower right")
     fig.tight_layout()  # keeps the top row's x labels off the bottom row's titles
     return _save(fig, path)
+
+
+UNITS = {"k1": "N/m", "k2": "N/m", "b1": "N·s/m", "b2": "N·s/m", "b3": "N·s/m"}
+
+
+def parameter_estimates(est: pd.DataFrame, truth: dict[str, float], nominal: dict[str, float],
+                        redesigns_s: list[float], title: str, path: Path) -> Path:
+    """An online identifier's estimates ±2σ of each uncertain parameter against the run's truth and the nominal
+    value, over time (log axis, so the first tenth of a second is visible); red lines: the LQR redesigns.
+    ``est`` has columns ``t`` [s] and ``<name>``, ``<name>_std`` for each parameter (SI units)."""
+    names = [n for n in UNITS if n in est.columns]
+    t = est["t"].to_numpy()
+    keep = t > 0
+    fig, axes = plt.subplots(len(names), 1, figsize=(7.5, 2.0 * len(names)), sharex=True)
+    for ax, nm in zip(np.atleast_1d(axes), names, strict=True):
+        th, sd = est[nm].to_numpy(), est[f"{nm}_std"].to_numpy()
+        ax.fill_between(t[keep], (th - 2 * sd)[keep], (th + 2 * sd)[keep], color="tab:blue", alpha=0.25,
+                        label="±2σ")
+        ax.plot(t[keep], th[keep], color="tab:blue", lw=1.5, label="estimate")
+        ax.axhline(truth[nm], color="k", ls="--", lw=1.2, label=f"truth {truth[nm]:.4g}")
+        ax.axhline(nominal[nm], color="tab:gray", ls=":", lw=1.0, label=f"nominal {nominal[nm]:.4g}")
+        first = int(np.argmax(keep))
+        lo = min(truth[nm], nominal[nm], float(th[first] - 2 * sd[first]))
+        hi = max(truth[nm], nominal[nm], float(th[first] + 2 * sd[first]))
+        pad = 0.08 * (hi - lo) or 0.1 * abs(hi) or 1.0
+        ax.set_ylim(lo - pad, hi + pad)
+        ax.set_ylabel(f"{nm} [{UNITS[nm]}]")
+        ax.set_xscale("log")
+        ax.legend(loc="upper right", fontsize=8, ncol=4, framealpha=0.9)
+        ax.grid(alpha=0.3, which="both")
+        for s in redesigns_s:
+            ax.axvline(s, color="tab:red", lw=0.6, alpha=0.4)
+    np.atleast_1d(axes)[-1].set_xlabel("time [s] (log scale; red lines: LQR redesigns)")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)

@@ -127,6 +127,16 @@ def render_figures(df: pd.DataFrame, out: Path, tdir: Path) -> list[tuple[str, s
             made.insert(0, ("Sample OU disturbance histories — the paper's Figs. 3-4",
                             p.relative_to(out).as_posix()))
             ou_done = True
+    for mf in sorted((tdir / "estimates").glob("*.json")) if (tdir / "estimates").is_dir() else []:
+        meta = json.loads(mf.read_text())
+        est = pd.read_parquet(mf.with_suffix(".parquet"))
+        law = tables.laws(df).get(meta["controller"], "adaptive")
+        who = f"{tables.row_label(meta['controller'], meta['scenario'], law)}: run {meta['run']}"
+        p = F.parameter_estimates(est, meta["truth"], meta["nominal"], meta["redesigns_s"],
+                                  f"Parameter estimates, {who} (open-loop unstable; reward {meta['reward']:,.2f})",
+                                  fdir / f"{meta['controller']}-{meta['scenario']}-estimates.png")
+        made.append((f"Online parameter estimates converging, {who} (a representative open-loop-unstable run)",
+                     p.relative_to(out).as_posix()))
     return made
 
 

@@ -14,7 +14,7 @@ from itertools import combinations
 import numpy as np
 import pandas as pd
 
-from fipwc_cli.results.summary import bootstrap_mean_ci, reward_stats
+from fipwc_cli.results.summary import bootstrap_mean_ci, reward_stats, stability_split
 
 PAPER_TABLE1 = {  # (kind, scenario) -> (average, standard deviation), the paper's Table 1
     ("pd", "no_zdot"): (-111.72, 183.52),
@@ -90,6 +90,7 @@ def table1(results: pd.DataFrame, resamples: int = 2000) -> pd.DataFrame:
     law = laws(results)
     for (ctrl, scen), g in results.groupby(["controller", "scenario"], sort=False):
         s = reward_stats(g["reward"].to_numpy(), g["diverged"].to_numpy(), resamples)
+        split = stability_split(g) if "open_loop_stable" in g.columns else {}
         paper = PAPER_TABLE1.get((kind(law[ctrl]), base_scenario(scen)), (np.nan, np.nan))
         rows.append({
             "Control System": row_label(ctrl, scen, law[ctrl]), "controller": ctrl, "scenario": scen,
@@ -97,6 +98,9 @@ def table1(results: pd.DataFrame, resamples: int = 2000) -> pd.DataFrame:
             "Paper Average": paper[0], "Paper Standard Deviation": paper[1],
             "Median": s["median"], "P5": s["p05"], "P95": s["p95"], "Diverged": s["diverged"],
             "CI95 low": s["ci95_low"], "CI95 high": s["ci95_high"], "Runs": s["runs"],
+            "Mean (stable draws)": split.get("stable", {}).get("mean", np.nan),
+            "Mean (unstable draws)": split.get("unstable", {}).get("mean", np.nan),
+            "Unstable draws": split.get("unstable", {}).get("runs", 0),
         })
     rows.sort(key=lambda r: _order_key(r["controller"], r["scenario"], law[r["controller"]]))
     return pd.DataFrame(rows)
@@ -129,7 +133,7 @@ def _fmt(v, digits: int = 2) -> str:
 
 
 TABLE1_SHOWN = ["Control System", "Average", "Standard Deviation", "Paper Average", "Paper Standard Deviation",
-                "Median", "P5", "P95", "Diverged", "95% CI of mean"]
+                "Median", "P5", "P95", "Diverged", "Mean (stable draws)", "Mean (unstable draws)", "95% CI of mean"]
 
 
 def table1_display(t: pd.DataFrame) -> pd.DataFrame:

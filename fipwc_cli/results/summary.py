@@ -50,6 +50,20 @@ def reward_stats(reward: np.ndarray, diverged: np.ndarray, resamples: int = 2000
     }
 
 
+def stability_split(df: pd.DataFrame) -> dict[str, dict]:
+    """Reward statistics of the open-loop-stable and -unstable draws separately (``open_loop_stable``):
+    about 11% of draws are unstable and carry most of the cost, so a mean alone hides where a controller
+    gains. Each part: runs, mean, median, 5th percentile (NaN where a part is empty)."""
+    out = {}
+    for name, mask in (("stable", df["open_loop_stable"].to_numpy(bool)),
+                       ("unstable", ~df["open_loop_stable"].to_numpy(bool))):
+        r = df["reward"].to_numpy(float)[mask]
+        out[name] = {"runs": int(mask.sum()), "mean": float(r.mean()) if len(r) else float("nan"),
+                     "median": float(np.median(r)) if len(r) else float("nan"),
+                     "p05": float(np.percentile(r, 5)) if len(r) else float("nan")}
+    return out
+
+
 def study_summary(df: pd.DataFrame, resamples: int = 2000) -> dict:
     """The study's summary dict: identity, reward statistics, and a few magnitude means."""
     s = {
@@ -57,6 +71,7 @@ def study_summary(df: pd.DataFrame, resamples: int = 2000) -> dict:
         "scenario": str(df["scenario"].iloc[0]), "seed": int(df["seed"].iloc[0]),
         "reward": reward_stats(df["reward"].to_numpy(), df["diverged"].to_numpy(), resamples),
         "open_loop_unstable_runs": int((~df["open_loop_stable"]).sum()),
+        "by_open_loop_stability": stability_split(df),
         "mean_saturated_frac": float(df["saturated_frac"].mean()),
         "mean_rms_force": float(df["rms_force"].mean()),
         "median_max_abs_phi_deg": float(df["max_abs_phi_deg"].median()),
@@ -83,9 +98,21 @@ def summary_markdown(s: dict) -> str:
         f"| diverged runs | {r['diverged']} |",
         f"| 95% bootstrap CI of the mean | [{r['ci95_low']:,.2f}, {r['ci95_high']:,.2f}] |",
         "",
+        *_split_lines(s),
         f"Open-loop unstable draws: {s['open_loop_unstable_runs']}. "
         f"Mean share of saturated steps: {s['mean_saturated_frac']:.3f}. "
         f"Mean RMS force: {s['mean_rms_force']:.3f} N.",
         "",
     ]
     return "\n".join(lines)
+
+
+def _split_lines(s: dict) -> list[str]:
+    split = s.get("by_open_loop_stability")
+    if not split:
+        return []
+    lines = ["| draws | runs | mean | median | 5th percentile |", "|---|---:|---:|---:|---:|"]
+    for name in ("stable", "unstable"):
+        p = split[name]
+        lines.append(f"| open-loop {name} | {p['runs']} | {p['mean']:,.2f} | {p['median']:,.2f} | {p['p05']:,.2f} |")
+    return [*lines, ""]

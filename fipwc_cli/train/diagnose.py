@@ -40,7 +40,6 @@ def diagnose(run_dir: Path, model_path: Path | None = None, runs: int = 100) -> 
     u_map = amap.function(sc.sim, None if amap.base is None else build_base_law(amap.base, sc))
     env = FIPWCVecEnv(sc, runs, int(cfg.train.eval_seed), features=list(features), action_fn=u_map,
                       action_repeat=repeat, reward_scale=scale)
-    from fipwc_cli.controllers.base import saturate
     from fipwc_cli.model.params import DEFAULT_ACTION_SCALE
 
     unit = float(amap.scale or sc.sim.F_max or DEFAULT_ACTION_SCALE)  # newtons per unit action
@@ -51,9 +50,9 @@ def diagnose(run_dir: Path, model_path: Path | None = None, runs: int = 100) -> 
         act, _ = model.predict(obs, deterministic=True)
         O.append(obs)
         A.append(act)
-        U.append(saturate(u_map(env.x, act[:, 0].astype(np.float64)), sc.sim.F_max)[0])
         RES.append(act[:, 0] * unit)
         obs, r, _, _ = env.step(act)
+        U.append(env.ep.ch.F.copy())  # the force the engine applied (saturated) at the decision's last step
         R.append(r)
     O, A, R = np.array(O), np.array(A), np.array(R)
     from fipwc_cli.controllers.action import label

@@ -131,3 +131,21 @@ def test_studies_folder_inside_the_report_folder(tmp_path):
                 tmp_path)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "exp2" / "table1.csv").read_text() == first
+
+
+def test_compare_has_the_adaptive_row_the_stability_split_and_the_estimates_figure(cli):
+    """Issue 21: the adaptive law is a classical row of Table 1, every row is split by open-loop-stable and
+    -unstable draws, and the report shows the parameter estimates of a representative unstable run."""
+    r = cli("compare", "--runs", "30", "--controllers", "nonlinear,adaptive", "--no-progress", "sim.duration=0.3",
+            "mc.bootstrap=10", "threads=1")
+    assert r.returncode == 0, r.stderr
+    (out,) = list((cli.cwd / "outputs" / "compare").glob("*/*"))
+    t = pd.read_csv(out / "table1.csv")
+    assert "Adaptive (classical) no d_ż" in t["Control System"].tolist()
+    unstable = t["Unstable draws"].iloc[0]
+    assert 0 < unstable < 30 and (t["Unstable draws"] == unstable).all()  # the same draws for every row
+    for _, row in t.iterrows():  # the split means recombine into the mean
+        assert row["Average"] == pytest.approx((row["Mean (stable draws)"] * (30 - unstable)
+                                                + row["Mean (unstable draws)"] * unstable) / 30, rel=1e-9)
+    fig = out / "figures" / "adaptive-no_zdot-estimates.png"
+    assert fig.is_file() and "adaptive-no_zdot-estimates.png" in (out / "README.md").read_text()
