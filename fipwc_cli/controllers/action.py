@@ -49,7 +49,22 @@ class ActionMap:
             return lambda x, a: a * scale
         if base is None:
             raise ValueError("a residual action map needs its base law: pass base=the built controller")
-        return lambda x, a: base(x) + scale * np.clip(a, -1.0, 1.0)
+        return ResidualMap(base, scale)
+
+
+class ResidualMap:
+    """``u = base(x) + scale · clip(a, −1, 1)`` [N]. ``reset(n)`` resets a base law that keeps per-run state
+    (the adaptive law's filter), so a policy on such a base has memory, reset with every chunk of runs."""
+
+    def __init__(self, base, scale: float) -> None:
+        self.base, self.scale = base, float(scale)
+
+    def reset(self, n: int) -> None:
+        if hasattr(self.base, "reset"):
+            self.base.reset(n)
+
+    def __call__(self, x: np.ndarray, a: np.ndarray) -> np.ndarray:
+        return self.base(x) + self.scale * np.clip(a, -1.0, 1.0)
 
 
 def label(m: ActionMap) -> str:

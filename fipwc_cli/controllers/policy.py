@@ -212,6 +212,8 @@ class PolicyController:
 
     def reset(self, n: int) -> None:
         self.history.reset(n)
+        if hasattr(self._u, "reset"):  # a residual on a law with memory (the adaptive law's filter)
+            self._u.reset(n)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         a = self.actions(self.inputs(x))

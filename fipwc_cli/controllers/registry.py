@@ -32,6 +32,7 @@ class ControllerKind:
             scenario a :class:`~fipwc_cli.sim.scenario.Scenario` (nominal plant, disturbances, prior, sim, reward).
         learned: a trained policy (Table 1's learned rows) rather than a classical law.
         title: its name in tables ("PD", "LQR").
+        memory: it keeps per-run state between steps (reset with each chunk of runs, ``reset(n)``).
     """
 
     name: str
@@ -39,6 +40,7 @@ class ControllerKind:
     build: Callable[[dict, Any], Any]
     learned: bool = False
     title: str = ""
+    memory: bool = False
 
     @property
     def keys(self) -> set[str]:
@@ -54,7 +56,8 @@ CONTROLLERS: dict[str, ControllerKind] = {k.name: k for k in (
     ControllerKind("pd", linear.PDConf, linear.build_pd, title="PD"),
     ControllerKind("lqr", linear.LQRConf, linear.build_lqr, title="LQR"),
     ControllerKind("nonlinear", nonlinear.NonlinearConf, nonlinear.build_nonlinear, title="Nonlinear feedback"),
-    ControllerKind("adaptive", adaptive.AdaptiveConf, adaptive.build_adaptive, title="Adaptive (classical)"),
+    ControllerKind("adaptive", adaptive.AdaptiveConf, adaptive.build_adaptive, title="Adaptive (classical)",
+                   memory=True),
     ControllerKind("policy", policy.PolicyConf, _policy, learned=True, title="DRL"),
 )}
 

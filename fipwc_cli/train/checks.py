@@ -86,6 +86,13 @@ def check_train_config(cfg: DictConfig) -> None:
         from fipwc_cli.config import controller_preset
 
         base = controller_preset(str(a.residual.base))
+        from fipwc_cli.controllers.registry import kind_of
+
+        if kind_of(base.get("name")).memory and a.algo != "es":
+            # The batched training env restarts its rows one by one; a base law with per-run memory is reset
+            # only with a whole chunk of runs, as ES's rollouts and every evaluation do.
+            raise ConfigError(f"agent.residual.base={a.residual.base!r} keeps per-run memory; train a residual on "
+                              f"it with agent=es (or agent=es_memory), not {a.algo!r}")
         if base.get("name") == "policy":
             raise ConfigError(f"agent.residual.base must be a classical law (pd, lqr, nonlinear, zero), "
                               f"got {a.residual.base!r}")

@@ -125,6 +125,8 @@ class PopulationMLP:
 
     def reset(self, n: int) -> None:
         self.history.reset(n)
+        if hasattr(self.u_map, "reset"):  # a residual on a law with memory
+            self.u_map.reset(n)
 
     def actions(self, f: np.ndarray) -> np.ndarray:
         return self.mlp.forward(f)
