@@ -17,7 +17,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, fields
 from typing import Any
 
-from fipwc_cli.controllers import adaptive, linear, nonlinear, policy
+from fipwc_cli.controllers import adaptive, linear, mpc, nonlinear, policy
 from fipwc_cli.errors import ControllerError
 
 
@@ -58,6 +58,8 @@ CONTROLLERS: dict[str, ControllerKind] = {k.name: k for k in (
     ControllerKind("nonlinear", nonlinear.NonlinearConf, nonlinear.build_nonlinear, title="Nonlinear feedback"),
     ControllerKind("adaptive", adaptive.AdaptiveConf, adaptive.build_adaptive, title="Adaptive (classical)",
                    memory=True),
+    ControllerKind("mpc", mpc.MPCConf, mpc.build_mpc, title="MPC"),
+    ControllerKind("mpc_hybrid", mpc.MPCHybridConf, mpc.build_mpc, title="MPC (hybrid)"),
     ControllerKind("policy", policy.PolicyConf, _policy, learned=True, title="DRL"),
 )}
 

@@ -1,0 +1,216 @@
+"""controller=mpc and mpc_hybrid (fipwc_cli/controllers/mpc.py): the MPC equals the LQR on the linearised plant
+with no force limit, the force bound holds, studies are reproducible by seed and independent of the chunk size, a
+failed or slow solve hands over to the nonlinear law and is counted, the plant inputs (nominal, adaptive, the
+oracle), the one-source prediction model, the presets and the config errors."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.linalg as sl
+import yaml
+
+from fipwc_cli.controllers.adaptive import discrete_model, shipped_nonlinear_params
+from fipwc_cli.controllers.mpc import DEFAULTS, MPCConf, MPCController, MPCHybridConf, build_mpc
+from fipwc_cli.controllers.nonlinear import NAMES, NonlinearLaw
+from fipwc_cli.disturbances import OUDisturbance, Uncertainty, draw_runs
+from fipwc_cli.errors import ControllerError
+from fipwc_cli.model.dynamics import m_phi_of
+from fipwc_cli.model.integrators import rk4_step
+from fipwc_cli.model.params import UNCERTAIN, PlantParams, SimParams
+from fipwc_cli.sim.batch import rollout
+from fipwc_cli.sim.scenario import Scenario, variant
+from fipwc_cli.transition import RewardSpec
+
+REPO = Path(__file__).resolve().parents[1]
+PLANT = PlantParams()
+QW = np.array(RewardSpec().weights)
+
+
+def scenario(duration: float = 0.3, name: str = "paper", F_max: float | None = 20.0) -> Scenario:
+    sc = Scenario(PLANT, OUDisturbance(), Uncertainty(), SimParams(duration=duration, F_max=F_max), RewardSpec())
+    return variant(sc, name)
+
+
+def law() -> NonlinearLaw:
+    p = shipped_nonlinear_params()
+    return NonlinearLaw([p[k] for k in NAMES])
+
+
+class Recorder:
+    """Wraps a controller and keeps every requested force (the engine saturates afterwards)."""
+
+    def __init__(self, ctrl):
+        self.ctrl, self.name, self.u = ctrl, ctrl.name, []
+
+    def reset(self, n):
+        self.ctrl.reset(n)
+
+    def __call__(self, x):
+        u = self.ctrl(x)
+        self.u.append(np.array(u))
+        return u
+
+
+# ------------------------------------------------------------------ the issue's four tests
+def test_mpc_equals_lqr_on_the_linearised_plant_without_a_limit():
+    """Linear model (the RK4 step's Jacobian at 0), no force limit, no disturbance forecast, the Riccati terminal
+    cost: the first move is the LQR's −K x for a short horizon, within the solver's tolerance."""
+    sc = scenario(F_max=None)
+    ctrl = build_mpc({"name": "mpc", "model": "linear", "terminal": "lqr", "forecast": "none", "horizon": 8,
+                      "hold": 1, "replan": 1}, sc)
+    pc = np.array([PLANT.m_t, PLANT.m_b, PLANT.m_c, PLANT.L, PLANT.g, m_phi_of(PLANT), 0.01])
+    A, B = discrete_model(np.array([float(getattr(PLANT, n)) for n in UNCERTAIN]), pc)  # independent: numba + FD
+    S = sl.solve_discrete_are(A, B[:, None], np.diag(QW), np.array([[0.1]]))
+    K = (B @ S @ A) / (0.1 + B @ S @ B)
+    rng = np.random.default_rng(3)
+    X = rng.normal(scale=[0.05, 0.05, 0.05, 0.2, 0.05, 0.2], size=(6, 6))
+    for x in X:
+        ctrl.reset(1)
+        u = ctrl(x[None, :])[0]
+        assert ctrl.run_stats()["solver_failures"][0] == 0
+        np.testing.assert_allclose(u, -K @ x, rtol=1e-5, atol=1e-7)
+
+
+@pytest.mark.parametrize("fmax", [20.0, 2.0])
+def test_force_bound_holds(fmax):
+    sc = scenario(0.3, "paper", F_max=fmax)
+    rec = Recorder(build_mpc({"name": "mpc", "horizon": 20, "replan": 5}, sc))
+    r = rollout(rec, sc, 1000, np.arange(3))
+    u = np.array(rec.u)
+    assert np.all(np.abs(u) <= fmax * (1 + 1e-6))
+    assert np.all(r.max_abs_force <= fmax)
+    if fmax == 2.0:
+        assert r.max_abs_force.max() > 1.0  # the bound is active, not idle
+
+
+def test_five_run_study_reproducible_by_seed_and_chunk_size():
+    sc = scenario(0.3, "paper")
+    conf = {"name": "mpc", "horizon": 20, "replan": 5, "plant": "adaptive"}
+    runs = np.arange(5)
+    a = rollout(build_mpc(conf, sc), sc, 1000, runs)
+    b = rollout(build_mpc(conf, sc), sc, 1000, runs)
+    np.testing.assert_array_equal(a.reward, b.reward)
+    np.testing.assert_array_equal(a.max_abs_force, b.max_abs_force)
+    c = rollout(build_mpc(conf, sc), sc, 1001, runs)
+    assert not np.array_equal(a.reward, c.reward)
+    ctrl = build_mpc(conf, sc)
+    parts = [rollout(ctrl, sc, 1000, runs[i:i + 2]) for i in range(0, 5, 2)]
+    np.testing.assert_array_equal(np.concatenate([p.reward for p in parts]), a.reward)
+
+
+def test_forced_solver_failure_hands_over_to_the_law_and_is_counted():
+    """Every solve "slow" (max_solve_time 1 ns): every step is the nonlinear law's, bit for bit, and each
+    failed solve is counted per run."""
+    sc = scenario(0.3, "paper")
+    ctrl = build_mpc({"name": "mpc", "horizon": 20, "replan": 5, "max_solve_time": 1e-9}, sc)
+    runs = np.arange(3)
+    r = rollout(ctrl, sc, 1000, runs)
+    ref = rollout(law(), sc, 1000, runs)
+    np.testing.assert_array_equal(r.reward, ref.reward)
+    st = ctrl.run_stats()
+    np.testing.assert_array_equal(st["solver_failures"], [sc.sim.steps // 5] * 3)
+    np.testing.assert_array_equal(st["solves"], st["solver_failures"])
+    # a real solver failure (iteration limit 1) is also handed over and counted, and the study goes on
+    ctrl = build_mpc({"name": "mpc", "horizon": 20, "replan": 5, "solver_options": {"max_iter": 1}}, sc)
+    r = rollout(ctrl, sc, 1000, runs)
+    assert ctrl.run_stats()["solver_failures"].sum() > 0 and np.all(np.isfinite(r.reward))
+
+
+# ------------------------------------------------------------------ the model and the plant inputs
+def test_prediction_model_is_the_projects_rk4_step():
+    import casadi as ca
+
+    ctrl = build_mpc({"name": "mpc", "horizon": 10}, scenario())
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(4, 6))
+    F = rng.normal(size=4) * 5
+    th = np.array([float(getattr(PLANT, n)) for n in UNCERTAIN])
+    ours = np.stack([np.asarray(ctrl.problem.step(x[i], F[i], ca.DM(th))).ravel() for i in range(4)])
+    np.testing.assert_allclose(ours, rk4_step(x, F, PLANT, 0.01), rtol=1e-12, atol=1e-12)
+
+
+def test_oracle_infers_the_ou_sample_exactly_and_needs_the_drawn_plant():
+    sc = scenario(0.1, "paper")
+    runs = np.arange(2)
+    pxi, _ = draw_runs(1000, runs, 1)
+    p = sc.uncertainty.apply(sc.plant, pxi)
+    conf = {"name": "mpc", "plant": "true", "label": "MPC (true plant, oracle)", "horizon": 10, "replan": 5}
+    ctrl = build_mpc(conf, sc)
+    ctrl.bind_plant(p)
+    r = rollout(ctrl, sc, 1000, runs, record=True)
+    np.testing.assert_allclose(ctrl.yhat, r.trajectory["disturbance"][:, -2], atol=1e-12)
+    with pytest.raises(ControllerError, match="bind_plant"):
+        rollout(build_mpc(conf, sc), sc, 1000, runs)
+
+
+def test_adaptive_input_reuses_the_filter_with_the_applied_force():
+    sc = scenario(0.3, "no_zdot")
+    ctrl = build_mpc({"name": "mpc", "plant": "adaptive", "horizon": 20}, sc)
+    rollout(ctrl, sc, 1000, np.arange(2))
+    np.testing.assert_array_equal(ctrl.adaptive.Fprev, ctrl.Fprev)
+    assert np.all(ctrl.adaptive.estimates()["k1"][1] < 0.5 * ctrl.adaptive.sd[0])  # it learnt something
+
+
+def test_hybrid_no_worse_than_its_law_on_the_horizon_and_bound():
+    sc = scenario(0.3, "no_zdot")
+    ctrl = build_mpc({"name": "mpc_hybrid", "horizon": 20, "delta_max": 3.0}, sc)
+    assert ctrl.problem.hybrid
+    r = rollout(ctrl, sc, 1000, np.arange(2))
+    assert np.all(np.isfinite(r.reward)) and ctrl.run_stats()["solver_failures"].sum() == 0
+    ctrl.reset(1)
+    x = np.array([[0.0, 0.0, 0.05, 0.0, 0.02, 0.0]])
+    u = ctrl(x)[0]
+    assert abs(u - law()(x)[0]) <= 3.0 + 1e-6
+
+
+# ------------------------------------------------------------------ config
+def test_presets_give_every_key_and_build():
+    for name, schema in (("mpc", MPCConf), ("mpc_hybrid", MPCHybridConf)):
+        conf = yaml.safe_load((REPO / "conf" / "controller" / f"{name}.yaml").read_text())
+        conf.pop("defaults")
+        assert set(conf) == set(DEFAULTS) == {f.name for f in dataclasses.fields(schema)}
+    assert dataclasses.asdict(MPCConf()) == DEFAULTS
+    from fipwc_cli.builders import controller_from_cfg, scenario_from_cfg
+    from fipwc_cli.config import register_configs
+    from fipwc_cli.validate import compose
+
+    register_configs()
+    for name, label in (("mpc", "mpc"), ("mpc_hybrid", "mpc_hybrid"), ("mpc_oracle", "MPC (true plant, oracle)")):
+        cfg = compose([f"controller={name}", "sim.duration=0.1"])
+        ctrl = controller_from_cfg(cfg, scenario_from_cfg(cfg))
+        assert isinstance(ctrl, MPCController) and ctrl.name == label
+    assert "oracle" in ctrl.name.lower() and ctrl.plant == "true"
+
+
+@pytest.mark.parametrize(("change", "match"), [
+    ({"horizon": 0}, r"horizon must be an integer ≥ 1.*got 0"),
+    ({"replan": 60, "horizon": 50}, r"replan \(60 steps\) must not exceed controller.horizon \(50 steps\)"),
+    ({"horizon": 12, "hold": 5}, r"multiple of controller.hold"),
+    ({"plant": "estimated"}, r"unknown plant input controller.plant='estimated'"),
+    ({"plant": "true"}, r"oracle.*label must say so"),
+    ({"solver_options": {"no_such_option": 1}}, r"solver_options rejected by sqpmethod: .*no_such_option"),
+    ({"solver": "ipopt", "solver_options": {"ipopt.no_such_option": 1}}, r"rejected by ipopt"),
+    ({"solver": "nosuchsolver"}, r"controller.solver must be a CasADi NLP solver"),
+    ({"forecast": "perfect"}, r"forecast must be one of"),
+    ({"delta_max": 2.0}, r"delta_max .* needs controller.base=nonlinear"),
+    ({"adaptive": {"iterations": 2}}, r"only with controller.plant=adaptive"),
+    ({"plant": "adaptive", "adaptive": {"iterations": 0}}, r"controller.adaptive: .*iterations"),
+    ({"gain": 3}, r"unknown key\(s\) \['gain'\]"),
+    ({"max_solve_time": 0}, r"max_solve_time must be a positive"),
+])
+def test_bad_config_raises_one_line_naming_the_value(change, match):
+    with pytest.raises(ControllerError, match=match) as e:
+        build_mpc({"name": "mpc", "horizon": 10, **change}, scenario())
+    assert "\n" not in str(e.value)
+
+
+def test_bad_input_on_the_cli_exits_2_and_writes_nothing(cli):
+    r = cli("mc", "--runs", "2", "--no-progress", "controller=mpc", "controller.horizon=0", "sim.duration=0.1")
+    assert r.returncode == 2, r.stderr
+    assert "controller.horizon must be an integer" in r.stderr + r.stdout
+    assert "Traceback" not in r.stderr
+    assert not any(p.suffix == ".parquet" for p in Path(cli.cwd).rglob("*"))
