@@ -60,3 +60,18 @@ def test_numpy_population_mlp_matches_the_saved_torch_actor():
 def test_centred_ranks():
     r = es.centred_ranks(np.array([3.0, -1.0, 10.0, 0.0]))
     np.testing.assert_allclose(r, [1 / 6, -0.5, 0.5, -1 / 6], rtol=1e-12)
+
+
+@pytest.mark.parametrize("method", ["openai", "cma"])
+def test_ask_and_tell_climb_a_toy_fitness(method):
+    """Issue 25: the search ascends its fitness. On f(θ) = −‖θ − θ*‖² a few generations from θ = 0 move θ
+    towards θ* (reversing the ES update, or CMA's sign, makes them walk away, and this fails)."""
+    target = np.array([0.3, -0.2, 0.1, 0.25])
+    s = {"pairs": 8, "sigma": 0.05, "lr": 0.02, "weight_decay": 0.0}
+    opt = es.make_optimizer({**s, "method": method}, np.zeros(4), seed=3)
+    start = np.linalg.norm(opt.theta - target)
+    for _ in range(15):
+        cands = opt.ask()
+        opt.tell(-np.sum((cands - target) ** 2, axis=1))
+    assert np.linalg.norm(opt.theta - target) < 0.5 * start
+
