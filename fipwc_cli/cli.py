@@ -299,8 +299,12 @@ def studies(ctx: typer.Context, studies_dir: str | None = STUDIES_DIR, out: str 
     ctx.obj = (studies_dir, out)
     if ctx.invoked_subcommand is None:
         from fipwc_cli.commands.studies import list_command
+        from fipwc_cli.errors import FipwcError
 
-        list_command(_studies_dir(studies_dir, out))
+        try:
+            list_command(_studies_dir(studies_dir, out))
+        except FipwcError as e:
+            fail(str(e))
 
 
 @studies_app.command("show")
@@ -309,7 +313,7 @@ def studies_show(ctx: typer.Context,
                  studies_dir: str | None = STUDIES_DIR, out: str | None = OUT) -> None:
     """Print one stored study's summary (mean, std, median, percentiles, diverged, CI) and its folder."""
     from fipwc_cli.commands.studies import show_command
-    from fipwc_cli.results.store import StudyError
+    from fipwc_cli.errors import FipwcError as StudyError
 
     parent = ctx.obj or (None, None)
     try:

@@ -7,12 +7,20 @@ file's content for ``controller=policy``). Its folder is
 config finds the same folder: ``--resume`` continues it, and ``compare`` reuses it.
 Chunk size, worker count and resumption never change a number (common random
 numbers keyed by (seed, run)).
+
+Integrity (README "Robustness"): one process writes a study at a time (a lock, :mod:`fipwc_cli.results.lock`;
+a second writer waits). The study's ``_manifest.json`` (:mod:`fipwc_cli.results.manifest`) records each part's
+run range, row count and SHA-256 as it is written; a resume uses only the parts it lists whose checksums match
+(any other is recomputed, saying so), continues with the chunk size the study was started with, and the study
+is complete only when runs 0..N-1 appear exactly once. A stored study is reused only if results.parquet
+matches the manifest; a damaged one is rebuilt from its verified parts, saying so.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import os
 import signal
 import sys
 from contextlib import contextmanager
@@ -26,10 +34,10 @@ from omegaconf import DictConfig, OmegaConf
 from fipwc_cli import config as C
 from fipwc_cli.builders import controller_from_cfg, scenario_from_cfg
 from fipwc_cli.controllers.registry import default_label
-from fipwc_cli.errors import Interrupted
+from fipwc_cli.errors import Interrupted, StudyError
 from fipwc_cli.logs import info
 from fipwc_cli.model.linearize import open_loop_stable
-from fipwc_cli.results import store
+from fipwc_cli.results import lock, manifest, store
 from fipwc_cli.results.summary import study_summary, summary_markdown
 from fipwc_cli.sim.batch import BatchResult, rollout
 from fipwc_cli.sim.scenario import Scenario
@@ -139,9 +147,48 @@ def _chunk_runs(c: int, chunk: int, runs: int) -> np.ndarray:
     return np.arange(c * chunk, min((c + 1) * chunk, runs))
 
 
-def _run_chunk(cfg_yaml: str, c: int, threads: int) -> int:
+def _part_meta(spec: StudySpec, runs: np.ndarray) -> dict[bytes, bytes]:
+    return {manifest.META_STUDY: spec.study.encode(), manifest.META_FIRST: str(int(runs[0])).encode(),
+            manifest.META_STOP: str(int(runs[-1]) + 1).encode()}
+
+
+def _write_part(d: Path, c: int, runs: np.ndarray, df: pd.DataFrame, spec: StudySpec) -> dict:
+    """Write chunk ``c``'s part; returns its manifest entry (run range, rows, SHA-256)."""
+    path = store.part_path(d, c)
+    store.write_table(path, df, _part_meta(spec, runs))
+    return manifest.entry(path, len(df), first=int(runs[0]), stop=int(runs[-1]) + 1)
+
+
+def _die_with_parent(parent: int) -> None:
+    """Worker-process initializer: end this worker when its parent dies (a SIGKILL of ``fipwc mc`` leaves no
+    orphan writing parts), and leave Ctrl-C to the parent (it stops the study after the running chunks)."""
+    import threading
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG: the kernel kills us with the parent
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(1)
+
+    def watch() -> None:  # every platform: poll the parent's pid
+        import time
+
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="fipwc-parent-watch", daemon=True).start()
+
+
+def _run_chunk(cfg_yaml: str, c: int, threads: int) -> tuple[int, dict]:
     """Worker-process entry: simulate chunk ``c`` and write its part (the scenario and controller are
-    built once per worker and cached)."""
+    built once per worker and cached); returns the chunk and its manifest entry."""
     key = hash(cfg_yaml)
     if key not in _WORKER_CACHE:
         import numba
@@ -154,35 +201,75 @@ def _run_chunk(cfg_yaml: str, c: int, threads: int) -> int:
         _WORKER_CACHE.clear()
         _WORKER_CACHE[key] = (cfg, spec, sc, controller_from_cfg(cfg, sc))
     cfg, spec, sc, ctrl = _WORKER_CACHE[key]
-    res = rollout(ctrl, sc, spec.seed, _chunk_runs(c, int(cfg.mc.chunk_size), spec.runs))
-    store.write_table(store.part_path(spec.directory, c), batch_frame(res, spec, sc))
-    return c
+    runs = _chunk_runs(c, int(cfg.mc.chunk_size), spec.runs)
+    res = rollout(ctrl, sc, spec.seed, runs)
+    return c, _write_part(spec.directory, c, runs, batch_frame(res, spec, sc), spec)
 
 
-def _refresh_summary(d: Path, resamples: int) -> None:
-    """Recompute a reused study's summary from its results when it was made with another ``mc.bootstrap``
-    (the resample count changes only the CI, so it is not part of the identity)."""
+def _summary_problem(d: Path, m: dict, resamples: int) -> str | None:
+    """Why the stored summary must be recomputed (None if it matches the manifest and ``mc.bootstrap``)."""
+    for name in (store.SUMMARY_JSON, store.SUMMARY_MD):
+        why = manifest.mismatch(d / name, m["files"].get(name))
+        if why:
+            return why
     try:
-        had = json.loads((d / store.SUMMARY_JSON).read_text()).get("bootstrap_resamples")
-    except (OSError, ValueError):
-        had = None
-    if had == resamples:
-        return
-    summ = study_summary(store.read_results(d), resamples)
+        had = store.read_json(d / store.SUMMARY_JSON).get("bootstrap_resamples")
+    except StudyError as e:
+        return str(e)
+    return None if had == resamples else f"it was made with mc.bootstrap={had or 'an unrecorded count'}"
+
+
+def _write_summary(d: Path, m: dict, df: pd.DataFrame, resamples: int) -> None:
+    summ = study_summary(df, resamples)
     store.write_json(d / store.SUMMARY_JSON, summ)
     store.write_text(d / store.SUMMARY_MD, summary_markdown(summ))
-    info(f"  its summary was recomputed with mc.bootstrap={resamples} (it had {had or 'an unrecorded count'})")
+    manifest.record_file(d, m, store.SUMMARY_JSON)
+    manifest.record_file(d, m, store.SUMMARY_MD)
+
+
+def _refresh_summary(d: Path, m: dict, resamples: int) -> None:
+    """Recompute a reused study's summary from its (verified) results when it was made with another
+    ``mc.bootstrap`` (the resample count changes only the CI, so it is not part of the identity), or when it
+    does not match the manifest (damaged)."""
+    why = _summary_problem(d, m, resamples)
+    if why is None:
+        return
+    _write_summary(d, m, store.read_results(d), resamples)
+    manifest.save(d, m)
+    info(f"  its summary was recomputed with mc.bootstrap={resamples} ({why})")
+
+
+def _identity_matches(d: Path, ident: dict) -> bool:
+    try:
+        return json.loads((d / store.IDENTITY).read_text()) == json.loads(json.dumps(ident))  # as stored (JSON types)
+    except (OSError, ValueError):
+        return False
+
+
+def stored_state(d: Path, ident: dict) -> tuple[dict | None, str | None]:
+    """``(manifest, None)`` if a complete, verified study of identity ``ident`` is stored in ``d``;
+    ``(None, why)`` if one is stored but fails verification; ``(None, None)`` if there is none."""
+    if not ((d / store.RESULTS).is_file() and (d / store.IDENTITY).is_file()):
+        return None, None
+    if not _identity_matches(d, ident):
+        return None, None
+    try:
+        m = manifest.load(d)
+    except StudyError:
+        return None, f"its {manifest.MANIFEST} is damaged"
+    if m is None:
+        return None, f"it has no {manifest.MANIFEST} (written by an older fipwc), so it cannot be verified"
+    why = manifest.mismatch(d / store.RESULTS, (m.get("results") or {}).get("sha256"))
+    if why:
+        return None, why
+    if m["results"]["rows"] != ident["runs"] or m["runs"] != ident["runs"]:
+        return None, f"its manifest records {m['results']['rows']} rows, not runs={ident['runs']}"
+    return m, None
 
 
 def stored_complete(d: Path, ident: dict) -> bool:
-    """A complete study of identity ``ident`` is stored in ``d`` (results and summary, same identity)."""
-    f = d / store.IDENTITY
-    if not ((d / store.RESULTS).is_file() and (d / store.SUMMARY_JSON).is_file() and f.is_file()):
-        return False
-    try:
-        return json.loads(f.read_text()) == json.loads(json.dumps(ident))  # compare as stored (JSON types)
-    except (OSError, ValueError):
-        return False
+    """A complete, verified study of identity ``ident`` is stored in ``d``."""
+    return stored_state(d, ident)[0] is not None
 
 
 def run_study(cfg: DictConfig, resume_hint: str = "rerun the same command with --resume") -> Path:
@@ -190,86 +277,183 @@ def run_study(cfg: DictConfig, resume_hint: str = "rerun the same command with -
     stored study of the same identity is reused (``mc.rerun`` recomputes it).
 
     Chunks are simulated in this process, or with ``mc.workers > 1`` in that many worker processes;
-    either way each chunk's part file is written atomically and the numbers are identical.
+    either way each chunk's part file is written atomically and the numbers are identical. The study's
+    lock is held throughout: a second writer of the same study waits.
     """
-    from fipwc_cli.progress import progress_bar
-
     spec = spec_from_cfg(cfg)
-    d = spec.directory
-    if stored_complete(d, identity(cfg)) and not cfg.mc.get("rerun", False):
-        # Safe to reuse: the folder is keyed by a hash of everything that changes a number, and
-        # results.parquet (written last) is there, so the study is complete.
-        info(f"Reusing the stored study {spec.study} ({spec.runs} runs, complete): {d}; "
-             f"pass --rerun (mc.rerun=true) to recompute it")
-        _refresh_summary(d, int(cfg.mc.bootstrap))
-        return d
-    sc = scenario_from_cfg(cfg)
-    ctrl = controller_from_cfg(cfg, sc)
-    if not cfg.mc.resume and d.exists():
+    with lock.exclusive(spec.directory, "Study"):
+        return _run_locked(cfg, spec, resume_hint)
+
+
+def _start_manifest(d: Path, spec: StudySpec, chunk: int, resume: bool) -> dict:
+    """The manifest this run continues (``resume``) or a new one; a fresh run deletes the old study's files."""
+    parts = sorted((d / store.PARTS).glob("*.parquet"))
+    if not resume:
         # A fresh run replaces an earlier study of the same identity (say so: --resume would keep its parts).
-        parts = list(d.glob(f"{store.PARTS}/*.parquet"))
         if parts and not (d / store.RESULTS).exists():
             info(f"Study {spec.study} has {len(parts)} chunk(s) stored from an unfinished run; starting over "
                  f"(--resume would continue from them)")
-        for f in [*parts, d / store.RESULTS, d / store.SUMMARY_JSON, d / store.SUMMARY_MD]:
+        for f in [*parts, d / store.RESULTS, d / store.SUMMARY_JSON, d / store.SUMMARY_MD, d / manifest.MANIFEST]:
             f.unlink(missing_ok=True)
-    d.mkdir(parents=True, exist_ok=True)
-    store.clean_temporaries(d)
-    store.write_text(d / store.CONFIG, OmegaConf.to_yaml(cfg, resolve=True))
-    store.write_json(d / store.IDENTITY, identity(cfg))
-    chunk = int(cfg.mc.chunk_size)
+        return manifest.new(spec.study, spec.runs, chunk)
+    try:
+        old = manifest.load(d)
+    except StudyError as e:
+        info(f"{e}; starting a new one: every stored part is recomputed")
+        old = None
+    if old is not None and (old["study"] != spec.study or old["runs"] != spec.runs):
+        info(f"{d / manifest.MANIFEST} belongs to study {old['study']} ({old['runs']} runs), not this one; "
+             f"starting a new one: every stored part is recomputed")
+        old = None
+    if old is None:
+        if parts:
+            info(f"Study {spec.study}: {len(parts)} stored part(s) are not in a manifest (written by an older fipwc "
+                 f"or copied in), so they cannot be verified; recomputing them")
+        return manifest.new(spec.study, spec.runs, chunk)
+    if old["chunk_size"] != chunk and old["parts"]:
+        info(f"Study {spec.study} was started with mc.chunk_size={old['chunk_size']} ({len(old['parts'])} part(s) "
+             f"stored); continuing with that chunk size rather than {chunk} (it changes no number)")
+    elif old["chunk_size"] != chunk:
+        old["chunk_size"] = chunk
+    old["results"] = None
+    return old
+
+
+def _verified_parts(d: Path, spec: StudySpec, m: dict) -> set[int]:
+    """The chunks whose parts the manifest lists with the expected run range and a matching SHA-256; every
+    other listed part is dropped from ``m`` and recomputed, saying why."""
+    chunk = m["chunk_size"]
     n_chunks = -(-spec.runs // chunk)
-    todo = [c for c in range(n_chunks) if not (cfg.mc.resume and store.part_path(d, c).exists())]
+    good, dropped = set(), []
+    expected = {store.part_path(d, c).name: c for c in range(n_chunks)}
+    for name, e in list(m["parts"].items()):
+        c = expected.get(name)
+        runs = _chunk_runs(c, chunk, spec.runs) if c is not None else None
+        if runs is None or (e["first"], e["stop"], e["rows"]) != (int(runs[0]), int(runs[-1]) + 1, len(runs)):
+            why = f"{name} is not a part of this study's chunking"
+        else:
+            why = manifest.mismatch(store.part_path(d, c), e["sha256"])
+        if why:
+            del m["parts"][name]
+            dropped.append(why)
+        else:
+            good.add(c)
+    for why in dropped:
+        info(f"Study {spec.study}: {why}; recomputing it")
+    unlisted = [p.name for p in (d / store.PARTS).glob("*.parquet") if p.name not in m["parts"]]
+    if unlisted and m["parts"]:
+        info(f"Study {spec.study}: {len(unlisted)} part file(s) not in its manifest (a run killed as it wrote "
+             f"them, or copied in): {', '.join(sorted(unlisted)[:3])}; recomputing them")
+    return good
+
+
+def _read_verified_part(d: Path, c: int, spec: StudySpec, m: dict) -> pd.DataFrame:
+    path = store.part_path(d, c)
+    e = m["parts"].get(path.name)
+    why = manifest.mismatch(path, e and e["sha256"])
+    if why:
+        raise StudyError(f"study {spec.study}: {why} (changed while this run held the study's lock?); "
+                         f"rerun with --resume to recompute it")
+    t = store.read_table(path)
+    meta = t.schema.metadata or {}
+    if meta.get(manifest.META_STUDY) != spec.study.encode():
+        raise StudyError(f"{path} was written by another study ({meta.get(manifest.META_STUDY)!r}); delete it and "
+                         f"rerun with --resume")
+    df = t.to_pandas()
+    store.check_rows(df, path, spec.study, e["first"], e["stop"])
+    return df
+
+
+def _run_locked(cfg: DictConfig, spec: StudySpec, resume_hint: str) -> Path:
+    from fipwc_cli.progress import progress_bar
+
+    d = spec.directory
+    ident = identity(cfg)
+    stored, why = stored_state(d, ident)
+    resume = bool(cfg.mc.resume)
+    if not cfg.mc.get("rerun", False):
+        if stored is not None:
+            # Safe to reuse: the folder is keyed by a hash of everything that changes a number, and
+            # results.parquet matches the manifest written after it, so the study is complete.
+            info(f"Reusing the stored study {spec.study} ({spec.runs} runs, complete): {d}; "
+                 f"pass --rerun (mc.rerun=true) to recompute it")
+            _refresh_summary(d, stored, int(cfg.mc.bootstrap))
+            return d
+        if why is not None:
+            info(f"The stored study {spec.study} is not used: {why}; rebuilding it from its verified parts "
+                 f"(any other part is recomputed)")
+            resume = True
+    sc = scenario_from_cfg(cfg)
+    ctrl = controller_from_cfg(cfg, sc)
+    d.mkdir(parents=True, exist_ok=True)
+    store.clean_temporaries(d)  # only this process writes the study (its lock): these are a dead run's
+    m = _start_manifest(d, spec, int(cfg.mc.chunk_size), resume)
+    (d / store.RESULTS).unlink(missing_ok=True)
+    store.write_text(d / store.CONFIG, OmegaConf.to_yaml(cfg, resolve=True))
+    store.write_json(d / store.IDENTITY, ident)
+    done_chunks = _verified_parts(d, spec, m) if resume else set()
+    manifest.save(d, m)
+    chunk = m["chunk_size"]
+    if chunk != int(cfg.mc.chunk_size):
+        cfg = cfg.copy()
+        OmegaConf.update(cfg, "mc.chunk_size", chunk, force_add=True)
+    n_chunks = -(-spec.runs // chunk)
+    todo = [c for c in range(n_chunks) if c not in done_chunks]
     steps = sc.sim.steps
     workers = min(int(cfg.mc.workers), len(todo)) if todo else 1
     with progress_bar(f"{spec.controller} / {spec.scenario}", total=spec.runs * steps,
                       enabled=bool(cfg.mc.progress)) as advance, _sigint_after_chunk() as sig:
-        done = sorted(set(range(n_chunks)) - set(todo))
-        advance(sum(len(_chunk_runs(c, chunk, spec.runs)) for c in done) * steps)
+        advance(sum(len(_chunk_runs(c, chunk, spec.runs)) for c in done_chunks) * steps)
 
-        def stop(c_done: int) -> None:
-            raise Interrupted(f"study {spec.study} stopped with {c_done}/{n_chunks} chunks written; "
-                                   f"to continue, {resume_hint}")
+        def stop() -> None:
+            raise Interrupted(f"study {spec.study} stopped with {len(m['parts'])}/{n_chunks} chunks written; "
+                              f"to continue, {resume_hint}")
+
+        def record(c: int, entry: dict) -> None:
+            m["parts"][store.part_path(d, c).name] = entry
+            manifest.save(d, m)
 
         if workers <= 1:
             for c in todo:
                 runs = _chunk_runs(c, chunk, spec.runs)
                 res = rollout(ctrl, sc, spec.seed, runs, on_step=lambda k, n=len(runs): advance(n))
-                store.write_table(store.part_path(d, c), batch_frame(res, spec, sc))
+                record(c, _write_part(d, c, runs, batch_frame(res, spec, sc), spec))
                 if sig["hit"] and c != todo[-1]:
-                    stop(len(done) + todo.index(c) + 1)
+                    stop()
         else:
-            _run_parallel(cfg, todo, workers, chunk, spec, steps, advance, sig, stop)
-    frames = [store.read_part(store.part_path(d, c)) for c in range(n_chunks)]
+            _run_parallel(cfg, todo, workers, chunk, spec, steps, advance, sig, stop, record)
+    frames = [_read_verified_part(d, c, spec, m) for c in range(n_chunks)]
     df = pd.concat(frames, ignore_index=True)
-    # Summaries first, results last: results.parquet under its name means the study is complete.
-    summ = study_summary(df, int(cfg.mc.bootstrap))
-    store.write_json(d / store.SUMMARY_JSON, summ)
-    store.write_text(d / store.SUMMARY_MD, summary_markdown(summ))
-    store.write_table(d / store.RESULTS, df)
+    store.check_rows(df, d / store.RESULTS, spec.study, 0, spec.runs)  # runs 0..N-1, each exactly once
+    # Summaries first, results, then the manifest naming them: a study is complete once all three match.
+    _write_summary(d, m, df, int(cfg.mc.bootstrap))
+    store.write_table(d / store.RESULTS, df, {manifest.META_STUDY: spec.study.encode(),
+                                              manifest.META_FIRST: b"0", manifest.META_STOP: str(spec.runs).encode()})
+    m["results"] = manifest.entry(d / store.RESULTS, len(df))
+    manifest.save(d, m)
     return d
 
 
-def _run_parallel(cfg, todo, workers, chunk, spec, steps, advance, sig, stop) -> None:
+def _run_parallel(cfg, todo, workers, chunk, spec, steps, advance, sig, stop, record) -> None:
     import multiprocessing as mp
-    import os
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     threads = max(1, int(os.environ.get("FIPWC_THREADS", os.cpu_count() or 1)) // workers)
     cfg_yaml = OmegaConf.to_yaml(cfg, resolve=True)
     # spawn, not fork: torch and numba keep thread pools that do not survive a fork.
-    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as ex:
+    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_die_with_parent,
+                             initargs=(os.getpid(),)) as ex:
         pending = {ex.submit(_run_chunk, cfg_yaml, c, threads) for c in todo}
-        finished = 0
         while pending:
             done, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
             for f in done:
-                c = f.result()
-                finished += 1
+                c, entry = f.result()
+                record(c, entry)
                 advance(len(_chunk_runs(c, chunk, spec.runs)) * steps)
             if sig["hit"] and pending:
                 for f in pending:
                     f.cancel()
-                wait(pending)
-                written = sum(store.part_path(spec.directory, c).exists() for c in range(-(-spec.runs // chunk)))
-                stop(written)
+                for f in wait(pending).done:
+                    if not f.cancelled() and f.exception() is None:
+                        record(*f.result())
+                stop()

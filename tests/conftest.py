@@ -12,14 +12,31 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 
 
+def timeout_scale() -> float:
+    """How much slower than an idle machine this one is now: the 1-minute load per core (at least 1), times
+    ``FIPWC_TEST_TIMEOUT_SCALE`` if set. CLI timeouts are multiplied by it, so a loaded machine (a load of 12
+    on 2 cores) gives a slow correct run more time instead of failing it."""
+    try:
+        load = os.getloadavg()[0]
+    except (OSError, AttributeError):
+        load = 0.0
+    return max(1.0, load / (os.cpu_count() or 1)) * float(os.environ.get("FIPWC_TEST_TIMEOUT_SCALE") or 1.0)
+
+
+def scaled(seconds: float) -> float:
+    """A test timeout of ``seconds`` on an idle machine, scaled by :func:`timeout_scale`."""
+    return seconds * timeout_scale()
+
+
 def run_cli(args: list[str], cwd: Path, timeout: float = 300, env: dict | None = None
             ) -> subprocess.CompletedProcess:
-    """Run ``fipwc ARGS`` in a subprocess (a real process: real Hydra, real exit codes)."""
+    """Run ``fipwc ARGS`` in a subprocess (a real process: real Hydra, real exit codes); ``timeout`` is for an
+    idle machine and is scaled by the load (:func:`scaled`)."""
     e = {**os.environ, "PYTHONUNBUFFERED": "1"}
     e.pop("HYDRA_FULL_ERROR", None)
     e.update(env or {})
     return subprocess.run([sys.executable, "-m", "fipwc_cli.cli", *args], cwd=cwd, env=e, capture_output=True,
-                          text=True, timeout=timeout)
+                          text=True, timeout=scaled(timeout))
 
 
 @pytest.fixture

@@ -6,11 +6,11 @@ Read-only and Parquet/JSON only: the report renders from it, ``fipwc studies`` l
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 
+from fipwc_cli.errors import StudyError
 from fipwc_cli.results import store
 
 
@@ -25,7 +25,10 @@ def studies_in(src: Path) -> dict[str, Path]:
     for f in sorted(src.rglob(store.RESULTS)):
         found.setdefault(f.parent.name, f.parent)
     for ptr in sorted(src.rglob("study_dir.txt")):
-        d = Path(ptr.read_text().strip())
+        try:
+            d = Path(ptr.read_text(encoding="utf-8").strip())
+        except (OSError, ValueError):
+            raise StudyError(f"{ptr} cannot be read as a study pointer (damaged); remove it") from None
         if (d / store.RESULTS).exists():
             found.setdefault(d.name, d)
         else:
@@ -40,7 +43,7 @@ def load_identities(studies: dict[str, Path]) -> dict[str, dict]:
         f = d / store.IDENTITY
         if not f.exists():
             raise store.StudyError(f"study {d} has no {store.IDENTITY}, so its config is unknown; rerun it")
-        out[sid] = json.loads(f.read_text())
+        out[sid] = store.read_json(f, "study identity")
     return out
 
 
@@ -56,20 +59,33 @@ class StoredStudy:
     runs: int | None  # the study's planned runs (from its identity)
     mean: float | None  # mean reward (complete studies only)
     date: datetime  # when it was last written
+    problem: str | None = None  # why its files cannot be read (a damaged _identity.json or _summary.json)
 
 
 def _stored(d: Path) -> StoredStudy:
-    ident = json.loads((d / store.IDENTITY).read_text()) if (d / store.IDENTITY).is_file() else {}
+    problem = None
+    try:
+        ident = store.read_json(d / store.IDENTITY, "study identity")
+    except StudyError as e:
+        ident, problem = {}, str(e)
     complete = (d / store.RESULTS).is_file() and (d / store.SUMMARY_JSON).is_file()
-    summ = json.loads((d / store.SUMMARY_JSON).read_text()) if complete else {}
+    try:
+        summ = store.read_json(d / store.SUMMARY_JSON, "study summary") if complete else {}
+        mean = (summ.get("reward") or {}).get("mean") if isinstance(summ.get("reward"), dict) else None
+        if complete and not isinstance(mean, int | float):
+            raise StudyError(f"{d / store.SUMMARY_JSON} has no reward mean (damaged); rerun the study's `fipwc mc` "
+                             f"command to rewrite it")
+    except StudyError as e:
+        summ, mean, problem = {}, None, problem or str(e)
+    runs = ident.get("runs")
     stamp = (d / store.RESULTS) if complete else d
     # The folder name is <controller>-<scenario>-<hash>; the summary names them exactly when there is one.
     parts = d.name.rsplit("-", 2)
-    return StoredStudy(study=d.name, directory=d, complete=complete,
-                       controller=summ.get("controller") or (parts[0] if len(parts) == 3 else None),
-                       scenario=summ.get("scenario") or (parts[1] if len(parts) == 3 else None),
-                       runs=ident.get("runs"), mean=(summ.get("reward") or {}).get("mean"),
-                       date=datetime.fromtimestamp(stamp.stat().st_mtime))
+    name = lambda k, i: summ.get(k) if isinstance(summ.get(k), str) else (parts[i] if len(parts) == 3 else None)  # noqa: E731
+    return StoredStudy(study=d.name, directory=d, complete=complete and problem is None,
+                       controller=name("controller", 0), scenario=name("scenario", 1),
+                       runs=runs if isinstance(runs, int) and not isinstance(runs, bool) else None, mean=mean,
+                       date=datetime.fromtimestamp(stamp.stat().st_mtime), problem=problem)
 
 
 def list_studies(studies_dir: Path) -> list[StoredStudy]:

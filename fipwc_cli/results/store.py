@@ -7,22 +7,23 @@ Layout of a study folder::
     _config.yaml         # the resolved config that produced it (written first)
     _identity.json       # the part of it that determines the numbers
     _summary.json, _summary.md
+    _manifest.json       # each part's run range, rows and SHA-256, and results.parquet's (written last)
 
 Names starting with ``_`` (and ``.``) are skipped by pyarrow's dataset discovery, so
 ``pandas.read_parquet(study_folder)`` returns exactly the study's rows, and an empty frame for an
 unfinished study rather than part of it.
 
-Every file is written to ``.<name>.tmp-<pid>`` and renamed into place, so a file
-that exists under its final name is complete. A killed study leaves only whole
-parts (and perhaps a stray temporary, hidden from readers, cleaned on resume).
+Every file is written to ``.<name>.tmp-<pid>``, fsynced and renamed into place
+(:mod:`fipwc_cli.results.atomic`), so a file that exists under its final name is complete. A killed study
+leaves only whole parts (and perhaps a stray temporary, hidden from readers, cleaned on resume).
+``_manifest.json`` (:mod:`fipwc_cli.results.manifest`) records every part's run range, row count and SHA-256
+and those of results.parquet; :func:`read_results` uses a study only if they match.
 """
 
 
 from __future__ import annotations
 
 import json
-import os
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from fipwc_cli.errors import StudyError
+from fipwc_cli.results import manifest
+from fipwc_cli.results.atomic import atomic_write, write_json, write_text  # noqa: F401 - the store's writers
 from fipwc_cli.results.schema import SCHEMA
 
 RESULTS = "results.parquet"
@@ -39,32 +42,15 @@ CONFIG = "_config.yaml"
 IDENTITY = "_identity.json"
 SUMMARY_JSON = "_summary.json"
 SUMMARY_MD = "_summary.md"
-STUDY_FILES = (RESULTS, CONFIG, IDENTITY, SUMMARY_JSON, SUMMARY_MD)
+STUDY_FILES = (RESULTS, CONFIG, IDENTITY, SUMMARY_JSON, SUMMARY_MD, manifest.MANIFEST)
 
 
-def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    """Call ``write(tmp)`` then rename tmp → path (same directory, so the rename is atomic)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
-def write_text(path: Path, text: str) -> None:
-    atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"))
-
-
-def write_json(path: Path, obj) -> None:
-    write_text(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
-
-
-def write_table(path: Path, df: pd.DataFrame) -> None:
-    """Write a results frame with the fixed schema (raises if a column is missing or non-finite)."""
+def write_table(path: Path, df: pd.DataFrame, metadata: dict[bytes, bytes] | None = None) -> None:
+    """Write a results frame with the fixed schema (raises if a column is missing or non-finite); ``metadata``
+    is added to the Parquet schema metadata (the study id and run range, :mod:`.manifest`)."""
     table = pa.Table.from_pandas(df, schema=SCHEMA, preserve_index=False)
+    if metadata:
+        table = table.replace_schema_metadata({**(table.schema.metadata or {}), **metadata})
     atomic_write(path, lambda p: pq.write_table(table, p))
 
 
@@ -77,8 +63,9 @@ def clean_temporaries(study_dir: Path) -> None:
         p.unlink(missing_ok=True)
 
 
-def read_part(path: Path) -> pd.DataFrame:
-    """Read one part; raises :class:`StudyError` if it is corrupt or has the wrong schema."""
+def read_table(path: Path) -> pa.Table:
+    """Read one part or results file as a table; :class:`StudyError` if it is corrupt or its columns are not
+    the results schema's (names and types)."""
     try:
         t = pq.read_table(path)
     except Exception as e:
@@ -86,15 +73,81 @@ def read_part(path: Path) -> pd.DataFrame:
                          f"--resume to recompute it") from None
     if t.schema.names != SCHEMA.names:
         raise StudyError(f"{path} does not have the fipwc results schema; delete it and rerun with --resume")
-    return t.to_pandas()
+    bad = [f"{f.name} ({f.type}, not {SCHEMA.field(f.name).type})" for f in t.schema
+           if _plain(f.type) != SCHEMA.field(f.name).type]
+    if bad:
+        raise StudyError(f"{path} has column(s) of the wrong type: {', '.join(bad[:3])}; it was not written by "
+                         f"fipwc: delete it and rerun the study")
+    return t
+
+
+def _plain(t: pa.DataType) -> pa.DataType:
+    return pa.string() if pa.types.is_large_string(t) else t  # pandas may write strings as large_string
+
+
+def read_part(path: Path) -> pd.DataFrame:
+    """Read one part; raises :class:`StudyError` if it is corrupt or has the wrong schema."""
+    return read_table(path).to_pandas()
+
+
+def read_json(path: Path, what: str = "file") -> dict:
+    """A JSON object from ``path``; :class:`StudyError` naming the file if it is missing or garbage."""
+    try:
+        obj = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise StudyError(f"{path} is missing; rerun the study's `fipwc mc` command to rewrite it") from None
+    except (OSError, ValueError):
+        obj = None
+    if not isinstance(obj, dict):
+        raise StudyError(f"{path} is not a valid {what} (damaged JSON); rerun the study's `fipwc mc` command "
+                         f"(mc.rerun=true) to rewrite it")
+    return obj
+
+
+def planned_runs(study_dir: Path) -> int:
+    """The runs the study's identity asks for; :class:`StudyError` naming ``_identity.json`` if unreadable."""
+    ident = read_json(study_dir / IDENTITY, "study identity")
+    runs = ident.get("runs")
+    if not isinstance(runs, int) or isinstance(runs, bool) or runs <= 0:
+        raise StudyError(f"{study_dir / IDENTITY} has no valid 'runs' (got {runs!r}); rerun the study")
+    return runs
+
+
+def check_rows(df: pd.DataFrame, path: Path, study: str, first: int, stop: int) -> None:
+    """Runs ``first .. stop-1`` appear exactly once and in order, all of study ``study``; else StudyError."""
+    runs = df["run"].to_numpy()
+    if len(runs) != stop - first or not np.array_equal(runs, np.arange(first, stop)):
+        raise StudyError(f"{path} holds {len(runs)} rows that are not runs {first}..{stop - 1} each once "
+                         f"(a foreign, truncated or mixed file); delete it and rerun the study")
+    ids = df["study"].unique()
+    if len(ids) and (len(ids) != 1 or ids[0] != study):
+        raise StudyError(f"{path} holds rows of study {ids[0]!r}, not {study!r} (a foreign file); delete it "
+                         f"and rerun the study")
 
 
 def read_results(study_dir: Path) -> pd.DataFrame:
-    """All runs of a finished study, sorted by run."""
+    """All runs of a finished study, sorted by run, once verified: results.parquet's SHA-256 matches the
+    manifest, it holds runs 0..N-1 exactly once (N from ``_identity.json``), all of this study."""
+    study_dir = Path(study_dir)
     f = study_dir / RESULTS
     if not f.exists():
         raise StudyError(f"{study_dir} has no results.parquet (unfinished study); rerun it with --resume")
-    return read_part(f)
+    t = read_table(f)
+    m = manifest.load(study_dir)
+    if m is None:
+        raise StudyError(f"{study_dir} has no {manifest.MANIFEST}, so {f.name} cannot be verified (written by an "
+                         f"older fipwc, or damaged); rerun the study's `fipwc mc` command with --rerun")
+    why = manifest.mismatch(f, (m.get("results") or {}).get("sha256"))
+    if why:
+        raise StudyError(f"{f}: {why}; it is not used: rerun the study's `fipwc mc` command (with --resume "
+                         f"it is rebuilt from its verified parts)")
+    runs = planned_runs(study_dir)
+    df = t.to_pandas()
+    if len(df) != runs:
+        raise StudyError(f"{f} holds {len(df)} rows but its study has runs={runs} ({study_dir / IDENTITY}); "
+                         f"it is incomplete or foreign: rerun the study")
+    check_rows(df, f, m["study"], 0, runs)
+    return df
 
 
 def finite_check(df: pd.DataFrame) -> None:
