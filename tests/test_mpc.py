@@ -120,6 +120,16 @@ def test_forced_solver_failure_hands_over_to_the_law_and_is_counted():
     assert ctrl.run_stats()["solver_failures"].sum() > 0 and np.all(np.isfinite(r.reward))
 
 
+def test_drift_handover_latches_to_the_law_and_stops_solving():
+    sc = scenario(0.3, "paper")
+    rec = Recorder(build_mpc({"name": "mpc", "horizon": 20, "replan": 5, "drift_handover": 1e-6}, sc))
+    rollout(rec, sc, 1000, np.arange(2))
+    st = rec.ctrl.run_stats()
+    assert st["drift_handover"].all()
+    np.testing.assert_array_equal(st["solves"], [1, 1])  # the solve at step 0, before any drift was inferred
+    assert len(rec.u) == sc.sim.steps
+
+
 # ------------------------------------------------------------------ the model and the plant inputs
 def test_prediction_model_is_the_projects_rk4_step():
     import casadi as ca
@@ -201,6 +211,7 @@ def test_presets_give_every_key_and_build():
     ({"plant": "adaptive", "adaptive": {"iterations": 0}}, r"controller.adaptive: .*iterations"),
     ({"gain": 3}, r"unknown key\(s\) \['gain'\]"),
     ({"max_solve_time": 0}, r"max_solve_time must be a positive"),
+    ({"drift_handover": -0.1}, r"drift_handover must be a positive speed"),
 ])
 def test_bad_config_raises_one_line_naming_the_value(change, match):
     with pytest.raises(ControllerError, match=match) as e:

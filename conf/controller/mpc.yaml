@@ -11,7 +11,7 @@ name: mpc
 label: null               # name in results; null: mpc
 plant: nominal            # prediction model's k1, k2, b1, b2, b3: nominal | adaptive (issue 21's online estimate) | true (an oracle; see mpc_oracle.yaml)
 model: nonlinear          # nonlinear: the RK4 step; linear: its Jacobian at x = 0 (the LQR check)
-horizon: 50               # steps of dt = 0.01 s (0.5 s)
+horizon: 30               # steps of dt = 0.01 s (0.3 s; the sweep in docs/experiments/mpc_floor.md)
 hold: 5                   # steps each planned force is held (piecewise constant over 0.05 s); divides horizon
 replan: 5                 # steps between solves (≤ horizon); the plan is applied open loop in between
 forecast: mean            # OU samples ahead from the last inferred one: mean (a^j y), hold (y), none (0)
@@ -22,7 +22,8 @@ base: none                # none: plan the force; nonlinear: plan a correction o
 delta_max: null           # N: bound on that correction (base: nonlinear only); null: none
 warm_start: true          # start each solve from the last plan shifted; false: from a rollout of the nonlinear law
 solver: sqpmethod         # CasADi nlpsol plugin: sqpmethod (SQP with qrqp) or ipopt
-solver_options: {}        # merged over the defaults of mpc.py SOLVER_DEFAULTS (e.g. {max_iter: 10}, or {ipopt.tol: 1e-8})
+solver_options: {max_iter: 10}  # merged over the defaults of mpc.py SOLVER_DEFAULTS (e.g. {max_iter: 10}, or {ipopt.tol: 1e-8})
 max_solve_time: null      # s wall clock: slower solves are handed over (breaks bit-for-bit reproducibility); null: none
+drift_handover: 0.05      # m/s: once the inferred |y_ż| exceeds it, the nonlinear law for the rest of the run; null: never
 handover_params: null     # the handover law's 10 coefficients; null: conf/controller/nonlinear.yaml
 adaptive: {}              # controller=adaptive options for its filter (plant: adaptive), e.g. {meas_std: [...]}

@@ -9,7 +9,7 @@ name: mpc_hybrid
 label: null
 plant: nominal
 model: nonlinear
-horizon: 50
+horizon: 30
 hold: 5
 replan: 5
 forecast: mean
@@ -22,5 +22,6 @@ warm_start: true
 solver: sqpmethod
 solver_options: {max_iter: 10}
 max_solve_time: null
+drift_handover: null
 handover_params: null
 adaptive: {}

@@ -43,7 +43,10 @@ itself) is always feasible; with a force limit, |law(x_j) + δ| ≤ F_max holds 
 **Handover.** A solve that fails (the solver's status, an exception, a non-finite plan) or that takes longer than
 ``max_solve_time`` seconds (wall clock; null: no limit, which keeps results reproducible bit for bit) hands the
 steps up to the next re-plan to the nonlinear law (``handover_params``; null: conf/controller/nonlinear.yaml), and
-is counted per run (:meth:`MPCController.run_stats`, ``solver_failures``). A study never aborts on it.
+is counted per run (:meth:`MPCController.run_stats`, ``solver_failures``). A study never aborts on it. With
+``drift_handover`` [m/s] set, a run whose inferred ż sample |ŷ_ż| once exceeds it is handed to the nonlinear law for
+the rest of the episode (as ``controller=adaptive`` does): past the links' critical drift no near-upright rest state
+exists, and the law's posture loses less there than the short-horizon plan (docs/experiments/mpc_floor.md).
 
 Each run is solved on its own, from its own warm start, so a run gives the same result in any chunk size.
 """
@@ -93,6 +96,7 @@ DEFAULTS: dict[str, Any] = {
     "solver": "sqpmethod",
     "solver_options": {},
     "max_solve_time": None,
+    "drift_handover": None,
     "handover_params": None,
     "adaptive": {},
 }
@@ -132,6 +136,7 @@ class MPCConf:
     solver: str = "sqpmethod"  # sqpmethod | ipopt (any CasADi nlpsol plugin)
     solver_options: dict[str, Any] = field(default_factory=dict)
     max_solve_time: float | None = None  # s; slower solves are handed over (null: no limit)
+    drift_handover: float | None = None  # m/s; once the inferred |y_ż| exceeds it, the law for the rest of the run
     handover_params: dict[str, float] | None = None  # null: conf/controller/nonlinear.yaml
     adaptive: dict[str, Any] = field(default_factory=dict)  # options of the adaptive filter (plant: adaptive)
 
@@ -294,7 +299,8 @@ class MPCController:
     """The MPC of the module docstring over a chunk of runs (per-run plans, warm starts and counts)."""
 
     def __init__(self, *, problem: _Problem, plant: str, nominal: np.ndarray, sc, law: NonlinearLaw, replan: int,
-                 warm_start: bool, max_solve_time: float | None, adaptive=None, name: str = "mpc") -> None:
+                 warm_start: bool, max_solve_time: float | None, adaptive=None, drift: float | None = None,
+                 name: str = "mpc") -> None:
         self.name = name
         self.problem = problem
         self.plant = plant
@@ -307,6 +313,7 @@ class MPCController:
         self.replan = int(replan)
         self.warm = bool(warm_start)
         self.max_solve_time = max_solve_time
+        self.drift = drift
         self.adaptive = adaptive
         self.y0 = sc.disturbance.initial(1)[0].copy()
         self.bound_theta: np.ndarray | None = None
@@ -333,18 +340,27 @@ class MPCController:
         self.sol: list[np.ndarray | None] = [None] * n
         self.lam: list[tuple[np.ndarray, np.ndarray] | None] = [None] * n
         self.failures = np.zeros(n, dtype=np.int64)
+        self.latched = np.zeros(n, dtype=bool)
         self.solves = np.zeros(n, dtype=np.int64)
         self.solve_time = np.zeros(n)
         self.solve_time_max = np.zeros(n)
         self.last_status: list[str] = [""] * n
+        self._solve_log: list[float] = []
         if self.adaptive is not None:
             self.adaptive.reset(n)
 
     def run_stats(self) -> dict[str, np.ndarray]:
         """Per-run counts of the current chunk: ``solver_failures`` (solves handed to the law), ``solves``,
-        ``solve_time_s`` (total wall time of the solves) and ``solve_time_max_s``."""
+        ``drift_handover`` (handed to the law for good), ``solve_time_s`` (total wall time of the solves) and
+        ``solve_time_max_s``."""
         return {"solver_failures": self.failures.copy(), "solves": self.solves.copy(),
-                "solve_time_s": self.solve_time.copy(), "solve_time_max_s": self.solve_time_max.copy()}
+                "drift_handover": self.latched.copy(), "solve_time_s": self.solve_time.copy(),
+                "solve_time_max_s": self.solve_time_max.copy()}
+
+    @property
+    def solve_times(self) -> np.ndarray:
+        """Wall time of every solve of the current chunk, in order [s] (the benchmark's figures)."""
+        return np.asarray(self._solve_log, dtype=float)
 
     # -- the plant input ---------------------------------------------------------------------------------
     def _theta(self) -> np.ndarray:
@@ -384,6 +400,10 @@ class MPCController:
         if k > 0:
             self._infer_y(x, theta)
             alive &= np.any(x != self.xprev, axis=1)  # a diverged run is frozen by the engine
+        if self.drift is not None:
+            self.latched |= np.abs(self.yhat[:, 0]) > self.drift
+            self.plan_ok[self.latched] = False
+            alive &= ~self.latched
         if k % self.replan == 0:
             trem = max(self.steps - k - self.problem.horizon, 0) * self.dt
             for i in np.flatnonzero(alive):
@@ -414,6 +434,7 @@ class MPCController:
             lam = None
         ok, wv, lg, lx, status, secs = pr.solve(p, w0, *(lam if lam is not None else (None, None)))
         self.solves[i] += 1
+        self._solve_log.append(secs)
         self.solve_time[i] += secs
         self.solve_time_max[i] = max(self.solve_time_max[i], secs)
         if self.max_solve_time is not None and secs > self.max_solve_time:
@@ -529,6 +550,11 @@ def build_mpc(conf: dict[str, Any], sc) -> MPCController:
     aw = c["angle_weight"]
     if isinstance(aw, bool) or not isinstance(aw, int | float) or not (math.isfinite(aw) and aw >= 0):
         raise ControllerError(f"controller.angle_weight must be a non-negative number, got {aw!r}")
+    drift = c["drift_handover"]
+    if drift is not None and (isinstance(drift, bool) or not isinstance(drift, int | float) or not drift > 0
+                              or not math.isfinite(drift)):
+        raise ControllerError(f"controller.drift_handover must be a positive speed in m/s or null, got {drift!r}; "
+                              "e.g. controller.drift_handover=0.05")
     dm = c["delta_max"]
     if dm is not None and (isinstance(dm, bool) or not isinstance(dm, int | float) or not dm > 0
                            or not math.isfinite(dm)):
@@ -605,4 +631,4 @@ def build_mpc(conf: dict[str, Any], sc) -> MPCController:
     label = c["label"] or kind
     return MPCController(problem=problem, plant=plant, nominal=nominal, sc=sc, law=law, replan=replan,
                          warm_start=c["warm_start"], max_solve_time=None if mst is None else float(mst),
-                         adaptive=adaptive, name=str(label))
+                         adaptive=adaptive, drift=None if drift is None else float(drift), name=str(label))
