@@ -1,5 +1,5 @@
 seed: 0
-threads: null
+threads: 1
 out_dir: /tmp/cmp10k
 plant:
   m_t: 0.019
@@ -60,6 +60,7 @@ sim:
     diverged_reward: -10000000.0
 controller:
   name: pd
+  label: null
   gains:
     kp_phi: -1.013
     kd_phi: -0.05049
@@ -152,6 +153,7 @@ compare:
   - ddpg
   - best
   - nonlinear
+  - adaptive
   - zero
   - lqr
   scenarios:

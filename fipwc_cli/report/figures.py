@@ -218,42 +218,96 @@ def learning_curve(run_dir: Path, path: Path, x_label: str = "training transitio
     return _save(fig, path)
 
 
-def reward_ecdf(results: pd.DataFrame, path: Path) -> Path:
-    """Empirical CDF of the episode reward per controller, one panel per scenario, on a symlog axis."""
+SCENARIO_TITLES = {"paper": "with d_ż (the paper's scenario)", "no_zdot": "without d_ż", "none": "no disturbance"}
+LINESTYLES = ("-", "--", "-.", ":")
+MARKERS = ("o", "s", "^", "v", "D", "P", "X", "*")
+
+
+def _styles(controllers: list[str], learned: set[str]) -> dict[str, dict]:
+    """One style per controller, the same in every panel: its own colour, line style and marker, so curves that
+    coincide (a residual on its base law) stay visible; learned policies are drawn thicker, on top."""
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    return {c: {"color": colors[j % len(colors)], "ls": LINESTYLES[j % len(LINESTYLES)],
+                "marker": MARKERS[j % len(MARKERS)], "lw": 2.2 if c in learned else 1.4,
+                "zorder": 3 if c in learned else 2}
+            for j, c in enumerate(controllers)}
+
+
+def _scenario_title(s: str) -> str:
+    base, _, extra = s.partition("+")
+    return SCENARIO_TITLES.get(base, base) + (f" [{extra}]" if extra else "")
+
+
+def reward_ecdf(results: pd.DataFrame, path: Path, names: dict[str, str] | None = None,
+                learned: set[str] | None = None) -> Path:
+    """Empirical CDF of the episode reward per controller, one panel per scenario, on a symlog axis.
+    ``names`` maps labels to the names the tables use; ``learned`` lists the learned policies' labels."""
+    names, learned = names or {}, learned or set()
     scen = list(dict.fromkeys(results["scenario"]))
-    fig, axes = plt.subplots(1, len(scen), figsize=(PAPER_SIZE[0] * 0.85 * len(scen), PAPER_SIZE[1]),
+    ctrls = sorted(results["controller"].unique())
+    st = _styles(ctrls, learned)
+    fig, axes = plt.subplots(1, len(scen), figsize=(PAPER_SIZE[0] * 0.85 * len(scen), PAPER_SIZE[1] * 1.25),
                              squeeze=False, sharey=True)
     for ax, s in zip(axes[0], scen, strict=True):
         g = results[results["scenario"] == s]
-        styles = ("-", "--", "-.", ":")  # curves that coincide (a residual on its base law) stay visible
-        for j, (c, gc) in enumerate(g.groupby("controller", sort=True)):
+        for c, gc in g.groupby("controller", sort=True):
             r = np.sort(gc["reward"].to_numpy())
-            ax.step(r, np.arange(1, len(r) + 1) / len(r), where="post", ls=styles[j % len(styles)],
-                    label=f"{c} ({int(gc['diverged'].sum())} diverged)")
+            y = np.arange(1, len(r) + 1) / len(r)
+            sty = st[c]
+            ax.step(r, y, where="post", color=sty["color"], ls=sty["ls"], lw=sty["lw"], zorder=sty["zorder"],
+                    label=f"{names.get(c, c)} ({int(gc['diverged'].sum())} diverged)")
+            # Markers at quantiles staggered per controller: curves that coincide still show each marker.
+            j = ctrls.index(c)
+            q = (np.arange(1, 8) + j / len(ctrls)) / 8.5
+            marks = np.clip((q * (len(r) - 1)).astype(int), 0, len(r) - 1)
+            ax.plot(r[marks], y[marks], ls="none", marker=sty["marker"], ms=4, color=sty["color"],
+                    zorder=sty["zorder"])
         ax.set_xscale("symlog", linthresh=1.0)
-        ax.set(xlabel="episode reward (symlog)", title=f"scenario: {s}")
+        ax.set(xlabel="episode reward (symlog; higher is better)", title=_scenario_title(s))
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="upper left", title="controller (runs that diverged)", title_fontsize=7)
     axes[0][0].set_ylabel("share of runs with reward ≤ x")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    # The legend sits below the panels, off the data; markers are added to the handles.
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color=st[c]["color"], ls=st[c]["ls"], lw=st[c]["lw"], marker=st[c]["marker"], ms=4)
+               for c, _ in results.groupby("controller", sort=True) if c in set(results[results["scenario"] == scen[0]]
+                                                                               ["controller"])]
+    fig.legend(handles, labels, loc="lower center", ncol=min(4, len(labels)), fontsize=7,
+               title="controller (runs that diverged, first panel)", title_fontsize=7, bbox_to_anchor=(0.5, -0.02))
+    fig.tight_layout(rect=(0, 0.16, 1, 1))
     return _save(fig, path)
 
 
-def reward_vs_stiffness(results: pd.DataFrame, path: Path) -> Path:
-    """Reward against the sampled k1 and k2 (N/m) per controller, one row per scenario: which draws are hard."""
+def reward_vs_stiffness(results: pd.DataFrame, path: Path, names: dict[str, str] | None = None,
+                        learned: set[str] | None = None, bins: int = 16) -> Path:
+    """Median reward against the sampled k1 and k2 (N/m) per controller, in bins of equal counts, one row per
+    scenario: which draws are hard (weak springs: the open-loop-unstable draws). Medians of binned runs, not a
+    cloud of points, so six controllers stay readable in one panel."""
+    names, learned = names or {}, learned or set()
     scen = list(dict.fromkeys(results["scenario"]))
-    fig, axes = plt.subplots(len(scen), 2, figsize=(PAPER_SIZE[0] * 1.6, PAPER_SIZE[1] * len(scen)),
+    ctrls = sorted(results["controller"].unique())
+    st = _styles(ctrls, learned)
+    fig, axes = plt.subplots(len(scen), 2, figsize=(PAPER_SIZE[0] * 1.6, PAPER_SIZE[1] * len(scen) + 0.8),
                              squeeze=False, sharey="row")
     for row, s in zip(axes, scen, strict=True):
         g = results[results["scenario"] == s]
         for ax, k in zip(row, ("k1", "k2"), strict=True):
+            edges = np.unique(np.quantile(g[k], np.linspace(0, 1, bins + 1)))
             for c, gc in g.groupby("controller", sort=True):
-                ax.scatter(gc[k], gc["reward"], s=3, alpha=0.4, label=c)
+                idx = np.clip(np.searchsorted(edges, gc[k].to_numpy(), side="right") - 1, 0, len(edges) - 2)
+                centre = [np.median(gc[k].to_numpy()[idx == b]) for b in range(len(edges) - 1) if (idx == b).any()]
+                med = [np.median(gc["reward"].to_numpy()[idx == b]) for b in range(len(edges) - 1) if (idx == b).any()]
+                sty = st[c]
+                ax.plot(centre, med, color=sty["color"], ls=sty["ls"], lw=sty["lw"], marker=sty["marker"], ms=4,
+                        zorder=sty["zorder"], label=names.get(c, c))
             ax.set_yscale("symlog", linthresh=1.0)
-            ax.set(xlabel=f"sampled {k} [N/m]", title=f"{s}: reward vs {k}")
+            ax.set(xlabel=f"sampled {k} [N/m] (bins of equal run counts)", title=f"{_scenario_title(s)}: vs {k}")
             ax.grid(alpha=0.3)
-        row[0].set_ylabel("episode reward (symlog)")
-        row[1].legend(fontsize=7, markerscale=3, loc="lower right")
-    fig.tight_layout()  # keeps the top row's x labels off the bottom row's titles
+        row[0].set_ylabel("median episode reward (symlog)")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(4, len(labels)), fontsize=7, bbox_to_anchor=(0.5, 0.0))
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
     return _save(fig, path)
 
 

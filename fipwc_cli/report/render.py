@@ -92,10 +92,13 @@ def render_figures(df: pd.DataFrame, out: Path, tdir: Path) -> list[tuple[str, s
 
     fdir = out / "figures"
     made: list[tuple[str, str]] = []
+    law = tables.laws(df)
+    names = {c: tables.controller_name(c, law[c]) for c in law}  # the tables' names, not internal labels
+    learned = {c for c in law if tables.kind(law[c]) == "drl"}
     made.append(("Reward distributions (ECDF, symlog axis)",
-                 F.reward_ecdf(df, fdir / "reward_ecdf.png").relative_to(out).as_posix()))
+                 F.reward_ecdf(df, fdir / "reward_ecdf.png", names, learned).relative_to(out).as_posix()))
     made.append(("Reward against the sampled k1 and k2",
-                 F.reward_vs_stiffness(df, fdir / "reward_vs_k.png").relative_to(out).as_posix()))
+                 F.reward_vs_stiffness(df, fdir / "reward_vs_k.png", names, learned).relative_to(out).as_posix()))
     metas = sorted(tdir.glob("*.json")) if tdir.is_dir() else []
     ou_done = False
     for mf in metas:
@@ -158,7 +161,9 @@ def readme(df, shown, pr, figs, studies, limits: set | None = None) -> str:
              "Files: [table1.md](table1.md), [table1.csv](table1.csv) (full precision), "
              "[table1.tex](table1.tex).", "",
              "## Paired comparisons", "",
-             "mean(A−B) is the mean over runs of reward_A − reward_B, with its 95% bootstrap CI.", "",
+             "mean(A−B) is the mean over runs of reward_A − reward_B, with its 95% bootstrap CI. A is the challenger "
+             "and B its baseline (a learned policy against a classical law, else a later row of Table 1 against an "
+             "earlier one), so a positive mean(A−B) means A is better.", "",
              tables.markdown(tables.paired_display(pr)) if len(pr) else "none", "",
              "## Figures", "",
              "The angle, force and motion figures of each study show its representative run: the run whose "

@@ -48,20 +48,24 @@ def base_scenario(scenario: str) -> str:
     return scenario.split("+", 1)[0]
 
 
-def row_label(controller: str, scenario: str, law: str) -> str:
-    """The row's name: the law's title, with the label when it is not the law's own (``PD (stiff_pd)``);
-    ``PD (tuned)`` for a ``fipwc tune`` preset; ``DRL (label)`` for a learned policy."""
+def controller_name(controller: str, law: str) -> str:
+    """A controller's name in tables and figures: the law's title, with the label when it is not the law's own
+    (``PD (stiff_pd)``); ``PD (tuned)`` for a ``fipwc tune`` preset; ``DRL (label)`` for a learned policy."""
     learned, title = law_kind(law)
     if controller in NAMES:
-        name = NAMES[controller]
-    elif learned:
-        name = f"DRL ({controller})"
-    elif controller == law:
-        name = title
-    elif controller == f"{law}_tuned":
-        name = f"{title} (tuned)"
-    else:
-        name = f"{title} ({controller})"
+        return NAMES[controller]
+    if learned:
+        return f"DRL ({controller})"
+    if controller == law:
+        return title
+    if controller == f"{law}_tuned":
+        return f"{title} (tuned)"
+    return f"{title} ({controller})"
+
+
+def row_label(controller: str, scenario: str, law: str) -> str:
+    """The row's name: :func:`controller_name` and the scenario (``PD no d_ż``, ``PD [unbounded]``)."""
+    name = controller_name(controller, law)
     extra = scenario.split("+", 1)[1] if "+" in scenario else ""
     return name + SCENARIO_TEXT.get(base_scenario(scenario), f" {base_scenario(scenario)}") + \
         (f" [{extra}]" if extra else "")
@@ -108,13 +112,17 @@ def table1(results: pd.DataFrame, resamples: int = 2000) -> pd.DataFrame:
 
 def paired(results: pd.DataFrame, resamples: int = 2000) -> pd.DataFrame:
     """For each scenario and pair of controllers (A, B): mean of (reward_A − reward_B) over the same runs,
-    its 95% bootstrap CI, and the share of runs where A scores higher than B."""
+    its 95% bootstrap CI, and the share of runs where A scores higher than B. A is the challenger and B its
+    baseline: a learned policy minus a classical law, or a later row of Table 1 minus an earlier one (PD
+    first), so a positive difference always reads "A is better than B"."""
     rows = []
     law = laws(results)
     for scen, g in results.groupby("scenario", sort=False):
         wide = g.pivot(index="run", columns="controller", values="reward")
-        ctrls = sorted(wide.columns, key=lambda c: _order_key(c, scen, law[c]))
-        for a, b in combinations(ctrls, 2):
+        # Each pair as (A, B) = (the challenger, its baseline): B is the classical law where one is learned,
+        # else the one earlier in Table 1's order (PD first). mean(A−B) > 0 means A scores higher (better).
+        ctrls = sorted(wide.columns, key=lambda c: (kind(law[c]) == "drl", _order_key(c, scen, law[c])))
+        for b, a in combinations(ctrls, 2):
             both = wide[[a, b]].dropna()
             diff = (both[a] - both[b]).to_numpy()
             if len(diff) == 0:
