@@ -93,7 +93,7 @@ class FIPWCEnv(gym.Env):
       ``make_vec`` added, without a bump.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 100}  # per instance: 1 / sim.dt (100 at 0.01 s)
 
     def __init__(self, plant: PlantParams | str | dict | None = None,
                  disturbance: OUDisturbance | str | dict | None = None,
@@ -106,6 +106,8 @@ class FIPWCEnv(gym.Env):
         self.scenario = sc
         self.nominal, self.disturbance, self.uncertainty = sc.plant, sc.disturbance, sc.uncertainty
         self.sim, self.reward_spec = sc.sim, sc.reward
+        # Videos play in real time: one frame per simulation step.
+        self.metadata = {**type(self).metadata, "render_fps": max(1, round(1.0 / self.sim.dt))}
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode

@@ -320,3 +320,9 @@ def test_render_geometry_matches_the_lagrangian_kinematics():
         assert T_draw == pytest.approx(T_model, rel=1e-7)
     g = geometry(np.zeros(6), p)
     np.testing.assert_allclose(g["tip"], [0.0, p.l + p.L])
+
+
+def test_render_fps_follows_the_time_step():
+    """Issue 24: a video of the env plays in real time (it played at half speed at 50 fps and 100 steps/s)."""
+    assert make().unwrapped.metadata["render_fps"] == 100
+    assert make(sim=SimParams(dt=0.02)).unwrapped.metadata["render_fps"] == 50
