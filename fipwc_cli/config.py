@@ -163,6 +163,7 @@ class TrainConf:
     eval_runs: int = 200  # MC runs per evaluation (batch engine, paper scenario)
     eval_seed: int = 10_000  # evaluation study seed, disjoint from training and from `fipwc mc`'s
     checkpoint_freq: int = 20_000  # env steps between checkpoints
+    keep_checkpoints: int = 2  # the newest checkpoints kept (each holds the model and the replay buffer)
     resume: bool = False
     overwrite: bool = False  # replace an existing run folder (otherwise an existing run is refused)
     progress: bool = True
@@ -176,6 +177,8 @@ class CompareConf:
     controllers: list[str] = field(default_factory=lambda: ["pd", "ddpg", "best", "nonlinear", "adaptive", "zero",
                                                             "lqr"])
     scenarios: list[str] = field(default_factory=lambda: ["no_zdot", "paper"])  # disturbance presets
+    # learned methods over several training seeds: method -> comma list of run folders (globs) or shipped:NAME
+    seeds: dict[str, str] = field(default_factory=dict)
     from_dir: str | None = None  # re-render from Parquet studies only (a report or any folder of studies)
     allow_mixed: bool = False  # allow studies whose configs differ beyond controller and scenario
     figures: bool = True

@@ -4,7 +4,8 @@ n_envs: 64                # envs stepped together: > 1 uses the batched FIPWCVec
 eval_freq: 100000         # transitions between evaluations on fixed seeds (validation seed below)
 eval_runs: 200            # MC runs per evaluation (batch engine, all disturbances on)
 eval_seed: 10000          # evaluation seed, disjoint from training episodes and from `fipwc mc`
-checkpoint_freq: 1000000  # transitions between checkpoints (model + replay buffer)
+checkpoint_freq: 1000000  # transitions between checkpoints (model + replay buffer); one is also written at the end
+keep_checkpoints: 2       # the newest checkpoints kept (older ones are removed)
 resume: false             # continue from the last checkpoint in the run folder
 overwrite: false          # replace an existing run of the same agent and seed (otherwise it is refused)
 progress: true

@@ -20,12 +20,19 @@ MLP is evaluated for all candidates at once with batched matrix products (no tor
 Every ``eval_every`` generations the mean θ is saved as an SB3 TD3 model (the same file format as
 DDPG/TD3/SAC, so ``fipwc evaluate``, ``controller=policy`` and ``compare`` load it alike) and scored
 on the validation seed with the batch engine; the best is ``best_model.zip``.
+
+Each evaluation is one checkpoint (:mod:`fipwc_cli.train.checkpoints`, ``ckpt_<generation>``): the optimizer
+state, the mean θ's model, and the run's logs with the new validation row and, if it is the best, the new best
+model, written as one atomic folder and then copied into the run folder. The best is chosen on the full-precision
+mean kept in the checkpoint, not the CSV's 6 decimals. SIGINT/SIGTERM stop after the current generation with a
+checkpoint (:mod:`fipwc_cli.train.signals`).
 """
 
 from __future__ import annotations
 
 import json
 import pickle
+import shutil
 import time
 from pathlib import Path
 
@@ -35,10 +42,11 @@ from omegaconf import DictConfig, OmegaConf
 from fipwc_cli import logs
 from fipwc_cli import policy_inputs as feats
 from fipwc_cli.controllers.mlp import ACTS, MLP
-from fipwc_cli.errors import ConfigError
-from fipwc_cli.results.store import atomic_write, write_text
+from fipwc_cli.errors import ConfigError, Interrupted
+from fipwc_cli.results.store import write_text
 from fipwc_cli.sim.population import evaluate as evaluate_population
 from fipwc_cli.sim.scenario import Scenario, variant
+from fipwc_cli.train import checkpoints
 
 ES_DEFAULTS = {
     "method": "openai",  # openai (antithetic ES + Adam) or cma (CMA-ES, for small policies)
@@ -185,7 +193,7 @@ def save_model(model, path: Path) -> None:
 # ------------------------------------------------------------------------------------------------
 # the search methods
 # ------------------------------------------------------------------------------------------------
-CHECKPOINT = "es_state.pkl"
+STATE = "state.pkl"  # in a checkpoint folder: the optimizer, the generation and numpy's global state
 
 
 class OpenAIES:
@@ -245,10 +253,12 @@ def make_optimizer(s: dict, theta: np.ndarray, seed: int):
 # ------------------------------------------------------------------------------------------------
 # the training loop
 # ------------------------------------------------------------------------------------------------
-def train_es(cfg: DictConfig, d: Path, resume: bool, progress: bool = True) -> dict:
-    """Run the ES of ``cfg`` in run folder ``d`` (created by the caller); returns train_info fields."""
+def train_es(cfg: DictConfig, d: Path, ckpt: tuple[Path, int] | None, progress: bool = True) -> dict:
+    """Run the ES of ``cfg`` in run folder ``d`` (created by the caller, its logs restored from ``ckpt`` when
+    resuming); returns train_info fields."""
     from fipwc_cli.builders import action_function, policy_from_model, scenario_from_cfg
-    from fipwc_cli.train.evaluation import append_evaluation, best_so_far, score, write_baselines
+    from fipwc_cli.train.evaluation import append_evaluation, score, write_baselines
+    from fipwc_cli.train.signals import stop_on_signals
     from fipwc_cli.train.vecenv import TRAIN_STREAM_BASE
 
     s = es_settings(cfg)
@@ -260,37 +270,65 @@ def train_es(cfg: DictConfig, d: Path, resume: bool, progress: bool = True) -> d
     scs = [variant(sc, n) for n in a.scenarios]
     stream = TRAIN_STREAM_BASE + int(cfg.seed)
     R = int(s["runs"])
-    ck = d / "checkpoints" / CHECKPOINT
+    keep = int(cfg.train.keep_checkpoints)
     opt = make_optimizer(s, init_theta(shapes, np.random.default_rng([int(cfg.seed), 7])), int(cfg.seed))
-    gen0 = 0
-    if resume and ck.exists():
-        with ck.open("rb") as fh:
+    gen0, best, best_gen = 0, -np.inf, None
+    if ckpt is not None:
+        path, gen0 = ckpt
+        with (path / STATE).open("rb") as fh:
             st = pickle.load(fh)
         opt, gen0 = st["optimizer"], int(st["generation"])
         np.random.set_state(st["numpy_global"])  # noqa: NPY002 - cma samples from numpy's global generator
+        meta = checkpoints.read_state(path)
+        best = -np.inf if meta.get("best") is None else float(meta["best"])
+        best_gen = meta.get("best_step")
+        if (path / "model.zip").is_file():
+            checkpoints.publish(path / "model.zip", d / "model.zip")
         logs.info(f"Resuming {d.name} from generation {gen0}.")
-    csv = d / "evaluations.csv"
-    best = best_so_far(csv)
     if gen0 == 0:
         write_baselines(cfg, sc, d)
     steps = sc.sim.steps
 
-    def evaluate(th: np.ndarray, gen: int) -> float:
-        nonlocal best
-        model = to_sb3(th, cfg, sc, shapes)
-        reward, div, means = score(policy_from_model(model, sc), cfg, sc)
-        mean, _ = append_evaluation(csv, gen, reward, div, means)
-        save_model(model, d / "model.zip")
-        if mean > best:
-            best = mean
-            save_model(model, d / "best_model.zip")
+    def checkpoint(gen: int, th: np.ndarray | None) -> float | None:
+        """Checkpoint ``gen``; with ``th``, validate it first: its row, model and (if best) best model go into the
+        checkpoint with the optimizer state, then into the run folder. Returns the validation mean."""
+        nonlocal best, best_gen
+        model = row = None
+        improved = False
+        if th is not None:
+            model = to_sb3(th, cfg, sc, shapes)
+            row = score(policy_from_model(model, sc), cfg, sc)
+            improved = float(row[0].mean()) > best
+
+        def write_state(tmp: Path) -> None:
+            with (tmp / STATE).open("wb") as fh:
+                state = np.random.get_state()  # noqa: NPY002 - cma's sampler state, for --resume
+                pickle.dump({"optimizer": opt, "generation": gen, "numpy_global": state}, fh)
+            if model is not None:
+                model.save(tmp / "model.zip")
+
+        def amend(snap: Path) -> None:
+            if row is not None:
+                append_evaluation(snap / "evaluations.csv", gen, *row)
+            if improved:
+                shutil.copyfile(snap.parent / "model.zip", snap / "best_model.zip")
+
+        mean = None if row is None else float(row[0].mean())
+        if improved:
+            best, best_gen = mean, gen
+        path = checkpoints.save(d, gen, write_state, {"best": None if best == -np.inf else best,
+                                                      "best_step": best_gen}, keep, amend)
+        for name in ("model.zip", "run/best_model.zip", "run/evaluations.csv"):
+            if (path / name).is_file() and (name == "model.zip" or improved or name.endswith(".csv")):
+                checkpoints.publish(path / name, d / Path(name).name)
         return mean
 
     t0 = time.perf_counter()
     gens = int(s["generations"])
     from fipwc_cli.progress import progress_bar
 
-    with progress_bar(f"ES {d.name}: generations", gens - gen0, enabled=progress) as advance:
+    with progress_bar(f"ES {d.name}: generations", gens - gen0, enabled=progress) as advance, \
+            stop_on_signals("the current generation") as flag:
         for g in range(gen0, gens):
             cands = opt.ask()
             runs = np.arange(g * R, (g + 1) * R, dtype=np.int64)
@@ -308,21 +346,19 @@ def train_es(cfg: DictConfig, d: Path, resume: bool, progress: bool = True) -> d
                     f.write("generation,fit_mean,fit_best,seconds\n")
                 f.write(f"{g + 1},{fit.mean():.4f},{fit.max():.4f},{time.perf_counter() - t0:.1f}\n")
             if (g + 1) % int(s["eval_every"]) == 0 or g + 1 == gens:
-                val = evaluate(opt.theta, g + 1)
-
-                def _w(p, gg=g + 1):
-                    with open(p, "wb") as fh:
-                        state = np.random.get_state()  # noqa: NPY002 - cma's sampler state, for --resume
-                        pickle.dump({"optimizer": opt, "generation": gg, "numpy_global": state}, fh)
-
-                atomic_write(ck, _w)
+                val = checkpoint(g + 1, opt.theta)
                 logs.info(f"generation {g + 1}/{gens}: training fitness {fit.mean():.1f}, "
                           f"validation mean {val:.1f} (best {best:.1f})")
+            elif flag:
+                checkpoint(g + 1, None)
             advance(1)
+            if flag and g + 1 < gens:
+                raise Interrupted(f"training stopped by {flag.name} after generation {g + 1} of {gens}; checkpoint "
+                                  f"saved in {d / 'checkpoints'}; to continue, rerun the same command with --resume")
     theta = opt.theta
     write_text(d / "theta.json", json.dumps({"shapes": shapes, "theta": theta.tolist()}))
     # Totals over the whole run: a resumed run adds to what the earlier sessions recorded.
-    prev = json.loads((d / "train_info.json").read_text()) if resume and (d / "train_info.json").exists() else {}
+    prev = json.loads((d / "train_info.json").read_text()) if ckpt and (d / "train_info.json").exists() else {}
     ran = max(0, gens - gen0)
     return {"generations": max(gens, gen0), "resumed_from": gen0,
             "wall_seconds": round(float(prev.get("wall_seconds") or 0.0) + time.perf_counter() - t0, 2),

@@ -4,7 +4,8 @@ The run folder is ``<train.out_dir>/<agent.name>-seed<seed>`` and holds::
 
     config.yaml           resolved config of the run
     model.zip             final model;  best_model.zip: best periodic evaluation
-    checkpoints/          ckpt_<steps>_steps.zip + replay buffers (for --resume)
+    checkpoints/          ckpt_<steps>/: model, replay buffer and the logs at that step, one atomic folder
+                          (fipwc_cli/train/checkpoints.py; --resume continues from the newest)
     evaluations.csv       periodic evaluation on fixed seeds (batch MC engine, paper reward)
     monitor-*.csv         training episodes (rewards as shaped by the training aids)
     progress.csv, tb/     SB3 logs (CSV and TensorBoard)
@@ -13,12 +14,17 @@ The run folder is ``<train.out_dir>/<agent.name>-seed<seed>`` and holds::
 
 Training episodes redraw the plant and the disturbances at every reset, as in
 the paper. Evaluation always uses the paper's reward and divergence rule.
+
+Faults (README "Robustness"): one process trains a run folder at a time (a second is refused, naming the
+first's pid). A checkpoint is written every ``train.checkpoint_freq`` decisions and at the end of training
+(``train.keep_checkpoints`` are kept). SIGINT and SIGTERM stop the run after the current step with a checkpoint,
+whatever disposition was inherited (``nohup``). ``--resume`` continues from the newest checkpoint, restoring the
+logs as they were then; without a checkpoint, or on a finished run whose target is not larger, it is refused.
 """
 
 from __future__ import annotations
 
 import json
-import re
 import shutil
 import time
 from pathlib import Path
@@ -26,13 +32,13 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from fipwc_cli import logs
-from fipwc_cli.errors import ConfigError
+from fipwc_cli.errors import ConfigError, Interrupted
+from fipwc_cli.results import lock
 from fipwc_cli.results.store import atomic_write, write_json, write_text
+from fipwc_cli.train import checkpoints
 from fipwc_cli.train.algos import trainer_class
 from fipwc_cli.train.checks import check_train_config, resolve_device
 from fipwc_cli.train.sb3_model import make_model
-
-CKPT = re.compile(r"ckpt_(\d+)_steps\.zip$")
 
 
 def run_dir(cfg: DictConfig) -> Path:
@@ -88,7 +94,7 @@ def make_vec_env(cfg: DictConfig, d: Path):
     return DummyVecEnv([make_env(cfg, d, i) for i in range(int(cfg.train.n_envs))])
 
 
-def mc_eval_callback(cfg: DictConfig, d: Path, total: int):
+def mc_eval_callback(cfg: DictConfig, d: Path, total: int, best: float | None = None):
     """An SB3 callback that evaluates the current actor with the batch MC engine on fixed seeds."""
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -103,7 +109,8 @@ def mc_eval_callback(cfg: DictConfig, d: Path, total: int):
         def __init__(self) -> None:
             super().__init__()
             self.next_eval = freq
-            self.best = best_so_far(csv)
+            self.best = best_so_far(csv) if best is None else best
+            self.best_step = None
 
         def _on_training_start(self) -> None:
             self.next_eval = (self.num_timesteps // freq + 1) * freq
@@ -120,14 +127,14 @@ def mc_eval_callback(cfg: DictConfig, d: Path, total: int):
             ctrl = policy_from_model(self.model, sc)
             reward, div, means = score(ctrl, cfg, sc)
             self.model.policy.set_training_mode(False)
+            mean = float(reward.mean())
+            if mean > self.best:  # the best model first, then the row naming it (a checkpoint holds both)
+                self.best, self.best_step = mean, int(self.num_timesteps)
+                atomic_write(d / "best_model.zip", lambda p: self.model.save(p))
             mean, med = append_evaluation(csv, self.num_timesteps, reward, div, means)
             self.logger.record("eval/mean_reward", mean)
             self.logger.record("eval/median_reward", med)
             self.logger.record("eval/diverged", int(div.sum()))
-            if mean > self.best:
-                self.best = mean
-                self.model.save(d / "best_model.tmp.zip")
-                (d / "best_model.tmp.zip").replace(d / "best_model.zip")
             return mean
 
     return _CB()
@@ -187,30 +194,89 @@ def progress_callback(total: int, enabled: bool):
 
 
 def check_run_folder(cfg: DictConfig) -> None:
-    """Refuse, before anything is written, a device that is not there or an existing run that was not
-    meant to be replaced (one-line :class:`ConfigError`)."""
+    """Refuse, before anything is written, a device that is not there, an existing run that was not meant to
+    be replaced, contradictory options, and a ``--resume`` with nothing to continue (one-line :class:`ConfigError`)."""
     resolve_device(cfg.train.device)
+    if int(cfg.train.get("keep_checkpoints", 2)) < 1:
+        raise ConfigError(f"train.keep_checkpoints must be a positive integer, got {cfg.train.keep_checkpoints}")
     d = run_dir(cfg)
+    if cfg.train.overwrite and cfg.train.resume:
+        raise ConfigError(f"--resume continues run {d} and --overwrite replaces it: pass one of them")
     if d.exists() and any(d.iterdir()) and not (cfg.train.overwrite or cfg.train.resume):
         raise ConfigError(f"run folder {d} exists: use --resume to continue it or --overwrite to replace it")
+    if not cfg.train.resume:
+        return
+    ck = checkpoints.latest(d)
+    if ck is None:
+        old = checkpoints.legacy(d) or sorted((d / "checkpoints").glob("es_state.pkl"))
+        why = (f"only checkpoints of an older fipwc ({old[-1].name}), which cannot be verified" if old
+               else "no complete checkpoint")
+        raise ConfigError(f"cannot resume {d}: it has {why}; drop --resume and pass --overwrite to start over")
+    total, unit = target(cfg)
+    if ck[1] >= total and finished(d, ck[1]):
+        raise ConfigError(f"run {d} has finished {ck[1]:,} {unit} and the target is {total:,}: pass a larger "
+                          f"target (--steps, or agent.es.generations for agent=es) to extend it")
+
+
+def finished(d: Path, steps: int) -> bool:
+    """Run ``d`` ended normally at ``steps`` (its train_info.json, written last, records that length)."""
+    try:
+        info = json.loads((d / "train_info.json").read_text())
+    except (OSError, ValueError):
+        return False
+    done = info.get("total_timesteps", info.get("generations")) if isinstance(info, dict) else None
+    return isinstance(done, int) and done >= steps and (d / "model.zip").is_file()
+
+
+def target(cfg: DictConfig) -> tuple[int, str]:
+    """The run's length and its unit: decisions (SB3 learners) or generations (ES)."""
+    if cfg.agent.algo == "es":
+        from fipwc_cli.train.es import es_settings
+
+        return int(es_settings(cfg)["generations"]), "generations"
+    return int(cfg.agent.total_timesteps), "decisions"
 
 
 def latest_checkpoint(d: Path) -> tuple[Path, int] | None:
-    found = [(p, int(m.group(1))) for p in (d / "checkpoints").glob("ckpt_*_steps.zip")
-             if (m := CKPT.search(p.name))]
-    return max(found, key=lambda t: t[1]) if found else None
+    return checkpoints.latest(d)
 
 
-def save_checkpoint(model, d: Path, steps: int) -> Path:
-    ck = d / "checkpoints"
-    ck.mkdir(parents=True, exist_ok=True)
-    # Buffer first, model last: a checkpoint is only "there" once its model zip exists.
-    model.save_replay_buffer(ck / f"ckpt_replay_buffer_{steps}_steps.pkl")
-    tmp = ck / f"ckpt_{steps}_steps.tmp.zip"
-    model.save(tmp)
-    final = ck / f"ckpt_{steps}_steps.zip"
-    tmp.replace(final)
-    return final
+def save_checkpoint(model, d: Path, steps: int, keep: int = 2, best: float | None = None,
+                    best_step: int | None = None) -> Path:
+    """Checkpoint ``ckpt_<steps>``: model and replay buffer (and the run's logs) in one atomic folder."""
+    def write(tmp: Path) -> None:
+        model.save(tmp / "model.zip")
+        if hasattr(model, "save_replay_buffer"):
+            model.save_replay_buffer(tmp / "replay_buffer.pkl")
+
+    return checkpoints.save(d, steps, write, {"best": _num(best), "best_step": best_step}, keep)
+
+
+def _num(v: float | None) -> float | None:
+    import math
+
+    return None if v is None or not math.isfinite(v) else float(v)
+
+
+def checkpoint_callback(cfg: DictConfig, d: Path, evalcb, flag):
+    """Every ``train.checkpoint_freq`` decisions a checkpoint; a SIGINT/SIGTERM flag stops ``learn``."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    freq, keep = int(cfg.train.checkpoint_freq), int(cfg.train.keep_checkpoints)
+
+    class _CK(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.next = (self.num_timesteps // freq + 1) * freq
+
+        def _on_step(self) -> bool:
+            if flag:
+                return False
+            if self.num_timesteps >= self.next:
+                self.next = (self.num_timesteps // freq + 1) * freq
+                save_checkpoint(self.model, d, int(self.num_timesteps), keep, evalcb.best, evalcb.best_step)
+            return True
+
+    return _CK()
 
 
 def _restore_noise(model, steps: int, n_envs: int) -> None:
@@ -222,33 +288,46 @@ def _restore_noise(model, steps: int, n_envs: int) -> None:
             n.calls = steps // n_envs
 
 
+def _empty(d: Path) -> None:
+    """Remove a run folder's content (not its lock)."""
+    for p in d.iterdir():
+        if p.name != lock.LOCK:
+            shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
+
+
 def train(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
     """Train ``cfg.agent`` and return the run folder (see module docstring)."""
-    import torch
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
-
     check_train_config(cfg)
+    check_run_folder(cfg)
+    d = run_dir(cfg)
+    d.mkdir(parents=True, exist_ok=True)
+    with lock.exclusive(d, "Training run", wait=False):
+        return _train_locked(cfg, d, hydra_dir)
+
+
+def _train_locked(cfg: DictConfig, d: Path, hydra_dir: Path | None) -> Path:
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList
+
+    from fipwc_cli.train.signals import stop_on_signals
+
     if int(cfg.train.torch_threads) > 0:
         torch.set_num_threads(int(cfg.train.torch_threads))
-    d = run_dir(cfg)
     total = int(cfg.agent.total_timesteps)
     n_envs = int(cfg.train.n_envs)
-    if cfg.agent.algo == "es":
-        from fipwc_cli.train.es import CHECKPOINT
-
-        es_state = d / "checkpoints" / CHECKPOINT
-        ckpt = (es_state, 0) if cfg.train.resume and es_state.is_file() else None
+    keep = int(cfg.train.keep_checkpoints)
+    ckpt = checkpoints.latest(d) if cfg.train.resume else None
+    if ckpt is None:
+        _empty(d)  # asked for (--overwrite), or a new run
+        state = {}
     else:
-        ckpt = latest_checkpoint(d) if cfg.train.resume else None
-    check_run_folder(cfg)
-    if cfg.train.resume and ckpt is None:
-        logs.info(f"No checkpoint in {d}/checkpoints; starting a fresh run.")
-    if ckpt is None and d.exists() and any(d.iterdir()):
-        shutil.rmtree(d)  # asked for (--overwrite, or --resume with nothing to resume from)
-    d.mkdir(parents=True, exist_ok=True)
+        for p in (d / checkpoints.FOLDER).glob(".ckpt_*"):  # a killed run's half-written checkpoint
+            shutil.rmtree(p, ignore_errors=True)
+        checkpoints.restore_run_files(d, ckpt[0])  # the logs as they were at the checkpoint: no duplicate rows
+        state = checkpoints.read_state(ckpt[0])
     write_text(d / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
     if cfg.agent.algo == "es":
-        return _train_es(cfg, d, hydra_dir)
+        return _train_es(cfg, d, hydra_dir, ckpt)
     env = make_vec_env(cfg, d)
     tb = str(d / "tb") if cfg.train.tensorboard else None
     if ckpt is None:
@@ -256,36 +335,38 @@ def train(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
         done = 0
     else:
         path, done = ckpt
-        model = trainer_class(cfg.agent.algo).load(path, env=env, device=resolve_device(cfg.train.device),
-                                                tensorboard_log=tb)
-        buf = path.with_name(f"ckpt_replay_buffer_{done}_steps.pkl")
-        if buf.exists():
-            model.load_replay_buffer(buf)
+        model = trainer_class(cfg.agent.algo).load(path / "model.zip", env=env,
+                                                   device=resolve_device(cfg.train.device), tensorboard_log=tb)
+        if (path / "replay_buffer.pkl").is_file():
+            model.load_replay_buffer(path / "replay_buffer.pkl")
         _restore_noise(model, done, n_envs)
         logs.info(f"Resuming {d.name} from {done:,} of {total:,} decisions (logs are appended to).")
     model.set_logger(make_logger(d, bool(tb)))
-    evalcb = mc_eval_callback(cfg, d, total)
-    ckcb = CheckpointCallback(save_freq=max(1, int(cfg.train.checkpoint_freq) // n_envs),
-                              save_path=str(d / "checkpoints"), name_prefix="ckpt", save_replay_buffer=True)
+    best = state.get("best")
+    evalcb = mc_eval_callback(cfg, d, total, best=-float("inf") if ckpt is not None and best is None else best)
+    evalcb.best_step = state.get("best_step")
     t0 = time.perf_counter()
     remaining = max(0, total - done)
-    try:
-        if remaining:
-            model.learn(total_timesteps=remaining, reset_num_timesteps=ckpt is None,
-                        callback=CallbackList([evalcb, ckcb, progress_callback(total, bool(cfg.train.progress))]),
-                        tb_log_name="run")
-    except KeyboardInterrupt:
-        steps = int(model.num_timesteps)
-        save_checkpoint(model, d, steps)
-        from fipwc_cli.errors import Interrupted
-
-        raise Interrupted(f"training interrupted at {steps:,} decisions; checkpoint saved in {d / 'checkpoints'}; "
-                               f"to continue, rerun the same command with --resume") from None
+    with stop_on_signals("the current step") as flag:
+        try:
+            if remaining:
+                model.learn(total_timesteps=remaining, reset_num_timesteps=ckpt is None,
+                            callback=CallbackList([evalcb, checkpoint_callback(cfg, d, evalcb, flag),
+                                                   progress_callback(total, bool(cfg.train.progress))]),
+                            tb_log_name="run")
+        except KeyboardInterrupt:
+            flag.signum = 2
+        if flag:
+            steps = int(model.num_timesteps)
+            save_checkpoint(model, d, steps, keep, evalcb.best, evalcb.best_step)
+            raise Interrupted(f"training stopped by {flag.name} at {steps:,} decisions; checkpoint saved in "
+                              f"{d / 'checkpoints'}; to continue, rerun the same command with --resume") from None
     wall = time.perf_counter() - t0
     if remaining:
         evalcb.evaluate()  # the final model, after its last update
-    model.save(d / "model.tmp.zip")
-    (d / "model.tmp.zip").replace(d / "model.zip")
+    # The end of training leaves a checkpoint too, so --resume with a larger target extends a finished run.
+    final = save_checkpoint(model, d, int(model.num_timesteps), keep, evalcb.best, evalcb.best_step)
+    checkpoints.publish(final / "model.zip", d / "model.zip")
     if not (d / "best_model.zip").exists():
         shutil.copyfile(d / "model.zip", d / "best_model.zip")
     # A resumed run adds its wall time to the earlier sessions' (the file is rewritten at every end).
@@ -306,12 +387,12 @@ def train(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
     return d
 
 
-def _train_es(cfg: DictConfig, d: Path, hydra_dir: Path | None) -> Path:
+def _train_es(cfg: DictConfig, d: Path, hydra_dir: Path | None, ckpt: tuple[Path, int] | None) -> Path:
     import torch
 
     from fipwc_cli.train.es import train_es
 
-    info = train_es(cfg, d, resume=bool(cfg.train.resume), progress=bool(cfg.train.progress))
+    info = train_es(cfg, d, ckpt, progress=bool(cfg.train.progress))
     info = {"agent": cfg.agent.name, "algo": "es", "seed": int(cfg.seed), **info, "device": "cpu",
             "torch": torch.__version__}
     write_json(d / "train_info.json", info)

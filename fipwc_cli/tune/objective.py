@@ -178,19 +178,10 @@ def _trial_log(path: Path):
 
 
 def _keep_last_checkpoint(d: Path) -> None:
-    """Delete all but the newest SB3 checkpoint (a replay buffer each: tens of MB)."""
-    from fipwc_cli.train.run import CKPT, latest_checkpoint
+    """Delete all but the newest checkpoint (a replay buffer each: tens of MB)."""
+    from fipwc_cli.train.checkpoints import prune
 
-    last = latest_checkpoint(d)
-    if last is None:
-        return
-    for p in (d / "checkpoints").iterdir():
-        m = CKPT.search(p.name)
-        step = int(m.group(1)) if m else None
-        if p.name.startswith("ckpt_replay_buffer_"):
-            step = int(p.name.split("_")[3])
-        if step is not None and step != last[1]:
-            p.unlink(missing_ok=True)
+    prune(d, 1)
 
 
 def make_objective(cfg: DictConfig, params: list[Param], study_dir: Path):

@@ -70,3 +70,48 @@ def test_workers_die_with_a_sigkilled_parent(tmp_path):
     for k in left:  # do not leave them behind if the test fails
         os.kill(k, signal.SIGKILL)
     assert not left, f"orphans left running: {left}"
+
+
+TRAIN = ["train", "agent.total_timesteps=40000", "agent.learning_starts=100", "agent.actor_layers=[8]",
+         "agent.critic_layers=[8]", "agent.batch_size=16", "agent.gradient_steps=1", "agent.actor_warmup=0",
+         "train.n_envs=4", "train.eval_freq=100000", "train.eval_runs=2", "train.checkpoint_freq=100000",
+         "agent.buffer_size=5000", "sim.duration=0.5", "train.tensorboard=false", "--no-progress", "threads=1"]
+
+
+def _ignore_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # as nohup, `cmd &` in a script, and some CI runners start it
+
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT under nohup"])
+def test_training_stops_on_sigterm_and_on_an_inherited_ignored_sigint_with_a_checkpoint(tmp_path, sig):
+    p = _popen(TRAIN, tmp_path, preexec_fn=_ignore_sigint if "nohup" in sig else None)
+    monitor = tmp_path / "outputs" / "models" / "ddpg-seed0" / "monitor-0.csv"
+    _wait_for(lambda: monitor.exists() and len(monitor.read_text().splitlines()) > 6, p, scaled(120))
+    p.send_signal(signal.SIGTERM if sig == "SIGTERM" else signal.SIGINT)
+    _, err = p.communicate(timeout=scaled(120))
+    assert p.returncode == 2, err
+    name = sig.split()[0]
+    assert f"training stopped by {name} at" in err and "checkpoint saved" in err and "Traceback" not in err, err
+    ckpts = list((monitor.parent / "checkpoints").glob("ckpt_*"))
+    assert len(ckpts) == 1 and (ckpts[0] / "model.zip").is_file() and (ckpts[0] / "replay_buffer.pkl").is_file()
+
+
+ES = ["train", "agent=es", "agent.es.generations=400", "agent.es.pairs=2", "agent.es.runs=40",
+      "agent.es.eval_every=3", "train.eval_runs=3", "sim.duration=1", "--no-progress", "threads=1"]
+
+
+def test_es_ctrl_c_saves_a_checkpoint_and_never_crashes(tmp_path):
+    """3 of 10 Ctrl-Cs of ES segfaulted in draw_runs (a KeyboardInterrupt raised while numba unboxed a generator);
+    the handler now only sets a flag. Signals at two moments: early (while the first generations run) and later."""
+    for k, delay in enumerate((0.0, 0.7)):
+        cwd = tmp_path / str(k)
+        cwd.mkdir()
+        p = _popen(ES, cwd)
+        log = cwd / "outputs" / "models" / "es-seed0" / "es_log.csv"
+        _wait_for(lambda log=log: log.exists() and len(log.read_text().splitlines()) >= 2, p, scaled(120))
+        time.sleep(delay)
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=scaled(120))
+        assert p.returncode == 2, (p.returncode, err)
+        assert "training stopped by SIGINT after generation" in err and "Traceback" not in err, err
+        assert list((log.parent / "checkpoints").glob("ckpt_*"))

@@ -82,7 +82,7 @@ def test_sigint_in_training_saves_a_checkpoint_and_resume_continues(cli):
     _, err = p.communicate(timeout=120)
     assert p.returncode != 0
     assert "checkpoint saved" in err and "--resume" in err, err
-    ckpts = list((run / "checkpoints").glob("ckpt_*_steps.zip"))
+    ckpts = list((run / "checkpoints").glob("ckpt_*"))  # one folder: model and replay buffer
     assert len(ckpts) == 1 and not (run / "model.zip").exists()
     steps = int(ckpts[0].name.split("_")[1])
     assert 0 < steps < 20000

@@ -1,0 +1,165 @@
+"""Fault injection on training (issue 23): kills while a checkpoint is written, resumes without a checkpoint or of
+a finished run, duplicated logs, two trainers, ES's best model against its validation rows (S3). Tiny runs."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from fipwc_cli.errors import ConfigError, UserError
+from fipwc_cli.train import checkpoints
+from fipwc_cli.train.run import check_run_folder, load_info, run_dir, train
+from fipwc_cli.validate import compose
+from tests.conftest import REPO
+
+TINY = ["agent.total_timesteps=320", "agent.learning_starts=100", "agent.actor_layers=[8]",
+        "agent.critic_layers=[8]", "agent.batch_size=32", "train.eval_freq=160", "train.eval_runs=4",
+        "train.checkpoint_freq=160", "sim.duration=1.0", "train.progress=false", "train.tensorboard=false",
+        "train.n_envs=4", "agent.buffer_size=2000"]
+TINY_ES = ["agent=es", "agent.es.generations=4", "agent.es.pairs=2", "agent.es.runs=3", "agent.es.eval_every=1",
+           "train.eval_runs=3", "sim.duration=0.5", "train.progress=false", "agent.actor_layers=[4]"]
+
+
+class Killed(BaseException):
+    pass
+
+
+def cfg(tmp_path, *extra, base=TINY):
+    return compose([*base, f"train.out_dir={tmp_path}", *extra])
+
+
+def _ckpts(d):
+    return [n for _, n in checkpoints.all_checkpoints(d)]
+
+
+def test_a_kill_while_a_checkpoint_is_written_leaves_the_last_complete_one(tmp_path, monkeypatch):
+    from stable_baselines3 import DDPG
+
+    real = DDPG.save_replay_buffer
+    calls = {"n": 0}
+
+    def dying(self, path):
+        calls["n"] += 1
+        if calls["n"] == 2:  # the second checkpoint: its model is written, its buffer half-way
+            with open(path, "wb") as f:
+                f.write(b"\x80\x04half a pickle")
+            raise Killed
+        return real(self, path)
+
+    with monkeypatch.context() as mp:
+        mp.setattr(DDPG, "save_replay_buffer", dying)
+        with pytest.raises(Killed):
+            train(cfg(tmp_path, "agent.total_timesteps=480"))
+    d = run_dir(cfg(tmp_path))
+    assert _ckpts(d) == [160]  # the half-written one is not under a checkpoint name
+    ev = pd.read_csv(d / "evaluations.csv")
+    assert ev["timesteps"].tolist() == [160, 320]  # the killed run had evaluated 320 already
+    train(cfg(tmp_path, "train.resume=true", "agent.total_timesteps=480"))
+    assert load_info(d)["resumed_from"] == 160 and _ckpts(d) == [320, 480]
+    # the log rows from after the checkpoint were dropped before the resumed run wrote its own: no duplicates
+    assert pd.read_csv(d / "evaluations.csv")["timesteps"].tolist() == [160, 320, 480]
+    steps = pd.read_csv(d / "progress.csv")["time/total_timesteps"]
+    assert steps.is_monotonic_increasing and steps.is_unique
+    assert not list((d / "checkpoints").glob(".*"))
+
+
+def test_resume_refusals_and_extending_a_finished_run(tmp_path):
+    d = run_dir(cfg(tmp_path))
+    d.mkdir(parents=True)
+    (d / "config.yaml").write_text("killed before its first checkpoint\n")
+    with pytest.raises(ConfigError, match="has no complete checkpoint; drop --resume and pass --overwrite"):
+        check_run_folder(cfg(tmp_path, "train.resume=true"))
+    with pytest.raises(ConfigError, match=r"--resume continues run .* and --overwrite replaces it"):
+        check_run_folder(cfg(tmp_path, "train.resume=true", "train.overwrite=true"))
+    train(cfg(tmp_path, "agent.total_timesteps=160", "train.overwrite=true", "train.keep_checkpoints=1"))
+    with pytest.raises(ConfigError, match=r"has finished 160 decisions and the target is 160: pass a larger"):
+        check_run_folder(cfg(tmp_path, "agent.total_timesteps=160", "train.resume=true"))
+    model = (d / "model.zip").read_bytes()
+    train(cfg(tmp_path, "train.resume=true", "train.keep_checkpoints=1"))  # 320 > 160: extends it
+    assert load_info(d)["resumed_from"] == 160 and (d / "model.zip").read_bytes() != model
+    assert _ckpts(d) == [320]  # keep_checkpoints=1
+    assert pd.read_csv(d / "evaluations.csv")["timesteps"].tolist() == [160, 320]
+
+
+HOLD = """
+import sys, time
+from pathlib import Path
+from fipwc_cli.results import lock
+with lock.exclusive(Path(sys.argv[1]), "Training run"):
+    print("held", flush=True)
+    time.sleep(30)
+"""
+
+
+def test_a_second_trainer_of_the_same_run_is_refused_naming_the_first(tmp_path):
+    d = run_dir(cfg(tmp_path))
+    p = subprocess.Popen([sys.executable, "-c", HOLD, str(d)], cwd=REPO, stdout=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "held"
+        with pytest.raises(UserError, match=rf"is being written by process {p.pid}"):
+            train(cfg(tmp_path, "train.overwrite=true"))
+    finally:
+        p.kill()
+        p.wait()
+
+
+def _members(path) -> dict[str, bytes]:
+    import zipfile
+
+    with zipfile.ZipFile(path) as z:
+        return {n: z.read(n) for n in z.namelist()}
+
+
+def _best_consistent(d):
+    """best_model.zip scores the best mean of evaluations.csv (the validation row names the model kept)."""
+    from fipwc_cli.builders import scenario_from_cfg
+    from fipwc_cli.train.evaluation import score
+    from tests.helpers import load_policy
+
+    c = compose([*TINY_ES])
+    sc = scenario_from_cfg(c)
+    reward, _, _ = score(load_policy(str(d / "best_model.zip"), sc.sim, sc.reward), c, sc)
+    ev = pd.read_csv(d / "evaluations.csv")
+    return round(float(reward.mean()), 6) == pytest.approx(ev["mean"].max(), abs=2e-6), ev
+
+
+@pytest.mark.parametrize("moment", ["in the checkpoint", "publishing"])
+def test_s3_es_best_model_and_its_validation_row_are_one_state(tmp_path, monkeypatch, moment):
+    full = train(cfg(tmp_path / "full", base=TINY_ES))
+    real_save, real_publish = checkpoints.save, checkpoints.publish
+    count = {"save": 0}
+
+    def save(d, steps, write_state, meta, keep, amend=None):
+        count["save"] += 1
+        if count["save"] == 3 and moment == "in the checkpoint":
+            def dying(snap):
+                amend(snap)
+                raise Killed
+            return real_save(d, steps, write_state, meta, keep, dying)
+        return real_save(d, steps, write_state, meta, keep, amend)
+
+    def publish(src, dest):
+        if count["save"] == 3 and dest.name == "evaluations.csv":
+            raise Killed  # the model and best model are in the run folder, the row naming them is not
+        return real_publish(src, dest)
+
+    with monkeypatch.context() as mp:
+        mp.setattr(checkpoints, "save", save)
+        if moment == "publishing":
+            mp.setattr(checkpoints, "publish", publish)
+        with pytest.raises(Killed):
+            train(cfg(tmp_path / "part", base=TINY_ES))
+    d = train(cfg(tmp_path / "part", "train.resume=true", base=TINY_ES))
+    assert (full / "theta.json").read_text() == (d / "theta.json").read_text()
+    ok, ev = _best_consistent(d)
+    assert ok and ev["timesteps"].tolist() == [1, 2, 3, 4]
+    assert pd.read_csv(full / "evaluations.csv").equals(ev)
+    assert _members(full / "best_model.zip")["policy.pth"] == _members(d / "best_model.zip")["policy.pth"]
+    state = json.loads((d / "checkpoints" / "ckpt_4" / "state.json").read_text())
+    assert state["best"] == pytest.approx(ev["mean"].max(), abs=1e-6)
+    assert np.argmax(ev["mean"].to_numpy()) + 1 == state["best_step"]
