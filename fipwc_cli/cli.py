@@ -231,6 +231,9 @@ def compare(
     scenarios: str | None = typer.Option(None, "--scenarios", help="Comma list of disturbance presets."),
     from_dir: str | None = typer.Option(None, "--from", help="Re-render from Parquet studies, no simulation."),
     allow_mixed: bool = typer.Option(False, "--allow-mixed", help="Allow studies with different configs."),
+    seeds: list[str] | None = typer.Option(None, "--seeds", help="METHOD=RUNS: a learned method over its training "
+                                           "seeds (RUNS: comma list of run-folder globs or shipped:NAME; "
+                                           "repeatable); writes seeds.md (compare.seeds)."),
     out: str | None = OUT,
     progress: bool = PROGRESS,
     multirun: bool = MULTIRUN,
@@ -247,6 +250,11 @@ def compare(
                  "compare.from_dir": _quote(from_dir) if from_dir else None,
                  "compare.allow_mixed": allow_mixed or None, "mc.progress": None if progress else False,
                  **_out(out)})]
+    for entry in seeds or []:
+        method, _, runs_ = entry.partition("=")
+        if not method.isidentifier() or not runs_:
+            fail(f"--seeds takes METHOD=RUNS (e.g. --seeds 'es=outputs/models/es-seed*'), got {entry!r}")
+        ovs.append(f"+compare.seeds.{method}={_quote(runs_)}")
     launch("compare", ovs, multirun)
 
 

@@ -57,10 +57,48 @@ def check_compare_config(cfg: DictConfig) -> None:
     # Each study's own config is checked by fipwc_cli.validate (as `fipwc mc` would check it), before Hydra runs.
 
 
+def seed_runs(cfg: DictConfig) -> dict[str, list[dict]]:
+    """The training runs of each method in ``compare.seeds`` (method → comma list of run-folder globs, or
+    ``shipped:NAME``): label ``<method>-<folder>``, the policy file (``best_model.zip``, selected on the
+    validation seed, else ``model.zip``), its seed and training wall time (``train_info.json``)."""
+    import glob
+    import json
+
+    out: dict[str, list[dict]] = {}
+    for method, spec in (cfg.compare.get("seeds") or {}).items():
+        runs = []
+        for entry in [e.strip() for e in str(spec).split(",") if e.strip()]:
+            if entry.startswith("shipped:"):
+                from fipwc_cli.controllers.policy import resolve_path
+
+                folders, shipped = [resolve_path(entry).parent], True
+            else:
+                folders, shipped = [Path(p) for p in sorted(glob.glob(entry)) if Path(p).is_dir()], False
+            if not folders:
+                raise ConfigError(f"compare.seeds.{method}: {entry!r} matches no run folder; pass training run "
+                                  f"folders (e.g. outputs/models/{method}-seed*) or shipped:NAME")
+            for d in folders:
+                model = next((d / f for f in ("best_model.zip", "model.zip") if (d / f).is_file()), None)
+                if model is None:
+                    raise ConfigError(f"compare.seeds.{method}: {d} holds no best_model.zip or model.zip")
+                info_f = d / "train_info.json"
+                tinfo = json.loads(info_f.read_text()) if info_f.is_file() else {}
+                label = f"{method}-{'shipped' if shipped else d.name}"
+                runs.append({"label": label, "path": str(model.resolve()), "seed": tinfo.get("seed"),
+                             "train_wall_s": tinfo.get("wall_seconds"), "shipped": shipped})
+        labels = [r["label"] for r in runs]
+        if len(set(labels)) != len(labels):
+            raise ConfigError(f"compare.seeds.{method} lists a run folder twice: {labels}")
+        out[str(method)] = runs
+    return out
+
+
 def study_overrides(cfg: DictConfig, base: list[str]) -> list[list[str]]:
     kept = [o for o in base if not _dropped(o)]
-    return [[*kept, *controller_overrides(str(ctrl)), f"disturbance={scen}", "mc.resume=true"]
-            for scen in cfg.compare.scenarios for ctrl in cfg.compare.controllers]
+    entries = [str(c) for c in cfg.compare.controllers]
+    entries += [f"{r['label']}@{r['path']}" for runs in seed_runs(cfg).values() for r in runs]
+    return [[*kept, *controller_overrides(e), f"disturbance={scen}", "mc.resume=true"]
+            for scen in cfg.compare.scenarios for e in entries]
 
 
 def _compose(ovs: list[str]) -> DictConfig:
@@ -96,6 +134,9 @@ def compute(cfg: DictConfig, out: Path, base: list[str]) -> None:
     from fipwc_cli.montecarlo import run_study, spec_from_cfg
     from fipwc_cli.sim.episode import episode
 
+    seeds = seed_runs(cfg)
+    if seeds:
+        store.write_json(out / "seeds.json", seeds)  # which studies are which method's seeds (the report reads it)
     for ovs in study_overrides(cfg, base):
         scfg = _compose(ovs)
         OmegaConf.set_struct(scfg, False)

@@ -63,6 +63,10 @@ def load_results(src: Path, allow_mixed: bool) -> tuple[pd.DataFrame, dict[str, 
 
 def render(src: Path, out: Path, allow_mixed: bool = False, figures: bool = True, resamples: int = 2000) -> None:
     df, studies = load_results(src, allow_mixed)
+    full = df
+    if (src / "seeds.json").is_file():  # each training seed is summarised in seeds.md, not as a row of Table 1
+        seed_labels = {r["label"] for runs in json.loads((src / "seeds.json").read_text()).values() for r in runs}
+        df = df[~df["controller"].isin(seed_labels)]
     if src.resolve() != out.resolve():
         for sid, d in studies.items():
             dest = out / "studies" / sid
@@ -81,6 +85,8 @@ def render(src: Path, out: Path, allow_mixed: bool = False, figures: bool = True
     store.write_text(out / "paired.md", tables.markdown(tables.paired_display(pr)) if len(pr) else "none\n")
     store.atomic_write(out / "paired.csv", lambda p: pr.to_csv(p, index=False))
     figs = render_figures(df, out, out / "trajectories") if figures else []
+    if (src / "seeds.json").is_file():
+        figs += render_seeds(full, src, out, resamples, figures)
     limits = {(i.get("sim") or {}).get("F_max") for i in load_identities(studies).values()}
     store.write_text(out / "README.md", readme(df, shown, pr, figs, studies, limits))
     _print(shown)
@@ -139,6 +145,26 @@ def render_figures(df: pd.DataFrame, out: Path, tdir: Path) -> list[tuple[str, s
                                   f"Parameter estimates, {who} (open-loop unstable; reward {meta['reward']:,.2f})",
                                   fdir / f"{meta['controller']}-{meta['scenario']}-estimates.png")
         made.append((f"Online parameter estimates converging, {who} (a representative open-loop-unstable run)",
+                     p.relative_to(out).as_posix()))
+    return made
+
+
+def render_seeds(df: pd.DataFrame, src: Path, out: Path, resamples: int, figures: bool) -> list[tuple[str, str]]:
+    """``seeds.{md,csv}`` and the performance profile of the learned methods' training seeds (``seeds.json``)."""
+    from fipwc_cli.report import seeds as S
+
+    methods = json.loads((src / "seeds.json").read_text())
+    if src.resolve() != out.resolve():
+        shutil.copyfile(src / "seeds.json", out / "seeds.json")
+    t = S.aggregate(df, methods, max(resamples, 100))
+    store.write_text(out / "seeds.md", S.markdown(t))
+    store.atomic_write(out / "seeds.csv", lambda p: t.to_csv(p, index=False))
+    made = [("Learned methods over their training seeds (the table)", "seeds.md")]
+    if figures:
+        law = tables.laws(df)
+        names = {c: tables.controller_name(c, law[c]) for c in law}
+        p = S.performance_profile(df, methods, out / "figures" / "performance_profile.png", names)
+        made.append(("Performance profiles over training seeds (share of episodes below each cost)",
                      p.relative_to(out).as_posix()))
     return made
 

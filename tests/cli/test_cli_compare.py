@@ -149,3 +149,39 @@ def test_compare_has_the_adaptive_row_the_stability_split_and_the_estimates_figu
                                                 + row["Mean (unstable draws)"] * unstable) / 30, rel=1e-9)
     fig = out / "figures" / "adaptive-no_zdot-estimates.png"
     assert fig.is_file() and "adaptive-no_zdot-estimates.png" in (out / "README.md").read_text()
+
+
+@pytest.mark.slow  # about 60 s: two ES trainings and a comparison of four policies (tests/test_seeds.py is fast)
+def test_compare_aggregates_a_learned_method_over_its_training_seeds(tmp_path):
+    """Issue 25: `compare --seeds es=GLOB` scores every seed's policy on the same runs and writes seeds.{md,csv}
+    (IQM with a bootstrap CI, worst and best seed, share beating PD, probability of improvement) and the
+    performance profile; the seeds are not rows of Table 1."""
+    from fipwc_cli.train.run import train
+    from fipwc_cli.validate import compose
+    from tests.conftest import run_cli
+
+    tiny = ["agent=es", "agent.es.generations=2", "agent.es.pairs=2", "agent.es.runs=3", "agent.es.eval_every=2",
+            "train.eval_runs=3", "sim.duration=0.3", "train.progress=false", "agent.actor_layers=[4]",
+            f"train.out_dir={tmp_path / 'models'}"]
+    for s in (1, 2):
+        train(compose([*tiny, f"seed={s}"]))
+    r = run_cli(["compare", "--runs", "8", "--controllers", "pd,nonlinear", "--seeds",
+                 f"es={tmp_path / 'models'}/es-seed*", "--no-progress", "sim.duration=0.3", "mc.bootstrap=20",
+                 "threads=1"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    (out,) = list((tmp_path / "outputs" / "compare").glob("*/*"))
+    t = pd.read_csv(out / "seeds.csv")
+    assert sorted(t["scenario"]) == ["no_zdot", "paper"] and (t["n_seeds"] == 2).all()
+    for _, row in t.iterrows():
+        assert row["worst_seed_mean"] <= row["iqm"] <= row["best_seed_mean"]
+        assert row["ci_low"] <= row["iqm"] <= row["ci_high"]
+        assert 0.0 <= row["poi_vs_pd"] <= 1.0 and 0.0 <= row["share_seeds_beating_pd"] <= 1.0
+        means = [float(v.split(":")[1]) for v in row["seed_means"].split()]
+        df = pd.concat([pd.read_parquet(d / "results.parquet") for d in (out / "studies").glob("es-es-seed*")])
+        got = df[df["scenario"] == row["scenario"]].groupby("controller")["reward"].mean().sort_index().to_list()
+        assert means == pytest.approx(got, abs=0.006)  # the per-seed means (2 decimals) are the studies' means
+    t1 = pd.read_csv(out / "table1.csv")
+    assert not t1["controller"].str.startswith("es-").any()
+    assert (out / "figures" / "performance_profile.png").is_file()
+    bad = run_cli(["compare", "--runs", "4", "--seeds", f"es={tmp_path}/nothing*", "--no-progress"], tmp_path)
+    assert bad.returncode == 2 and "matches no run folder" in bad.stderr
