@@ -183,8 +183,8 @@ class Uncertainty:
 @njit(cache=True)
 def _fill_normals(g, out):  # pragma: no cover - jit
     """``out[:] = g.standard_normal(out.shape)``: the same numbers (numba implements numpy's ziggurat on the
-    same bit generator; tested), 25% faster than numpy's call per run here. Drawing in two threads was
-    tried and was slower (1.0 s against 0.6 s per 10,000 runs): seeding each run's generator holds the GIL."""
+    same bit generator; tested), faster than numpy's call per run. Drawing in two threads is slower: seeding each
+    run's generator holds the GIL (benchmarks/mc_throughput.py)."""
     flat = out.reshape(-1)
     for i in range(flat.shape[0]):
         flat[i] = g.standard_normal()

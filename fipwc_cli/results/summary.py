@@ -16,8 +16,8 @@ def bootstrap_mean_ci(x: np.ndarray, resamples: int, seed: int = 0, level: float
 
     The same procedure as ``scipy.stats.bootstrap(method="percentile")`` with the same generator calls
     (``resamples`` index rows drawn at once), which a test checks to round-off. Written out because
-    scipy's generic version took 1.8 s of a 7 s ``fipwc mc --runs 10000`` (0.8 s of it importing
-    scipy.stats); this takes 0.16 s.
+    scipy's generic version (and importing scipy.stats) was a large share of a whole ``fipwc mc`` command
+    (README "Benchmarks").
     """
     x = np.asarray(x, dtype=float)
     if resamples <= 0 or len(x) < 2 or np.all(x == x[0]):
