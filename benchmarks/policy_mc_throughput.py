@@ -62,7 +62,7 @@ def measure(ctrl: PolicyController, runs: int, steps: int) -> tuple[float, float
 
 def es_generation_seconds(pairs: int = 16, runs: int = 200) -> float:
     """One ES generation of the agent=es preset's MLP: 2·pairs candidates x runs x 1000 steps, paper scenario."""
-    from fipwc_cli.builders import action_map, scenario_from_cfg
+    from fipwc_cli.builders import action_function, scenario_from_cfg
     from fipwc_cli.sim.population import evaluate
     from fipwc_cli.train import es
     from fipwc_cli.validate import compose
@@ -72,7 +72,7 @@ def es_generation_seconds(pairs: int = 16, runs: int = 200) -> float:
     shapes = es.layer_shapes(feats.dim(cfg.agent.features), [int(h) for h in cfg.agent.actor_layers])
     theta = es.init_theta(shapes, np.random.default_rng(0))
     cands = theta + 0.02 * np.random.default_rng(1).standard_normal((2 * pairs, theta.size))
-    u = action_map(cfg).build(sc.plant, sc.sim, sc.reward)
+    u = action_function(cfg, sc)
     r = np.arange(runs)
 
     def make(rows):

@@ -38,7 +38,7 @@ def rate(env, seconds: float) -> float:
 
 
 def es_generation_seconds() -> float:
-    from fipwc_cli.builders import action_map, scenario_from_cfg
+    from fipwc_cli.builders import action_function, scenario_from_cfg
     from fipwc_cli.train import es
     from fipwc_cli.validate import compose
 
@@ -48,7 +48,7 @@ def es_generation_seconds() -> float:
     shapes = es.layer_shapes(18, [int(h) for h in cfg.agent.actor_layers])
     theta = es.init_theta(shapes, np.random.default_rng(0))
     cands = theta + 0.1 * np.random.default_rng(1).standard_normal((2 * s["pairs"], theta.size))
-    u = action_map(cfg).build(sc.plant, sc.sim, sc.reward)
+    u = action_function(cfg, sc)
     from fipwc_cli.sim.population import evaluate
     from fipwc_cli.sim.scenario import variant
 
