@@ -58,7 +58,7 @@ def check_tune_config(cfg: DictConfig) -> None:
                           "for integer or categorical ones")
     check_storage(storage_url(cfg))
     check_writable(str(t.out_dir), "tune.out_dir")
-    check_writable(str(preset_root(cfg)), "tune.preset_dir")
+    _check_presets_writable(cfg)
     if str(t.preset).strip() in ("", *SHIPPED):
         raise ConfigError(f"tune.preset={t.preset!r} would replace a shipped preset; choose a new name "
                           f"(e.g. tune.preset={t.target}_tuned)")
@@ -70,6 +70,27 @@ def check_tune_config(cfg: DictConfig) -> None:
         from fipwc_cli.train.checks import check_train_config
 
         check_train_config(cfg)
+
+
+def _check_presets_writable(cfg: DictConfig) -> None:
+    """The preset file(s) the study ends with can be written, checked before the first trial."""
+    import os
+
+    from fipwc_cli.paths import check_writable
+
+    t = cfg.tune
+    root = preset_root(cfg)
+    groups = ["controller"] if t.target in CONTROLLER_TARGETS else ["agent", "controller"]
+    fix = "pass tune.preset_dir=DIR with a folder you can write"
+    for g in groups:
+        folder, f = root / g, root / g / f"{t.preset}.yaml"
+        try:
+            check_writable(str(folder), "tune.preset_dir")
+        except ConfigError:
+            raise ConfigError(f"the preset {f} could not be written after the trials: {folder} is not writable; "
+                              f"{fix}") from None
+        if f.exists() and not (f.is_file() and os.access(f, os.W_OK)):
+            raise ConfigError(f"the preset {f} exists and is not a writable file; {fix}, or tune.preset=NEW")
 
 
 def _check_seed(cfg: DictConfig) -> None:

@@ -11,6 +11,12 @@
 * Ctrl-C lets the running trial finish, then stops: every trial in the storage is then complete,
   pruned or failed (none is left running), and the results so far are written. A second Ctrl-C aborts
   the running trial (Optuna marks it failed).
+* A trial whose process was killed stops sending its heartbeat (:mod:`.storage`); it is failed when a later
+  trial starts, and re-queued with the same parameters. The baseline trial (the configured values,
+  ``tune.enqueue_current``) is re-queued at every start until it is complete: :mod:`.results` writes no
+  preset before the baseline is scored, so a preset never loses to the shipped values unsaid.
+* Samplers are reseeded per trial from (tuning seed, worker, trial number); trial numbers are unique in the
+  storage, so two processes with the same ``tune.worker`` never draw the same random points.
 """
 
 from __future__ import annotations
@@ -67,19 +73,67 @@ def load_or_create(cfg: DictConfig, storage, params: list[Param]):
     return study
 
 
+BASELINE = "baseline"  # user attribute of the trial of the configured values
+
+
+def is_baseline(trial, base: dict | None) -> bool:
+    return bool(trial.user_attrs.get(BASELINE)) or (base is not None and dict(trial.params) == dict(base))
+
+
+def queue_baseline(study, base: dict | None) -> str | None:
+    """Enqueue the baseline unless it is complete (or pruned), queued or running; returns what was done."""
+    import optuna
+
+    if base is None:
+        return None
+    S = optuna.trial.TrialState
+    states = [t.state for t in study.get_trials(deepcopy=False) if is_baseline(t, base)]
+    if any(st in (S.COMPLETE, S.PRUNED, S.WAITING, S.RUNNING) for st in states):
+        return None
+    if states.count(S.FAIL) >= 3:
+        return f"the baseline trial failed {states.count(S.FAIL)} times; not re-queued"
+    study.enqueue_trial(base, user_attrs={BASELINE: True})  # the baseline a result must beat
+    return "re-queued the baseline trial (the configured values), which is not complete" if states else "queued"
+
+
+def _seed(t, worker: int, number: int) -> int:
+    return int(np.random.SeedSequence([int(t.seed), int(worker), int(number)]).generate_state(1)[0])
+
+
 def make_sampler(cfg: DictConfig, worker: int, n_existing: int):
+    """The sampler of ``tune.sampler``, reseeded before each trial from (seed, worker, trial number)."""
     import warnings
 
     import optuna
+    from optuna.samplers._lazy_random_state import LazyRandomState
 
     t = cfg.tune
-    seed = int(np.random.SeedSequence([int(t.seed), int(worker), int(n_existing)]).generate_state(1)[0])
+    seed = _seed(t, worker, n_existing)
+
+    def reseed(sampler, trial) -> None:
+        s = _seed(t, worker, trial.number)
+        sampler._rng = LazyRandomState(s)
+        inner = getattr(sampler, "_random_sampler", None)
+        if inner is not None:
+            inner._rng = LazyRandomState(s + 1)
+
     if t.sampler == "random":
-        return optuna.samplers.RandomSampler(seed=seed)
+        class _Random(optuna.samplers.RandomSampler):
+            def before_trial(self, study, trial):
+                reseed(self, trial)
+                super().before_trial(study, trial)
+
+        return _Random(seed=seed)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+
+        class _TPE(optuna.samplers.TPESampler):
+            def before_trial(self, study, trial):
+                reseed(self, trial)
+                super().before_trial(study, trial)
+
         # multivariate: gains act together (a PD's φ and φ̇ gains are not independent choices).
-        return optuna.samplers.TPESampler(seed=seed, n_startup_trials=int(t.startup_trials), multivariate=True)
+        return _TPE(seed=seed, n_startup_trials=int(t.startup_trials), multivariate=True)
 
 
 def make_pruner(cfg: DictConfig):
@@ -247,11 +301,18 @@ def run_tune(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
     url = storage_url(cfg)
     study_dir = Path(str(t.out_dir)) / str(t.name)
     study = load_or_create(cfg, open_storage(url), params)
+    import warnings
+
+    import optuna
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        optuna.storages.fail_stale_trials(study)  # trials of killed processes (silent past the grace period)
     n0 = len(study.trials)
-    if n0 == 0 and t.enqueue_current and int(t.worker) == 0 and t.sampler != "nelder_mead":
-        base = current(cfg, params)
-        if base is not None:
-            study.enqueue_trial(base)  # the configured preset is trial 0: the baseline a result must beat
+    if t.enqueue_current and t.sampler != "nelder_mead" and int(t.worker) == 0:
+        done = queue_baseline(study, current(cfg, params))
+        if done and done != "queued":
+            print(done, flush=True)
     jobs = int(t.n_jobs)
     print(f"Study {t.name!r} in {url}: {n0} trials so far; {int(t.trials)} more ({t.sampler}, "
           f"{jobs} worker{'s' if jobs > 1 else ''}), {int(t.runs)} runs per scenario of tuning seed {int(t.seed)}",

@@ -175,19 +175,51 @@ def report(cfg: DictConfig, study, params: list[Param], study_dir: Path, url: st
         return {}
     print_best(cfg, study, params, top)
     best = top[0]
-    presets = write_presets(cfg, best, params, url)
+    hold = baseline_check(cfg, study, params, best)
+    presets = [] if hold else write_presets(cfg, best, params, url)
     plots = save_plots(study, study_dir)
     info = {"study": str(cfg.tune.name), "storage": url, "target": str(cfg.tune.target),
             "direction": study.direction.name.lower(), "trials": len(study.trials),
             "states": _states(study), "best": {"number": best.number, "value": best.value, "params": best.params,
                                                "user_attrs": best.user_attrs},
-            "presets": [str(p) for p in presets], "plots": plots}
+            "presets": [str(p) for p in presets], "preset_withheld": hold, "plots": plots}
     write_text(study_dir / "best.json", json.dumps(info, indent=2, default=str) + "\n")
     for p in presets:
         group, name = p.parent.name, p.stem
         print(f"Preset written to {p}: select it with {group}={name}")
     print(f"Plots and best.json in {study_dir}")
     return info
+
+
+def baseline_check(cfg: DictConfig, study, params: list[Param], best) -> str | None:
+    """Why no preset may be written yet (None: write it), printing what the comparison with the baseline is."""
+    import optuna
+
+    from fipwc_cli.tune.optuna_study import is_baseline
+    from fipwc_cli.tune.space import current
+
+    t = cfg.tune
+    base = current(cfg, params) if t.enqueue_current and t.sampler != "nelder_mead" else None
+    if base is None:
+        print("Note: the study has no baseline trial of the configured values (tune.enqueue_current=false, "
+              "tune.sampler=nelder_mead, or nothing configured): the preset is not compared with them", flush=True)
+        return None
+    trials = [tr for tr in study.trials if is_baseline(tr, base)]
+    done = [tr for tr in trials if tr.state == optuna.trial.TrialState.COMPLETE]
+    if not done:
+        states = ", ".join(tr.state.name.lower() for tr in trials) or "not run"
+        why = f"the baseline trial (the configured values) is not complete ({states})"
+        print(f"No preset written: {why}; a preset is written only once it can be compared with the baseline: "
+              f"rerun `fipwc tune {t.target}` (the baseline is re-queued first)", flush=True)
+        return why
+    ref = done[0]
+    if is_baseline(best, base):
+        print(f"The best trial is the baseline (trial {ref.number}, the configured values, {ref.value:,.6g}): no "
+              f"trial beat them; the preset repeats them", flush=True)
+    else:
+        print(f"The best trial {best.number} ({best.value:,.6g}) beats the baseline, trial {ref.number} "
+              f"({ref.value:,.6g})", flush=True)
+    return None
 
 
 def _states(study) -> dict[str, int]:

@@ -18,6 +18,11 @@ from fipwc_cli.errors import ConfigError
 
 SQLITE_TIMEOUT_S = 60  # seconds a writer waits for another process's lock before failing
 SCHEMA_RETRIES = 5  # attempts to open a storage whose schema another process may be creating
+# A running trial records a heartbeat every HEARTBEAT_S; one silent for GRACE_S (its process was killed) is
+# failed when the next trial of any process starts, and re-queued with the same parameters (up to MAX_RETRY times).
+HEARTBEAT_S = 5
+GRACE_S = 30
+MAX_RETRY = 3
 
 
 def storage_url(cfg: DictConfig) -> str:
@@ -85,11 +90,24 @@ def open_storage(url: str):
         p.absolute().parent.mkdir(parents=True, exist_ok=True)
         # Processes sharing the file queue on its lock instead of failing at once.
         kw = {"connect_args": {"timeout": SQLITE_TIMEOUT_S}}
+    import warnings
+
     from sqlalchemy.exc import SQLAlchemyError
+
+    beat = {"heartbeat_interval": HEARTBEAT_S, "grace_period": GRACE_S}
+    retry = getattr(optuna.storages, "RetryHeartbeatStaleTrialCallback", None)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        if retry is not None:
+            beat["heartbeat_stale_trial_callback"] = retry(max_retry=MAX_RETRY)
+        else:  # Optuna < 5
+            beat["failed_trial_callback"] = optuna.storages.RetryFailedTrialCallback(max_retry=MAX_RETRY)
 
     for attempt in range(SCHEMA_RETRIES):
         try:
-            return optuna.storages.RDBStorage(url, engine_kwargs=kw)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+                return optuna.storages.RDBStorage(url, engine_kwargs=kw, **beat)
         except SQLAlchemyError:
             # Two processes opening a new file at once both create the schema; the loser's insert of the
             # schema version fails (UNIQUE constraint, seen in CI). The winner's schema is then there.
