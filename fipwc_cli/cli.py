@@ -57,8 +57,31 @@ PROGRESS = typer.Option(True, "--progress/--no-progress", help="Show a progress 
 CONTROLLER = typer.Option(None, "--controller", "-c", help="zero | pd | lqr | ddpg | policy (controller=...).")
 
 
-def _study_overrides(runs, seed, chunk_size, workers, resume, progress, rerun=False, out=None) -> list[str]:
+def _given(overrides: list[str] | None, key: str) -> str | None:
+    """The value the last ``KEY=VALUE`` override (``+KEY``/``++KEY`` too) gives ``key``, or None."""
+    found = None
+    for ov in overrides or []:
+        k, eq, v = ov.lstrip("+").partition("=")
+        if eq and k == key:
+            found = v.strip().strip("'\"")
+    return found
+
+
+def _true(overrides, key: str) -> bool:
+    return (_given(overrides, key) or "").lower() == "true"
+
+
+def _one_controller(controller: str | None, overrides: list[str] | None) -> None:
+    other = _given(overrides, "controller")
+    if controller is not None and other is not None and other != controller:
+        fail(f"--controller {controller} and the override controller={other} contradict; pass one of them")
+
+
+def _study_overrides(runs, seed, chunk_size, workers, resume, progress, rerun=False, out=None,
+                     overrides=None) -> list[str]:
     """The study options shared by ``mc`` and ``evaluate`` as Hydra overrides (after checking them)."""
+    if (resume or _true(overrides, "mc.resume")) and (rerun or _true(overrides, "mc.rerun")):
+        fail("--resume continues a stored study and --rerun recomputes it from scratch: pass one of them")
     _positive("runs", runs)
     _positive("chunk_size", chunk_size)
     _positive("workers", workers)
@@ -143,8 +166,9 @@ def mc(
 
     Example: fipwc mc --runs 10000 --controller pd disturbance=no_zdot
     """
+    _one_controller(controller, overrides)
     ovs = [*(overrides or []), *_ov({"controller": controller}),
-           *_study_overrides(runs, seed, chunk_size, workers, resume, progress, rerun, out)]
+           *_study_overrides(runs, seed, chunk_size, workers, resume, progress, rerun, out, overrides)]
     launch("mc", ovs, multirun)
 
 
@@ -164,6 +188,7 @@ def simulate(
     """
     if run is not None and run < 0:
         fail(f"run must be a non-negative integer, got {run}; pass e.g. --run 0")
+    _one_controller(controller, overrides)
     ovs = [*(overrides or []), *_ov({"controller": controller, "seed": seed, "simulate.run": run,
                                      "simulate.gif": gif or None, **_out(out)})]
     launch("simulate", ovs, multirun)
@@ -189,6 +214,14 @@ def train(
     """
     _positive("steps", steps)
     _positive("n_envs", n_envs)
+    if (resume or _true(overrides, "train.resume")) and (overwrite or _true(overrides, "train.overwrite")):
+        fail("--resume continues a run and --overwrite replaces it: pass one of them")
+    name = agent or _given(overrides, "agent")
+    if agent and _given(overrides, "agent") not in (None, agent):
+        fail(f"--agent {agent} and the override agent={_given(overrides, 'agent')} contradict; pass one of them")
+    if steps is not None and (_given(overrides, "agent.algo") == "es" or _agent_algo(name) == "es"):
+        fail(f"agent={name or 'es'} trains for agent.es.generations, not --steps (which it would ignore): drop "
+             f"--steps and pass e.g. agent.es.generations=150")
     ovs = [*(overrides or []), *_ov({"agent": agent, "agent.total_timesteps": steps, "seed": seed,
                                      "train.device": device, "train.n_envs": n_envs,
                                      "train.resume": resume or None, "train.overwrite": overwrite or None,
@@ -217,7 +250,7 @@ def evaluate(
     """
     ovs = ["controller=policy", f"controller.path={_quote(model_path)}",
            *([f"controller.label={label}"] if label else []), *(overrides or []),
-           *_study_overrides(runs, seed, chunk_size, workers, resume, progress, rerun, out)]
+           *_study_overrides(runs, seed, chunk_size, workers, resume, progress, rerun, out, overrides)]
     launch("evaluate", ovs, multirun)
 
 
@@ -243,6 +276,15 @@ def compare(
     Example: fipwc compare --runs 1000          (fipwc compare --from outputs/compare/... re-renders)
     """
     _positive("runs", runs)
+    src = from_dir or _given(overrides, "compare.from_dir")
+    if src and src != "null":
+        ignored = [o for o, v in (("--runs", runs), ("--seed", seed), ("--controllers", controllers),
+                                  ("--scenarios", scenarios)) if v is not None]
+        ignored += [k for k in ("mc.runs", "seed", "compare.controllers", "compare.scenarios", "controller",
+                                "disturbance") if _given(overrides, k) is not None]
+        if ignored:
+            fail(f"--from {src} re-renders the stored studies as they are, so {', '.join(ignored)} would be "
+                 f"ignored: drop {'it' if len(ignored) == 1 else 'them'} (or compute new studies without --from)")
     ovs = [*(overrides or []),
            *_ov({"mc.runs": runs, "seed": seed,
                  "compare.controllers": f"[{controllers}]" if controllers else None,
@@ -328,6 +370,18 @@ def studies_show(ctx: typer.Context,
         show_command(_studies_dir(studies_dir or parent[0], out or parent[1]), study_id)
     except StudyError as e:
         fail(str(e))
+
+
+def _agent_algo(name: str | None) -> str | None:
+    """The ``algo`` of agent preset ``name`` (conf/agent/NAME.yaml), without composing the config."""
+    import re
+
+    f = CONF_DIR / "agent" / f"{name or 'ddpg'}.yaml"
+    try:
+        m = re.search(r"^algo:\s*([A-Za-z0-9_]+)", f.read_text(), re.M)
+    except OSError:
+        return None
+    return m.group(1) if m else None
 
 
 def _quote(v: str) -> str:

@@ -47,6 +47,12 @@ def check(name: str, cfg: DictConfig) -> None:
     """The checks every command shares (the scenario builds; ``out_dir`` is writable), then its own."""
     from fipwc_cli.builders import scenario_from_cfg
 
+    threads = cfg.get("threads")
+    if threads is not None and not (isinstance(threads, int) and not isinstance(threads, bool) and threads >= 0):
+        from fipwc_cli.errors import ConfigError
+
+        raise ConfigError(f"threads must be null (auto), 0 (auto) or a positive integer, got {threads!r}; "
+                          f"pass e.g. threads=1")
     scenario_from_cfg(cfg)
     check_writable(str(cfg.out_dir), "out_dir")  # Hydra's run folder goes under it (conf/config.yaml)
     _command(name).module.check(cfg)

@@ -115,3 +115,20 @@ def test_es_ctrl_c_saves_a_checkpoint_and_never_crashes(tmp_path):
         assert p.returncode == 2, (p.returncode, err)
         assert "training stopped by SIGINT after generation" in err and "Traceback" not in err, err
         assert list((log.parent / "checkpoints").glob("ckpt_*"))
+
+
+@pytest.mark.parametrize(("args", "msg"), [
+    (["train", "--resume", "--overwrite"], "--resume continues a run and --overwrite replaces it: pass one of them"),
+    (["mc", "--resume", "--rerun"], "--resume continues a stored study and --rerun recomputes it from scratch"),
+    (["mc", "--controller", "pd", "controller=lqr"], "--controller pd and the override controller=lqr contradict"),
+    (["compare", "--from", "somewhere", "--runs", "100", "--controllers", "pd"],
+     "--from somewhere re-renders the stored studies as they are, so --runs, --controllers would be ignored"),
+    (["train", "agent=es", "--steps", "100"], "agent=es trains for agent.es.generations, not --steps"),
+    (["mc", "-c", "ddpg", "threads=-2"], "threads must be null (auto), 0 (auto) or a positive integer, got -2"),
+])
+def test_contradictory_or_ignored_options_are_refused_in_one_line(tmp_path, args, msg):
+    from tests.conftest import run_cli
+
+    r = run_cli(args, tmp_path, timeout=120)
+    assert r.returncode == 2 and msg in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "outputs").exists()
