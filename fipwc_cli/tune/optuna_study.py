@@ -32,6 +32,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from fipwc_cli.errors import ConfigError
 from fipwc_cli.tune import CONTROLLER_TARGETS
+from fipwc_cli.tune.results import BASELINE, is_baseline
 from fipwc_cli.tune.space import Param, current, load_space
 
 
@@ -71,13 +72,6 @@ def load_or_create(cfg: DictConfig, storage, params: list[Param]):
         raise ConfigError(f"study {name!r} was created to {study.direction.name.lower()}, this objective needs "
                           f"{direction(cfg)}; pass tune.name=NEW")
     return study
-
-
-BASELINE = "baseline"  # user attribute of the trial of the configured values
-
-
-def is_baseline(trial, base: dict | None) -> bool:
-    return bool(trial.user_attrs.get(BASELINE)) or (base is not None and dict(trial.params) == dict(base))
 
 
 def queue_baseline(study, base: dict | None) -> str | None:

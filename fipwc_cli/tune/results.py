@@ -20,6 +20,11 @@ from fipwc_cli.tune import CONTROLLER_TARGETS
 from fipwc_cli.tune.space import Param, apply
 
 PLOTS = ("history", "importances", "slice", "intermediate")
+BASELINE = "baseline"  # user attribute of the trial of the configured values (optuna_study.queue_baseline)
+
+
+def is_baseline(trial, base: dict | None) -> bool:
+    return bool(trial.user_attrs.get(BASELINE)) or (base is not None and dict(trial.params) == dict(base))
 
 
 def ranked(study) -> list:
@@ -195,7 +200,6 @@ def baseline_check(cfg: DictConfig, study, params: list[Param], best) -> str | N
     """Why no preset may be written yet (None: write it), printing what the comparison with the baseline is."""
     import optuna
 
-    from fipwc_cli.tune.optuna_study import is_baseline
     from fipwc_cli.tune.space import current
 
     t = cfg.tune
