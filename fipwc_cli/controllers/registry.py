@@ -58,8 +58,8 @@ CONTROLLERS: dict[str, ControllerKind] = {k.name: k for k in (
     ControllerKind("nonlinear", nonlinear.NonlinearConf, nonlinear.build_nonlinear, title="Nonlinear feedback"),
     ControllerKind("adaptive", adaptive.AdaptiveConf, adaptive.build_adaptive, title="Adaptive (classical)",
                    memory=True),
-    ControllerKind("mpc", mpc.MPCConf, mpc.build_mpc, title="MPC"),
-    ControllerKind("mpc_hybrid", mpc.MPCHybridConf, mpc.build_mpc, title="MPC (hybrid)"),
+    ControllerKind("mpc", mpc.MPCConf, mpc.build_mpc, title="MPC", memory=True),
+    ControllerKind("mpc_hybrid", mpc.MPCHybridConf, mpc.build_mpc, title="MPC (hybrid)", memory=True),
     ControllerKind("policy", policy.PolicyConf, _policy, learned=True, title="DRL"),
 )}
 
