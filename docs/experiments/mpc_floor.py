@@ -44,10 +44,10 @@ TERMS = ("z", "zdot", "phi", "phidot", "theta", "thetadot", "force")
 ROWS = {
     "nonlinear": ("nonlinear", []),
     "mpc": ("mpc", []),
-    "mpc_adaptive": ("mpc", ["controller.plant=adaptive", "controller.label=mpc (adaptive plant)"]),
+    "mpc_adaptive": ("mpc", ["controller.plant=adaptive", "controller.label='mpc (adaptive plant)'"]),
     "mpc_oracle": ("mpc_oracle", []),
     "mpc_hybrid": ("mpc_hybrid", []),
-    "mpc_no_handover": ("mpc", ["controller.drift_handover=null", "controller.label=mpc (no drift handover)"]),
+    "mpc_no_handover": ("mpc", ["controller.drift_handover=null", "controller.label='mpc (no drift handover)'"]),
 }
 
 
@@ -87,9 +87,23 @@ class _Timed:
         return u
 
 
+def _compose(overrides: list[str]):
+    """compose, retried for a while: a config being edited in the working tree can fail to compose for a moment."""
+    from hydra.errors import ConfigCompositionException
+
+    for attempt in range(60):
+        try:
+            return compose(overrides)
+        except ConfigCompositionException:
+            if attempt == 59:
+                raise
+            time.sleep(10)
+    return None
+
+
 def evaluate(key: str, scen: str, seed: int, runs: np.ndarray, chunk: int, extra: list[str] | None = None) -> dict:
     preset, over = ROWS[key] if key in ROWS else (key, [])
-    cfg = compose([f"controller={preset}", *over, *(extra or [])])
+    cfg = _compose([f"controller={preset}", *over, *(extra or [])])
     sc = variant(scenario_from_cfg(cfg), scen)
     ctrl = controller_from_cfg(cfg, sc)
     w = np.asarray(sc.reward.weights)
