@@ -109,7 +109,7 @@ def batch_frame(res: BatchResult, spec: StudySpec, sc: Scenario) -> pd.DataFrame
         "reward": res.reward, "steps": res.steps, "diverged": res.diverged,
         "max_abs_phi_deg": res.max_abs_phi_deg, "max_abs_theta_deg": res.max_abs_theta_deg,
         "max_abs_z": res.max_abs_z, "rms_force": res.rms_force, "max_abs_force": res.max_abs_force,
-        "saturated_frac": res.saturated_frac,
+        "saturated_frac": res.saturated_frac, "solver_failures": res.solver_failures,
     })
     store.finite_check(df)
     return df

@@ -21,9 +21,9 @@ from fipwc_cli.controllers.adaptive import (
     design_gains,
     discrete_model,
     folded_normal_moments,
-    shipped_nonlinear_params,
 )
 from fipwc_cli.controllers.nonlinear import NAMES, NonlinearLaw
+from fipwc_cli.controllers.nonlinear import shipped_params as shipped_nonlinear_params
 from fipwc_cli.disturbances import OUDisturbance, Uncertainty, draw_runs
 from fipwc_cli.errors import ControllerError
 from fipwc_cli.model.dynamics import m_phi_of

@@ -13,9 +13,10 @@ import pytest
 import scipy.linalg as sl
 import yaml
 
-from fipwc_cli.controllers.adaptive import discrete_model, shipped_nonlinear_params
+from fipwc_cli.controllers.adaptive import discrete_model
 from fipwc_cli.controllers.mpc import DEFAULTS, MPCConf, MPCController, MPCHybridConf, build_mpc
 from fipwc_cli.controllers.nonlinear import NAMES, NonlinearLaw
+from fipwc_cli.controllers.nonlinear import shipped_params as shipped_nonlinear_params
 from fipwc_cli.disturbances import OUDisturbance, Uncertainty, draw_runs
 from fipwc_cli.errors import ControllerError
 from fipwc_cli.model.dynamics import m_phi_of
@@ -153,8 +154,11 @@ def test_oracle_infers_the_ou_sample_exactly_and_needs_the_drawn_plant():
     ctrl.bind_plant(p)
     r = rollout(ctrl, sc, 1000, runs, record=True)
     np.testing.assert_allclose(ctrl.yhat, r.trajectory["disturbance"][:, -2], atol=1e-12)
-    with pytest.raises(ControllerError, match="bind_plant"):
-        rollout(build_mpc(conf, sc), sc, 1000, runs)
+    # the engine binds the chunk's drawn plants itself (batch.rollout): fipwc mc controller=mpc_oracle works
+    again = build_mpc(conf, sc)
+    r2 = rollout(again, sc, 1000, runs, record=True)
+    np.testing.assert_array_equal(r2.reward, r.reward)
+    np.testing.assert_array_equal(again.yhat, ctrl.yhat)
 
 
 def test_adaptive_input_reuses_the_filter_with_the_applied_force():
@@ -225,3 +229,21 @@ def test_bad_input_on_the_cli_exits_2_and_writes_nothing(cli):
     assert "controller.horizon must be an integer" in r.stderr + r.stdout
     assert "Traceback" not in r.stderr
     assert not any(p.suffix == ".parquet" for p in Path(cli.cwd).rglob("*"))
+
+
+def test_a_study_records_solver_failures_per_run_and_the_oracle_runs_from_the_cli(tmp_path):
+    """The results gain a solver_failures column (0 for every other controller); controller=mpc_oracle runs as
+    a plain `fipwc mc` (the engine gives it the drawn plants)."""
+    import pandas as pd
+
+    from tests.conftest import run_cli
+
+    for preset in ("mpc_oracle", "pd"):
+        r = run_cli(["mc", "-c", preset, "--runs", "3", "--no-progress", "sim.duration=0.1", "mc.bootstrap=5",
+                     "threads=1"], tmp_path)
+        assert r.returncode == 0, r.stderr
+    dfs = {str(df["controller"].iloc[0]): df for df in (pd.read_parquet(d / "results.parquet")
+                                                        for d in (tmp_path / "outputs" / "studies").iterdir())}
+    assert dfs["pd"]["solver_failures"].eq(0).all()
+    oracle = dfs["MPC (true plant, oracle)"]
+    assert oracle["solver_failures"].dtype == np.int64 and len(oracle) == 3

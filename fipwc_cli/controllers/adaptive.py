@@ -64,7 +64,6 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numba
@@ -72,8 +71,7 @@ import numpy as np
 from numba import njit, prange
 from numba.extending import register_jitable
 
-from fipwc_cli.controllers.nonlinear import NAMES as NL_NAMES
-from fipwc_cli.controllers.nonlinear import NonlinearLaw
+from fipwc_cli.controllers.nonlinear import NonlinearLaw, handover_law
 from fipwc_cli.errors import ControllerError
 from fipwc_cli.model.dynamics import m_phi_of
 from fipwc_cli.model.integrators import rk4_one
@@ -674,16 +672,6 @@ def _number(conf: dict, key: str, *, positive: bool = False, nonneg: bool = Fals
     return float(v)
 
 
-def shipped_nonlinear_params() -> dict[str, float]:
-    """The coefficients of ``conf/controller/nonlinear.yaml`` (the handover law's default)."""
-    from omegaconf import OmegaConf
-
-    from fipwc_cli.paths import conf_dir
-
-    cfg = OmegaConf.to_container(OmegaConf.load(Path(conf_dir()) / "controller" / "nonlinear.yaml"))
-    return {k: float(v) for k, v in cfg["params"].items()}
-
-
 def build_adaptive(conf: dict[str, Any], sc) -> AdaptiveController:
     """Build the adaptive controller from the plain dict of the ``controller`` node and a
     :class:`~fipwc_cli.sim.batch.Scenario` (its nominal plant, disturbance, uncertainty, sim and reward).
@@ -757,16 +745,7 @@ def build_adaptive(conf: dict[str, Any], sc) -> AdaptiveController:
         mean[j], sd[j] = folded_normal_moments(float(nominal[j]), float(s))
     lo_eta = (min_est * nominal - mean) / sd
     # handover law
-    hp = c["handover_params"]
-    if hp is None:
-        hp = shipped_nonlinear_params()
-    if not isinstance(hp, dict) or set(hp) != set(NL_NAMES):
-        raise ControllerError(f"controller.handover_params must give exactly {list(NL_NAMES)} (or null for "
-                              f"conf/controller/nonlinear.yaml), got {hp!r}")
-    try:
-        law = NonlinearLaw([float(hp[k]) for k in NL_NAMES])
-    except (TypeError, ValueError) as e:
-        raise ControllerError(f"controller.handover_params: {e}") from None
+    law = handover_law(c["handover_params"])
     p = sc.plant
     pc = np.array([p.m_t, p.m_b, p.m_c, p.L, p.g, m_phi_of(p), sc.sim.dt])
     ou = np.stack(sc.disturbance.coefficients(sc.sim.dt))

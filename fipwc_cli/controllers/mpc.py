@@ -61,8 +61,7 @@ from typing import Any
 
 import numpy as np
 
-from fipwc_cli.controllers.nonlinear import NAMES as NL_NAMES
-from fipwc_cli.controllers.nonlinear import NonlinearLaw
+from fipwc_cli.controllers.nonlinear import NonlinearLaw, handover_law
 from fipwc_cli.errors import ControllerError
 from fipwc_cli.model.dynamics import RATE_INDICES, m_phi_of
 from fipwc_cli.model.integrators import rk4_one, rk4_step
@@ -578,18 +577,7 @@ def build_mpc(conf: dict[str, Any], sc) -> MPCController:
                               "must say so: use controller=mpc_oracle, or set controller.label to e.g. "
                               "'MPC (true plant, oracle)'")
     # the handover law
-    hp = c["handover_params"]
-    if hp is None:
-        from fipwc_cli.controllers.adaptive import shipped_nonlinear_params
-
-        hp = shipped_nonlinear_params()
-    if not isinstance(hp, dict) or set(hp) != set(NL_NAMES):
-        raise ControllerError(f"controller.handover_params must give exactly {list(NL_NAMES)} (or null for "
-                              f"conf/controller/nonlinear.yaml), got {hp!r}")
-    try:
-        law = NonlinearLaw([float(hp[k]) for k in NL_NAMES])
-    except (TypeError, ValueError) as e:
-        raise ControllerError(f"controller.handover_params: {e}") from None
+    law = handover_law(c["handover_params"])
     # the adaptive filter
     ad = c["adaptive"] or {}
     if not isinstance(ad, dict):

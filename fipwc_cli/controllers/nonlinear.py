@@ -80,3 +80,27 @@ def build_nonlinear(conf: dict, sc) -> NonlinearLaw:
         return NonlinearLaw([float(params[k]) for k in NAMES])
     except (TypeError, ValueError) as e:
         raise ControllerError(str(e)) from None
+
+
+def shipped_params() -> dict[str, float]:
+    """The coefficients of ``conf/controller/nonlinear.yaml`` (the shipped law: the fallback of the adaptive law
+    and of the MPC)."""
+    from omegaconf import OmegaConf
+
+    from fipwc_cli.paths import conf_dir
+
+    cfg = OmegaConf.to_container(OmegaConf.load(conf_dir() / "controller" / "nonlinear.yaml"))
+    return {k: float(v) for k, v in cfg["params"].items()}
+
+
+def handover_law(params: dict | None, key: str = "controller.handover_params") -> NonlinearLaw:
+    """The nonlinear law a controller hands over to: ``params`` (one coefficient per term), or the shipped law
+    for None; a one-line :class:`ControllerError` naming ``key`` otherwise."""
+    hp = shipped_params() if params is None else params
+    if not isinstance(hp, dict) or set(hp) != set(NAMES):
+        raise ControllerError(f"{key} must give exactly {list(NAMES)} (or null for conf/controller/nonlinear.yaml), "
+                              f"got {hp!r}")
+    try:
+        return NonlinearLaw([float(hp[k]) for k in NAMES])
+    except (TypeError, ValueError) as e:
+        raise ControllerError(f"{key}: {e}") from None

@@ -19,6 +19,7 @@
 | rms_force         | float64 | N     | RMS of the applied (saturated) force                         |
 | max_abs_force     | float64 | N     | largest abs(F) applied                                        |
 | saturated_frac    | float64 |       | share of steps where the requested force hit F_max           |
+| solver_failures   | int64   |       | steps an optimising controller (MPC) handed to its fallback  |
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ SCHEMA = pa.schema([
     ("reward", pa.float64()), ("steps", pa.int64()), ("diverged", pa.bool_()),
     ("max_abs_phi_deg", pa.float64()), ("max_abs_theta_deg", pa.float64()), ("max_abs_z", pa.float64()),
     ("rms_force", pa.float64()), ("max_abs_force", pa.float64()), ("saturated_frac", pa.float64()),
+    ("solver_failures", pa.int64()),
 ])
 
 COLUMNS = SCHEMA.names

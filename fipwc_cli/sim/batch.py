@@ -39,6 +39,7 @@ class BatchResult:
     rms_force: np.ndarray
     max_abs_force: np.ndarray
     saturated_frac: np.ndarray
+    solver_failures: np.ndarray
     trajectory: dict[str, np.ndarray] | None = None
 
 
@@ -57,7 +58,9 @@ def rollout(controller: Controller, sc: Scenario, seed: int, runs: np.ndarray, r
     A linear law (one that exposes ``kernel_gains``: zero, PD, LQR) runs the whole chunk in the fused
     kernel (:meth:`fipwc_cli.sim.kernel.Chunk.run_linear`); ``fused=False`` forces the step-by-step path
     (the benchmark's baseline; both give the same bits, tested). Any other controller is called once per
-    step with the states (N, 6). A controller with a ``reset(n)`` method (one that remembers earlier steps,
+    step with the states (N, 6). An oracle with ``bind_plant(p)`` is given the chunk's drawn plants first, and
+    a controller with ``run_stats()`` reports its per-run ``solver_failures``. A controller with a ``reset(n)``
+    method (one that remembers earlier steps,
     such as a policy with ``delta`` or ``last_action`` inputs) is reset before the first step.
     """
     from fipwc_cli.sim.kernel import Chunk
@@ -66,6 +69,9 @@ def rollout(controller: Controller, sc: Scenario, seed: int, runs: np.ndarray, r
     steps, dt = sc.sim.steps, sc.sim.dt
     pxi, oxi = draw_runs(seed, runs, steps) if draws is None else draws
     p = sc.uncertainty.apply(sc.plant, pxi)
+    bind = getattr(controller, "bind_plant", None)
+    if bind is not None:  # an oracle (controller=mpc_oracle) is given the chunk's drawn plants
+        bind(p)
     ch = Chunk(sc, p, oxi)
     K = getattr(controller, "kernel_gains", None)
     if K is not None and not record and fused is not False:
@@ -85,8 +91,16 @@ def rollout(controller: Controller, sc: Scenario, seed: int, runs: np.ndarray, r
         max_abs_phi_deg=ch.max_abs[:, 2] * RAD2DEG, max_abs_theta_deg=ch.max_abs[:, 4] * RAD2DEG,
         max_abs_z=ch.max_abs[:, 0].copy(), rms_force=np.sqrt(ch.sumF2 / np.maximum(nsteps, 1)),
         max_abs_force=ch.maxF, saturated_frac=ch.nsat / np.maximum(nsteps, 1),
+        solver_failures=_solver_failures(controller, len(runs)),
         trajectory=traj,
     )
+
+
+def _solver_failures(controller, n: int) -> np.ndarray:
+    """Per run, the solves an optimising controller handed to its fallback in this chunk (its ``run_stats()``);
+    0 for a controller without them."""
+    stats = controller.run_stats() if hasattr(controller, "run_stats") else {}
+    return np.asarray(stats.get("solver_failures", np.zeros(n)), dtype=np.int64).reshape(n)
 
 
 def _step_by_step(controller: Controller, ch, steps: int, record: bool, on_step) -> dict | None:
