@@ -50,7 +50,7 @@ def check_tune_config(cfg: DictConfig) -> None:
     bad = [s for s in t.scenarios if s not in VARIANTS]
     if bad or not t.scenarios:
         raise ConfigError(f"tune.scenarios must be a non-empty list of {list(VARIANTS)}, got {list(t.scenarios)}")
-    if t.objective == "paper" and sorted(t.scenarios) != ["no_zdot", "paper"]:
+    if t.objective == "paper" and sorted(t.scenarios) != sorted(VARIANTS):
         raise ConfigError("tune.objective=paper fits both of the paper's PD rows: tune.scenarios=[paper,no_zdot]")
     params = load_space(cfg)
     if t.sampler == "nelder_mead" and any(p.kind != "float" for p in params):

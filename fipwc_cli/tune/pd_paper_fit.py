@@ -43,7 +43,7 @@ from fipwc_cli.disturbances import OUDisturbance, Uncertainty
 from fipwc_cli.errors import FipwcError
 from fipwc_cli.model.params import PlantParams, SimParams
 from fipwc_cli.sim.batch import rollout
-from fipwc_cli.sim.scenario import Scenario
+from fipwc_cli.sim.scenario import Scenario, variant
 from fipwc_cli.transition import RewardSpec
 
 NAMES = ("kp_phi", "kd_phi", "kp_theta", "kd_theta", "kp_z", "kd_z")
@@ -52,10 +52,9 @@ NAMES = ("kp_phi", "kd_phi", "kp_theta", "kd_theta", "kp_z", "kd_z")
 def scenarios(F_max: float | None = 20.0, sigma_is: str = "diffusion", spread: str = "std",
               duration: float = 10.0) -> list[Scenario]:
     """The paper's two scenarios ``[paper (all disturbances), no_zdot]`` under one reading."""
-    d = dataclasses.replace(OUDisturbance(), sigma_is=sigma_is)
-    no_zdot = dataclasses.replace(d, zdot=dataclasses.replace(d.zdot, enabled=False))
-    return [Scenario(PlantParams(), dist, Uncertainty(spread=spread), SimParams(duration=duration, F_max=F_max),
-                     RewardSpec()) for dist in (d, no_zdot)]
+    sc = Scenario(PlantParams(), dataclasses.replace(OUDisturbance(), sigma_is=sigma_is), Uncertainty(spread=spread),
+                  SimParams(duration=duration, F_max=F_max), RewardSpec())
+    return [variant(sc, name) for name in SCENARIOS]  # the one definition of the variants
 
 
 # ---------------------------------------------------------------------------------------------
