@@ -83,7 +83,9 @@ def seed_runs(cfg: DictConfig) -> dict[str, list[dict]]:
                     raise ConfigError(f"compare.seeds.{method}: {d} holds no best_model.zip or model.zip")
                 info_f = d / "train_info.json"
                 tinfo = json.loads(info_f.read_text()) if info_f.is_file() else {}
-                label = f"{method}-{'shipped' if shipped else d.name}"
+                # es + es-seed3 → es-seed3; a folder of another name keeps the method in front of it
+                name = "shipped" if shipped else d.name
+                label = name if name.startswith(f"{method}-") else f"{method}-{name}"
                 runs.append({"label": label, "path": str(model.resolve()), "seed": tinfo.get("seed"),
                              "train_wall_s": tinfo.get("wall_seconds"), "shipped": shipped})
         labels = [r["label"] for r in runs]
@@ -137,6 +139,7 @@ def compute(cfg: DictConfig, out: Path, base: list[str]) -> None:
     seeds = seed_runs(cfg)
     if seeds:
         store.write_json(out / "seeds.json", seeds)  # which studies are which method's seeds (the report reads it)
+    seed_labels = {r["label"] for runs in seeds.values() for r in runs}
     for ovs in study_overrides(cfg, base):
         scfg = _compose(ovs)
         OmegaConf.set_struct(scfg, False)
@@ -150,6 +153,8 @@ def compute(cfg: DictConfig, out: Path, base: list[str]) -> None:
             for f in store.STUDY_FILES:
                 shutil.copyfile(d / f, dest / f)
         df = store.read_results(d)
+        if spec.controller in seed_labels:
+            continue  # a training seed is summarised in seeds.md; its trajectories would only crowd the figures
         run = representative_run(df)
         sc = scenario_from_cfg(scfg)
         traj, res = episode(controller_from_cfg(scfg, sc), sc, spec.seed, run)

@@ -177,7 +177,7 @@ def test_compare_aggregates_a_learned_method_over_its_training_seeds(tmp_path):
         assert row["ci_low"] <= row["iqm"] <= row["ci_high"]
         assert 0.0 <= row["poi_vs_pd"] <= 1.0 and 0.0 <= row["share_seeds_beating_pd"] <= 1.0
         means = [float(v.split(":")[1]) for v in row["seed_means"].split()]
-        df = pd.concat([pd.read_parquet(d / "results.parquet") for d in (out / "studies").glob("es-es-seed*")])
+        df = pd.concat([pd.read_parquet(d / "results.parquet") for d in (out / "studies").glob("es-seed*")])
         got = df[df["scenario"] == row["scenario"]].groupby("controller")["reward"].mean().sort_index().to_list()
         assert means == pytest.approx(got, abs=0.006)  # the per-seed means (2 decimals) are the studies' means
     t1 = pd.read_csv(out / "table1.csv")
