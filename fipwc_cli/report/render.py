@@ -116,7 +116,7 @@ def render_figures(df: pd.DataFrame, out: Path, tdir: Path) -> list[tuple[str, s
         nums = PAPER_FIGURES.get(key, (None, None, None))
         who = f"{tables.row_label(meta['controller'], meta['scenario'], law)}: run {meta['run']} " \
               f"(reward {meta['reward']:,.2f}, study mean {meta['study_mean']:,.2f})"
-        stem = f"{meta['controller']}-{meta['scenario']}"
+        stem = _slug(f"{meta['controller']}-{meta['scenario']}")
         for what, fn, num in (("angles", F.angles, nums[0]), ("force", F.force, nums[1]),
                               ("motion", F.motion, nums[2])):
             p = fdir / f"{stem}-{what}.png"
@@ -143,10 +143,18 @@ def render_figures(df: pd.DataFrame, out: Path, tdir: Path) -> list[tuple[str, s
         who = f"{tables.row_label(meta['controller'], meta['scenario'], law)}: run {meta['run']}"
         p = F.parameter_estimates(est, meta["truth"], meta["nominal"], meta["redesigns_s"],
                                   f"Parameter estimates, {who} (open-loop unstable; reward {meta['reward']:,.2f})",
-                                  fdir / f"{meta['controller']}-{meta['scenario']}-estimates.png")
+                                  fdir / f"{_slug(meta['controller'] + '-' + meta['scenario'])}-estimates.png")
         made.append((f"Online parameter estimates converging, {who} (a representative open-loop-unstable run)",
                      p.relative_to(out).as_posix()))
     return made
+
+
+def _slug(name: str) -> str:
+    """A file name for a label: letters, digits, ``-``, ``_``, ``.`` and ``+`` kept, anything else ``_`` (a label
+    such as "MPC (true plant, oracle)" makes no spaces or brackets in links)."""
+    import re
+
+    return re.sub(r"[^A-Za-z0-9._+-]+", "_", name).strip("_")
 
 
 def render_seeds(df: pd.DataFrame, src: Path, out: Path, resamples: int, figures: bool) -> list[tuple[str, str]]:

@@ -60,6 +60,8 @@ def controller_name(controller: str, law: str) -> str:
         return title
     if controller == f"{law}_tuned":
         return f"{title} (tuned)"
+    if controller.lower().startswith(title.lower()):  # a label that names the law already ("MPC (true plant, ...)")
+        return controller
     return f"{title} ({controller})"
 
 
