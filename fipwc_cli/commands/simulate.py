@@ -32,9 +32,18 @@ def simulate(cfg: DictConfig, out: Path) -> Path:
     figures.disturbances(traj, f"OU disturbances, seed {seed} run {run}", out / "disturbances.png")
     if cfg.simulate.gif:
         figures.gif(traj, sc.plant, out / "episode.gif", stride=int(cfg.simulate.gif_stride), dt=sc.sim.dt)
-    params = ", ".join(f"{k}={v[0]:.4g}" for k, v in res.params.items())
-    write_text(out / "episode.md", f"# {label}\n\nSampled parameters: {params}\n\nsteps: {res.steps[0]}, "
-                                   f"diverged: {bool(res.diverged[0])}\n")
+    from fipwc_cli.report.figures import UNITS
+
+    params = ", ".join(f"{k}={v[0]:.4g} {UNITS.get(k, '')}".rstrip() for k, v in res.params.items())
+    nominal = ", ".join(f"{k}={sc.plant.nominal_of(k):.4g} {UNITS.get(k, '')}".rstrip() for k in res.params)
+    figs = [("Angles", "angles.png"), ("Force", "force.png"), ("Motion", "motion.png"),
+            ("OU disturbances", "disturbances.png")] + ([("Animation", "episode.gif")] if cfg.simulate.gif else [])
+    write_text(out / "episode.md", f"# {label}\n\nSampled parameters: {params} (nominal: {nominal})\n\n"
+                                   f"steps: {res.steps[0]} of {sc.sim.steps} (dt = {sc.sim.dt:g} s), diverged: "
+                                   f"{bool(res.diverged[0])}\n\n"
+                                   + "".join(f"- [{t}]({f})\n" for t, f in figs)
+                                   + "\nThe trajectory (units: README \"Trajectory schema\"): "
+                                     "[trajectory.parquet](trajectory.parquet)\n")
     info(f"Episode reward {res.reward[0]:,.4f} ({ctrl.name}, {cfg.disturbance.name}, seed {seed} run {run}, "
          f"{res.steps[0]} steps{', diverged' if res.diverged[0] else ''}; {params})")
     info(f"Trajectory and figures written to {out}")

@@ -44,11 +44,12 @@ def fall_note(traj: pd.DataFrame) -> str | None:
             f"(|φ| or |θ| beyond 90°, up to {ang.max():,.0f}°)")
 
 
-def _note(ax, traj: pd.DataFrame) -> None:
-    note = fall_note(traj)
-    if note:
-        ax.text(0.01, 0.02, note, transform=ax.transAxes, fontsize=7, color="darkred", va="bottom",
-                bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "none", "pad": 1.5})
+def _note(ax, traj: pd.DataFrame, extra: str = "") -> None:
+    """The fall note (and any ``extra`` line) under the axes, off the data."""
+    lines = [t for t in (fall_note(traj), extra) if t]
+    if lines:
+        ax.annotate("\n".join(lines), xy=(0, 0), xycoords="axes fraction", xytext=(0, -34),
+                    textcoords="offset points", fontsize=7, color="darkred", va="top", ha="left")
 
 
 def angles(traj: pd.DataFrame, title: str, path: Path) -> Path:
@@ -58,7 +59,7 @@ def angles(traj: pd.DataFrame, title: str, path: Path) -> Path:
     ax.plot(traj["t"], np.degrees(traj["theta"]), label="tip θ")
     ax.set(xlabel="time [s]", ylabel="angle [deg]", title=title)
     ax.grid(alpha=0.3)
-    ax.legend()
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0)
     _note(ax, traj)
     return _save(fig, path)
 
@@ -87,12 +88,16 @@ def motion(traj: pd.DataFrame, plant: PlantParams, title: str, path: Path, snaps
     for k, i in enumerate(idx):
         a = 0.25 + 0.75 * k / max(1, len(idx) - 1)
         pts = np.array([g["cart"][i], g["mid"][i], g["tip"][i]])
-        ax.plot(pts[:, 0], pts[:, 1], "-o", color="k", alpha=a, lw=1, ms=2)
+        ax.plot(pts[:, 0], pts[:, 1], "-o", color="k", alpha=a, lw=1, ms=2,
+                label="pendulum snapshots (faint: early)" if k == 0 else None)
     ax.set(xlabel="horizontal position [m]", ylabel="height [m]", title=title)
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    _note(ax, traj)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0)
+    t = traj["t"].to_numpy()
+    dt_snap = float(t[idx[1]] - t[idx[0]]) if len(idx) > 1 else 0.0
+    _note(ax, traj, f"snapshots every {dt_snap:.2f} s from t = {t[idx[0]]:.2f} s to {t[idx[-1]]:.2f} s, "
+                    f"from faint (early) to dark (late)")
     return _save(fig, path)
 
 
@@ -163,8 +168,8 @@ def _validation_title(run_dir: Path) -> str:
         return "validation runs"
 
 
-def learning_curve(run_dir: Path, path: Path, x_label: str = "training transitions (agent decisions, all envs)"
-                   ) -> Path:
+def learning_curve(run_dir: Path, path: Path, x_label: str = "training transitions (agent decisions, all envs)",
+                   shipped: bool = False) -> Path:
     """Left: validation reward (batch MC on fixed seeds, paper reward) with the baselines on the same runs.
     Right: the training signal (episodes of SB3 learners, or each ES generation's fitness)."""
     import glob
@@ -179,7 +184,8 @@ def learning_curve(run_dir: Path, path: Path, x_label: str = "training transitio
         a1.plot(e["timesteps"], e["median"], "-s", ms=3, color="tab:orange", label="policy median")
         seen += [*e["mean"], *e["median"]]
         best = e["mean"].idxmax()
-        a1.plot(e["timesteps"][best], e["mean"][best], "*", ms=12, color="tab:red", label="best (shipped)")
+        a1.plot(e["timesteps"][best], e["mean"][best], "*", ms=12, color="tab:red",
+                label="best (shipped)" if shipped else "best (best_model.zip)")
         bl = run_dir / "eval_baselines.json"
         if bl.exists():
             greys = ("0.15", "0.45", "tab:green", "tab:purple")
@@ -188,7 +194,11 @@ def learning_curve(run_dir: Path, path: Path, x_label: str = "training transitio
                 a1.axhline(v["median"], color=col, ls=":", lw=1, label=f"{name} median")
                 seen += [v["mean"], v["median"]]
         _reward_axis(a1, seen)
-        a1.legend(fontsize=7, ncol=2)
+        a1.legend(fontsize=7, ncol=2, loc="upper left", bbox_to_anchor=(0.0, -0.2), borderaxespad=0.5)
+        if "generation" in x_label.lower():
+            from matplotlib.ticker import MaxNLocator
+
+            a1.xaxis.set_major_locator(MaxNLocator(integer=True))  # generations are whole numbers
     a1.set(xlabel=x_label, ylabel="episode reward (paper's), validation runs", title=_validation_title(run_dir))
     es_log = run_dir / "es_log.csv"
     if es_log.exists():
@@ -197,6 +207,9 @@ def learning_curve(run_dir: Path, path: Path, x_label: str = "training transitio
         a2.plot(g["generation"], g["fit_best"], lw=1, label="best candidate")
         _reward_axis(a2, [*g["fit_mean"], *g["fit_best"]])
         a2.legend(fontsize=8)
+        from matplotlib.ticker import MaxNLocator
+
+        a2.xaxis.set_major_locator(MaxNLocator(integer=True))
         a2.set(xlabel="ES generations", ylabel="fitness (mean paper reward, new runs each generation)",
                title="search: each generation's candidates")
     else:
@@ -210,12 +223,15 @@ def learning_curve(run_dir: Path, path: Path, x_label: str = "training transitio
             a2.plot(steps, m["r"].rolling(64, min_periods=1).mean(), lw=1.5, label="rolling mean (64 episodes)")
             _reward_axis(a2, m["r"])
             a2.legend(fontsize=8)
+        else:  # a short run finishes no training episode: say so rather than leave an empty panel
+            a2.text(0.5, 0.5, "no training episode finished yet\n(an episode is 1000 steps of every env)",
+                    ha="center", va="center", transform=a2.transAxes, fontsize=9, color="0.3")
         a2.set(xlabel="training decisions (all envs)", ylabel="episode reward (paper's, with exploration)",
                title="training episodes")
     for a in (a1, a2):
         a.grid(alpha=0.3)
     fig.tight_layout()
-    return _save(fig, path)
+    return _save(fig, path)  # bbox_inches="tight": the legend below and the right axis labels are kept whole
 
 
 SCENARIO_TITLES = {"paper": "with d_ż (the paper's scenario)", "no_zdot": "without d_ż", "none": "no disturbance"}
