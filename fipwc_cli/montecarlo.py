@@ -287,7 +287,7 @@ def run_study(cfg: DictConfig, resume_hint: str = "rerun the same command with -
 
 def _start_manifest(d: Path, spec: StudySpec, chunk: int, resume: bool) -> dict:
     """The manifest this run continues (``resume``) or a new one; a fresh run deletes the old study's files."""
-    parts = sorted((d / store.PARTS).glob("*.parquet"))
+    parts = store.part_files(d)
     if not resume:
         # A fresh run replaces an earlier study of the same identity (say so: --resume would keep its parts).
         if parts and not (d / store.RESULTS).exists():
@@ -340,7 +340,7 @@ def _verified_parts(d: Path, spec: StudySpec, m: dict) -> set[int]:
             good.add(c)
     for why in dropped:
         info(f"Study {spec.study}: {why}; recomputing it")
-    unlisted = [p.name for p in (d / store.PARTS).glob("*.parquet") if p.name not in m["parts"]]
+    unlisted = [p.name for p in store.part_files(d) if p.name not in m["parts"]]
     if unlisted and m["parts"]:
         info(f"Study {spec.study}: {len(unlisted)} part file(s) not in its manifest (a run killed as it wrote "
              f"them, or copied in): {', '.join(sorted(unlisted)[:3])}; recomputing them")
@@ -369,6 +369,9 @@ def _run_locked(cfg: DictConfig, spec: StudySpec, resume_hint: str) -> Path:
 
     d = spec.directory
     ident = identity(cfg)
+    if store.rename_legacy_parts(d):  # an older fipwc's part names: a `**/*.parquet` glob read them twice
+        info(f"Study {spec.study}: its parts were renamed to part-*{store.PART_SUFFIX} (each run is now read once "
+             f"by a **/*.parquet glob)")
     stored, why = stored_state(d, ident)
     resume = bool(cfg.mc.resume)
     if not cfg.mc.get("rerun", False):

@@ -123,7 +123,7 @@ def test_s2_flipped_byte_in_a_part_is_recomputed_on_resume(tmp_path, monkeypatch
     flip_silently(store.part_path(d, 1))
     got = store.read_results(run_study(cfg_for(tmp_path, "mc.resume=true")))
     pd.testing.assert_frame_equal(got, reference, check_exact=True)
-    assert "part-00001.parquet does not match the study's _manifest.json (damaged or replaced); recomputing" \
+    assert "part-00001.parquet.part does not match the study's _manifest.json (damaged or replaced); recomputing" \
         in _messages(caplog)
 
 
@@ -137,7 +137,7 @@ def test_s2_foreign_part_copied_in_is_never_used(tmp_path, monkeypatch, caplog, 
     shutil.copyfile(foreign, store.part_path(d, 0))  # listed with another checksum: recomputed
     got = store.read_results(run_study(cfg_for(tmp_path, "mc.resume=true")))
     pd.testing.assert_frame_equal(got, reference, check_exact=True)
-    assert "part-00000.parquet does not match" in _messages(caplog)
+    assert "part-00000.parquet.part does not match" in _messages(caplog)
     meta = pq.read_schema(store.part_path(d, 2)).metadata
     assert meta[manifest.META_STUDY] == d.name.encode() and meta[manifest.META_FIRST] == b"10"
 
@@ -237,9 +237,9 @@ def test_completion_checks_every_run_once(tmp_path, monkeypatch):
     store.write_table(store.part_path(d, 1), df, montecarlo._part_meta(spec_from_cfg(cfg_for(tmp_path)),
                                                                       df["run"].to_numpy()))
     m = manifest.load(d)
-    m["parts"]["part-00001.parquet"] = manifest.entry(store.part_path(d, 1), 5, first=5, stop=10)
+    m["parts"]["part-00001.parquet.part"] = manifest.entry(store.part_path(d, 1), 5, first=5, stop=10)
     manifest.save(d, m)
-    with pytest.raises(StudyError, match=r"part-00001.parquet holds 5 rows that are not runs 5..9"):
+    with pytest.raises(StudyError, match=r"part-00001.parquet.part holds 5 rows that are not runs 5..9"):
         run_study(cfg_for(tmp_path, "mc.resume=true"))
 
 

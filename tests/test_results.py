@@ -24,7 +24,7 @@ def test_study_writes_schema_summary_and_config(tmp_path):
     df = store.read_results(d)
     assert list(df.columns) == COLUMNS
     assert len(df) == 25 and df["run"].tolist() == list(range(25))
-    assert sorted(p.name for p in (d / "_parts").iterdir()) == [f"part-0000{i}.parquet" for i in range(3)]
+    assert sorted(p.name for p in (d / "_parts").iterdir()) == [f"part-0000{i}.parquet.part" for i in range(3)]
     assert (d / "_config.yaml").read_text().count("controller:") == 1
     s = json.loads((d / "_summary.json").read_text())
     assert s["reward"]["mean"] == pytest.approx(df["reward"].mean())

@@ -50,7 +50,7 @@ def show_command(studies_dir: Path, sid: str) -> Path:
     if s.problem:
         raise store.StudyError(s.problem)
     if not s.complete:
-        parts = len(list((s.directory / store.PARTS).glob("*.parquet")))
+        parts = len(store.part_files(s.directory))
         raise store.StudyError(f"study {s.study} is unfinished ({parts} chunk(s) stored, no results.parquet); "
                                f"rerun its `fipwc mc` command with --resume")
     verify(s.directory)

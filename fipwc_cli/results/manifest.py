@@ -3,7 +3,7 @@
 Written (atomically) by the one process holding the study's lock (:mod:`fipwc_cli.results.lock`)::
 
     {"format": 1, "study": "<id>", "runs": N, "chunk_size": C,
-     "parts": {"part-00000.parquet": {"first": 0, "stop": C, "rows": C, "sha256": "..."}, ...},
+     "parts": {"part-00000.parquet.part": {"first": 0, "stop": C, "rows": C, "sha256": "..."}, ...},
      "results": {"rows": N, "sha256": "..."},          # once results.parquet is written
      "files": {"_summary.json": "<sha256>", "_summary.md": "<sha256>"}}
 

@@ -2,8 +2,8 @@
 
 Layout of a study folder::
 
-    results.parquet      # all runs, written once every chunk exists: the only data file
-    _parts/part-00000.parquet ...   # chunk c holds runs [c·chunk, (c+1)·chunk)
+    results.parquet      # all runs, written once every chunk exists: the only file named *.parquet
+    _parts/part-00000.parquet.part ...   # chunk c holds runs [c·chunk, (c+1)·chunk) (Parquet files)
     _config.yaml         # the resolved config that produced it (written first)
     _identity.json       # the part of it that determines the numbers
     _summary.json, _summary.md
@@ -11,7 +11,10 @@ Layout of a study folder::
 
 Names starting with ``_`` (and ``.``) are skipped by pyarrow's dataset discovery, so
 ``pandas.read_parquet(study_folder)`` returns exactly the study's rows, and an empty frame for an
-unfinished study rather than part of it.
+unfinished study rather than part of it. The parts do not end in ``.parquet``, so a glob such as DuckDB's
+``read_parquet('studies/**/*.parquet')`` or polars' ``pl.read_parquet('studies/**/*.parquet')`` finds each run
+once (in ``results.parquet``) and nothing of an unfinished study. Studies written before that (parts named
+``part-NNNNN.parquet``) have their parts renamed by the next ``fipwc mc`` of the study (:func:`rename_legacy_parts`).
 
 Every file is written to ``.<name>.tmp-<pid>``, fsynced and renamed into place
 (:mod:`fipwc_cli.results.atomic`), so a file that exists under its final name is complete. A killed study
@@ -24,6 +27,7 @@ and those of results.parquet; :func:`read_results` uses a study only if they mat
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -54,8 +58,40 @@ def write_table(path: Path, df: pd.DataFrame, metadata: dict[bytes, bytes] | Non
     atomic_write(path, lambda p: pq.write_table(table, p))
 
 
+PART_SUFFIX = ".parquet.part"  # Parquet files, but not matched by a `**/*.parquet` glob: each run is read once
+PART_GLOB = f"part-*{PART_SUFFIX}"
+LEGACY_PART_GLOB = "part-*.parquet"  # the parts' name before: a glob read them beside results.parquet
+
+
 def part_path(study_dir: Path, chunk: int) -> Path:
-    return study_dir / PARTS / f"part-{chunk:05d}.parquet"
+    return study_dir / PARTS / f"part-{chunk:05d}{PART_SUFFIX}"
+
+
+def part_files(study_dir: Path) -> list[Path]:
+    """The part files stored in ``study_dir`` (under either name), sorted."""
+    d = Path(study_dir) / PARTS
+    return sorted([*d.glob(PART_GLOB), *d.glob(LEGACY_PART_GLOB)])
+
+
+def rename_legacy_parts(study_dir: Path) -> int:
+    """Give the parts of a study written by an older fipwc (``part-NNNNN.parquet``) their current name, and
+    the manifest's entries with them (same bytes, so the same SHA-256); returns how many were renamed. Called
+    only by the study's writer, under its lock. A kill between the renames and the manifest leaves parts the
+    manifest does not name: a resume recomputes them, never uses them unverified."""
+    d = Path(study_dir) / PARTS
+    old = sorted(d.glob(LEGACY_PART_GLOB))
+    if not old:
+        return 0
+    try:
+        m = manifest.load(study_dir)
+    except StudyError:
+        m = None  # a damaged manifest: its parts are recomputed anyway
+    for f in old:
+        os.replace(f, f.with_name(f.stem + PART_SUFFIX))
+    if m is not None:
+        m["parts"] = {(Path(k).stem + PART_SUFFIX if k.endswith(".parquet") else k): e for k, e in m["parts"].items()}
+        manifest.save(study_dir, m)
+    return len(old)
 
 
 def clean_temporaries(study_dir: Path) -> None:

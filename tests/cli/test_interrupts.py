@@ -26,7 +26,7 @@ def _wait_for(pred, proc, timeout=120):
 
 
 def _parts(cwd):
-    return sorted((cwd / "outputs" / "studies").glob("*/_parts/part-*.parquet"))
+    return sorted((cwd / "outputs" / "studies").glob("*/_parts/part-*.parquet.part"))
 
 
 def _reference(cli):
