@@ -1,6 +1,6 @@
 seed: 0
 threads: 1
-out_dir: /tmp/cmp10k
+out_dir: /tmp/cmp10k_b
 plant:
   m_t: 0.019
   m_b: 0.0215
@@ -74,7 +74,7 @@ mc:
   workers: 1
   resume: false
   rerun: false
-  studies_dir: /tmp/cmp10k/studies
+  studies_dir: /tmp/cmp10k_b/studies
   record: false
   bootstrap: 2000
   progress: false
@@ -135,13 +135,14 @@ agent:
   es: {}
   extra: {}
 train:
-  out_dir: /tmp/cmp10k/models
+  out_dir: /tmp/cmp10k_b/models
   device: cpu
   n_envs: 64
   eval_freq: 100000
   eval_runs: 200
   eval_seed: 10000
   checkpoint_freq: 1000000
+  keep_checkpoints: 2
   resume: false
   overwrite: false
   progress: true
@@ -159,6 +160,7 @@ compare:
   scenarios:
   - no_zdot
   - paper
+  seeds: {}
   from_dir: null
   allow_mixed: false
   figures: true
