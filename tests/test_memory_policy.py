@@ -54,3 +54,13 @@ def test_memory_policy_trains_and_evaluates_the_same_in_any_chunking(tmp_path):
 def test_sb3_agents_cannot_train_a_residual_on_a_law_with_memory():
     with pytest.raises(ConfigError, match="keeps per-run memory"):
         check_train_config(compose(["agent=ddpg", "agent.residual.base=adaptive"]))
+
+
+def test_relative_fitness_needs_a_base_law():
+    from fipwc_cli.train.es import es_settings
+
+    assert es_settings(compose(["agent=es_memory"]))["fitness"] == "relative"
+    with pytest.raises(ConfigError, match="agent.es.fitness=relative"):
+        es_settings(compose(["agent=es_memory", "agent.residual.base=null"]))
+    with pytest.raises(ConfigError, match="pooled' or 'relative'"):
+        es_settings(compose(["agent=es", "+agent.es.fitness=ranked"]))

@@ -14,4 +14,6 @@ es:
   generations: 30
   runs: 50                    # episodes per candidate and scenario (the filter makes each one ~10x dearer)
   eval_every: 5
+  fitness: relative           # each scenario's paired gain over the adaptive law, scaled by its cost there: the
+                              # pooled mean let the d_ż runs decide and the residual wrecked the no-d_ż balance
 total_timesteps: 30

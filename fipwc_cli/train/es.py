@@ -44,6 +44,7 @@ from fipwc_cli import policy_inputs as feats
 from fipwc_cli.controllers.mlp import ACTS, MLP
 from fipwc_cli.errors import ConfigError, Interrupted
 from fipwc_cli.results.store import write_text
+from fipwc_cli.sim.batch import rollout
 from fipwc_cli.sim.population import evaluate as evaluate_population
 from fipwc_cli.sim.scenario import Scenario, variant
 from fipwc_cli.train import checkpoints
@@ -57,7 +58,11 @@ ES_DEFAULTS = {
     "lr": 0.02,  # Adam step size
     "weight_decay": 0.005,  # L2 pull on θ, per update (× lr)
     "eval_every": 5,  # generations between validation evaluations and checkpoints
+    "fitness": "pooled",  # pooled: the mean reward over scenarios; relative: each scenario's paired gain on the base
 }
+RELATIVE_FLOOR = 0.1
+"""Added to a scenario's base cost in the relative fitness, so a base that is nearly perfect (cost → 0) still
+gives finite weights."""
 
 
 
@@ -76,6 +81,11 @@ def es_settings(cfg: DictConfig) -> dict:
             raise ConfigError(f"agent.es.{k} must be a positive number, got {s[k]!r}")
     if not (isinstance(s["weight_decay"], int | float) and s["weight_decay"] >= 0):
         raise ConfigError(f"agent.es.weight_decay must be a non-negative number, got {s['weight_decay']!r}")
+    if s["fitness"] not in ("pooled", "relative"):
+        raise ConfigError(f"agent.es.fitness must be 'pooled' or 'relative', got {s['fitness']!r}")
+    if s["fitness"] == "relative" and cfg.agent.residual.base is None:
+        raise ConfigError("agent.es.fitness=relative measures the gain over the residual's base law: set "
+                          "agent.residual.base (e.g. adaptive) or use agent.es.fitness=pooled")
     if s["method"] not in ("openai", "cma"):
         raise ConfigError(f"agent.es.method must be 'openai' or 'cma', got {s['method']!r}")
     if list(cfg.agent.features) == list(feats.RAW):
@@ -288,6 +298,15 @@ def train_es(cfg: DictConfig, d: Path, ckpt: tuple[Path, int] | None, progress: 
     if gen0 == 0:
         write_baselines(cfg, sc, d)
     steps = sc.sim.steps
+    relative = s["fitness"] == "relative"
+    if relative:  # the base law's validation means, per scenario: checkpoints are chosen on the same measure
+        base_val = score(u_map.base, cfg, sc)[2]
+
+    def value(row) -> float:
+        """The validation measure a checkpoint is chosen on: the pooled mean, or the relative gain."""
+        if not relative:
+            return float(row[0].mean())
+        return float(np.mean([(row[2][k] - base_val[k]) / (abs(base_val[k]) + RELATIVE_FLOOR) for k in base_val]))
 
     def checkpoint(gen: int, th: np.ndarray | None) -> float | None:
         """Checkpoint ``gen``; with ``th``, validate it first: its row, model and (if best) best model go into the
@@ -298,7 +317,7 @@ def train_es(cfg: DictConfig, d: Path, ckpt: tuple[Path, int] | None, progress: 
         if th is not None:
             model = to_sb3(th, cfg, sc, shapes)
             row = score(policy_from_model(model, sc), cfg, sc)
-            improved = float(row[0].mean()) > best
+            improved = value(row) > best
 
         def write_state(tmp: Path) -> None:
             with (tmp / STATE).open("wb") as fh:
@@ -315,7 +334,7 @@ def train_es(cfg: DictConfig, d: Path, ckpt: tuple[Path, int] | None, progress: 
 
         mean = None if row is None else float(row[0].mean())
         if improved:
-            best, best_gen = mean, gen
+            best, best_gen = value(row), gen
         path = checkpoints.save(d, gen, write_state, {"best": None if best == -np.inf else best,
                                                       "best_step": best_gen}, keep, amend)
         for name in ("model.zip", "run/best_model.zip", "run/evaluations.csv"):
@@ -339,7 +358,13 @@ def train_es(cfg: DictConfig, d: Path, ckpt: tuple[Path, int] | None, progress: 
             rewards = evaluate_population(make, cands, scs, stream, runs)
             fit = np.zeros(len(cands))
             for s_ in range(len(scs)):
-                fit += rewards[:, s_].mean(axis=1) / len(scs)
+                if relative:
+                    # The paired gain over the base law on the same runs, scaled by the base's cost in that
+                    # scenario: a scenario where the base is nearly perfect counts as much as one where it is not.
+                    base_r = rollout(u_map.base, scs[s_], stream, runs).reward
+                    fit += (rewards[:, s_] - base_r).mean(axis=1) / (abs(base_r.mean()) + RELATIVE_FLOOR) / len(scs)
+                else:
+                    fit += rewards[:, s_].mean(axis=1) / len(scs)
             opt.tell(fit)
             with (d / "es_log.csv").open("a") as f:
                 if f.tell() == 0:
@@ -347,8 +372,9 @@ def train_es(cfg: DictConfig, d: Path, ckpt: tuple[Path, int] | None, progress: 
                 f.write(f"{g + 1},{fit.mean():.4f},{fit.max():.4f},{time.perf_counter() - t0:.1f}\n")
             if (g + 1) % int(s["eval_every"]) == 0 or g + 1 == gens:
                 val = checkpoint(g + 1, opt.theta)
-                logs.info(f"generation {g + 1}/{gens}: training fitness {fit.mean():.1f}, "
-                          f"validation mean {val:.1f} (best {best:.1f})")
+                kind = "relative gain over the base" if relative else "validation mean"
+                logs.info(f"generation {g + 1}/{gens}: training fitness {fit.mean():.4g}, validation mean "
+                          f"{val:.1f} (best {kind} {best:.4g})")
             elif flag:
                 checkpoint(g + 1, None)
             advance(1)
