@@ -120,11 +120,13 @@ def launch(command: str, overrides: list[str], multirun: bool) -> None:
         fail(str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__)
     import hydra
 
+    from fipwc_cli.composition import launcher_overrides, searchpath_overrides
     from fipwc_cli.config import register_configs
     from fipwc_cli.tasks import hydra_task
 
     register_configs()
-    argv = [f"fipwc-{command}", *overrides, f"hydra.job.name={command}"]
+    argv = [f"fipwc-{command}", *overrides, *searchpath_overrides(overrides), *launcher_overrides(overrides, multirun),
+            f"hydra.job.name={command}"]
     if multirun:
         argv.append("--multirun")
     old = sys.argv
@@ -311,11 +313,12 @@ def tune(
     storage: str | None = typer.Option(None, "--storage", help="Optuna RDB URL (tune.storage; default "
                                                                "sqlite:///outputs/tune/<name>.db)."),
     n_jobs: int | None = typer.Option(None, "--n-jobs", help="Worker processes sharing the study (tune.n_jobs)."),
+    out: str | None = OUT,
     multirun: bool = MULTIRUN,
 ) -> None:
-    """Tune controller gains or training hyper-parameters with Optuna; the best becomes a preset.
+    """Tune controller gains or training hyper-parameters with Optuna; the best becomes a preset in OUT/conf/.
 
-    Example: fipwc tune pd --trials 50 --runs 200 sim=unbounded   (then: fipwc mc --controller pd_tuned)
+    Example: fipwc tune pd --trials 50 --runs 200 sim=unbounded   (then: fipwc mc --controller pd_retuned)
     """
     _positive("trials", trials)
     _positive("runs", runs)
@@ -325,7 +328,7 @@ def tune(
         fail(f"unknown tune target {target!r}; choose one of {', '.join(known)} (e.g. fipwc tune pd)")
     ovs = [f"+tune={target}", *(overrides or []),
            *_ov({"tune.trials": trials, "tune.runs": runs, "tune.seed": seed, "tune.n_jobs": n_jobs,
-                 "tune.storage": _quote(storage) if storage else None})]
+                 "tune.storage": _quote(storage) if storage else None}), *_ov(_out(out))]
     launch("tune", ovs, multirun)  # launch checks storage, seed and search space before any file is made
 
 

@@ -32,6 +32,68 @@ def expand(overrides: list[str], multirun: bool) -> list[list[str]]:
     return combos[:MAX_SWEEP_CHECKS]
 
 
+def user_conf(overrides: list[str]):
+    """``<out_dir>/conf`` (``fipwc tune``'s presets, :func:`fipwc_cli.tune.check.preset_root`) when that folder
+    exists, else None. ``out_dir`` is the last plain ``out_dir=`` override (``--out``), else ``outputs``."""
+    from pathlib import Path
+
+    out = "outputs"
+    for ov in overrides:
+        key, eq, value = ov.partition("=")
+        if eq and key.lstrip("+") == "out_dir" and "," not in value:
+            out = value.strip().strip("'\"")
+    d = Path(out) / "conf"
+    return d.resolve() if d.is_dir() else None
+
+
+def searchpath_overrides(overrides: list[str]) -> list[str]:
+    """``hydra.searchpath=[file://<out_dir>/conf]`` when that folder exists (and the overrides set no search
+    path themselves): a tuned preset there is found by ``controller=<preset>`` or ``agent=<preset>``. Hydra
+    searches it after the package's conf/, so a shipped name always means the shipped preset."""
+    d = user_conf(overrides)
+    if d is None or any(o.lstrip("+").startswith("hydra.searchpath") for o in overrides):
+        return []
+    return [f"hydra.searchpath=['file://{d}']"]
+
+
+SUBMITIT_LAUNCHERS = {"submitit_local": "local", "submitit_slurm": "slurm", "slurm": "slurm"}
+
+
+def launcher_overrides(overrides: list[str], multirun: bool, cores: int | None = None) -> list[str]:
+    """``hydra.launcher.cpus_per_task=N`` for the submitit launchers when the command line sets none: a job's
+    ``threads=N`` when given; else, on ``submitit_local`` (every job of the sweep a subprocess of this machine,
+    up to ``array_parallelism`` at once) ``cores // parallel jobs``, and on ``submitit_slurm`` 1 (SLURM's own
+    default: a job must not size its pools by the node's cores). The ``slurm`` preset keeps its
+    ``cpus_per_task: 4`` unless ``threads`` is given. Each job then sets its thread counts from it
+    (:func:`fipwc_cli.threads.auto_threads`)."""
+    import os
+
+    def last(key: str) -> str | None:
+        v = None
+        for o in overrides:
+            k, eq, val = o.partition("=")
+            if eq and k.lstrip("+") == key:
+                v = val.strip()
+        return v
+
+    kind = SUBMITIT_LAUNCHERS.get(last("hydra/launcher") or "")
+    if not multirun or kind is None or last("hydra.launcher.cpus_per_task") is not None:
+        return []
+    threads = last("threads")
+    if threads is not None and threads.isdigit() and int(threads) > 0:
+        return [f"hydra.launcher.cpus_per_task={int(threads)}"]
+    if last("hydra/launcher") == "slurm":
+        return []
+    if kind == "slurm":
+        return ["hydra.launcher.cpus_per_task=1"]
+    par = last("hydra.launcher.array_parallelism")
+    jobs = len(expand(overrides, multirun))
+    if par is not None and par.isdigit() and int(par) > 0:
+        jobs = min(jobs, int(par))
+    cores = cores or os.cpu_count() or 1
+    return [f"hydra.launcher.cpus_per_task={max(1, cores // max(1, jobs))}"]
+
+
 def compose(overrides: list[str]) -> DictConfig:
     """Compose the config for one job with Hydra's compose API (no output folder, no logging)."""
     from hydra import compose as hcompose
@@ -45,6 +107,7 @@ def compose(overrides: list[str]) -> DictConfig:
     check_added_keys(overrides)
     register_configs()
     GlobalHydra.instance().clear()
+    overrides = [*overrides, *searchpath_overrides(overrides)]
     with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
         try:
             return hcompose(config_name="config", overrides=overrides)

@@ -61,7 +61,7 @@ def test_no_preset_is_written_before_the_baseline_is_scored(tmp_path, monkeypatc
     code, out, err = tune("pd", "--trials", "2", *FAST, f"tune.preset_dir={tmp_path}/conf")
     assert code == 0, err
     assert "No preset written: the baseline trial (the configured values) is not complete (running)" in out
-    assert not (tmp_path / "conf" / "controller" / "pd_tuned.yaml").exists()
+    assert not (tmp_path / "conf" / "controller" / "pd_retuned.yaml").exists()
 
 
 def test_two_processes_of_one_worker_number_draw_different_points(tmp_path):
@@ -87,6 +87,6 @@ def test_an_unwritable_preset_is_refused_before_the_first_trial(tmp_path, tune):
     (tmp_path / "conf").mkdir()
     (tmp_path / "conf" / "controller").write_text("a file where the preset folder should be")
     code, _, err = tune("pd", "--trials", "2", *FAST, f"tune.preset_dir={tmp_path}/conf")
-    assert code == 2 and "pd_tuned.yaml could not be written after the trials" in err, err
+    assert code == 2 and "pd_retuned.yaml could not be written after the trials" in err, err
     assert "tune.preset_dir=DIR" in err and "--out" not in err
     assert not (tmp_path / "outputs" / "tune" / "pd.db").exists() and len(err.strip().splitlines()) == 1

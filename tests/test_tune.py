@@ -58,14 +58,14 @@ def test_pd_twice_on_one_sqlite_file_continues_the_study(tmp_path, tune):
     assert all(t.state == optuna.trial.TrialState.COMPLETE for t in ts)
     assert len({tuple(sorted(t.params.items())) for t in ts}) == 8  # the rerun does not repeat the first's points
     # Trial 0 is the configured PD (the baseline), and the preset is a controller config fipwc can select.
-    pd = yaml.safe_load((tmp_path / "conf" / "controller" / "pd_tuned.yaml").read_text())
+    pd = yaml.safe_load((tmp_path / "conf" / "controller" / "pd_retuned.yaml").read_text())
     assert ts[0].params["kp_phi"] == pytest.approx(-1.013)
-    assert pd["name"] == "pd" and pd["label"] == "pd_tuned" and set(pd["gains"]) == set(ts[0].params)
+    assert pd["name"] == "pd" and pd["label"] == "pd_retuned" and set(pd["gains"]) == set(ts[0].params)
     best = max((t for t in ts), key=lambda t: t.value)
     assert pd["gains"] == pytest.approx(best.params)
     for png in ("history", "importances", "slice"):
         assert (tmp_path / "outputs" / "tune" / "pd" / f"{png}.png").stat().st_size > 1000
-    assert "Best trial" in out and "select it with controller=pd_tuned" in out
+    assert "Best trial" in out and "select it with controller=pd_retuned" in out
 
 
 def test_a_changed_setting_is_refused_instead_of_mixed_into_the_study(tmp_path, tune):

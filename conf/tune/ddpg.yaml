@@ -27,8 +27,8 @@ tune:
   pruner_threshold: null
   n_jobs: 1
   worker: 0
-  preset: ddpg_tuned        # written as conf/agent/ddpg_tuned.yaml (and conf/controller/ddpg_tuned.yaml: the best model)
-  preset_dir: null
+  preset: ${tune.name}_tuned   # written as <preset_dir>/agent/<preset>.yaml (and controller/<preset>.yaml: the best model)
+  preset_dir: ${oc.select:out_dir,outputs}/conf
   key_prefix: agent
   budget: [agent.total_timesteps, agent.buffer_size]   # agent keys set below for tuning only
   space:

@@ -27,8 +27,8 @@ tune:
   pruner_threshold: null    # threshold: prune a trial whose validation mean falls below this
   n_jobs: 1
   worker: 0
-  preset: es_tuned          # written as conf/agent/es_tuned.yaml (and conf/controller/es_tuned.yaml: the best model)
-  preset_dir: null
+  preset: ${tune.name}_tuned   # written as <preset_dir>/agent/<preset>.yaml (and controller/<preset>.yaml: the best model)
+  preset_dir: ${oc.select:out_dir,outputs}/conf
   key_prefix: agent.es
   budget: [agent.es.generations, agent.es.eval_every]   # agent keys set below for tuning only
   space:

@@ -22,8 +22,8 @@ tune:
   pruner: none
   n_jobs: 1
   worker: 0
-  preset: nonlinear_tuned
-  preset_dir: null
+  preset: ${tune.name}_tuned
+  preset_dir: ${oc.select:out_dir,outputs}/conf
   key_prefix: controller.params
   budget: []
   space:

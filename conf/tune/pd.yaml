@@ -22,8 +22,8 @@ tune:
   pruner: none              # controller targets have no intermediate values to prune on
   n_jobs: 1                 # worker processes sharing the study (trials are split between them)
   worker: 0                 # worker index, for `-m tune.worker=0,1 hydra/launcher=joblib` (seeds its sampler)
-  preset: pd_tuned          # the best gains are written as conf/controller/<preset>.yaml
-  preset_dir: null          # the conf/ folder to write it to; null: the one fipwc reads (FIPWC_CONF_DIR or conf/)
+  preset: ${tune.name}_retuned   # the best gains go to <preset_dir>/controller/<preset>.yaml (pd_tuned ships with fipwc)
+  preset_dir: ${oc.select:out_dir,outputs}/conf   # searched by every command with the same --out (never the package's conf/)
   key_prefix: controller.gains   # a parameter without `key` sets <key_prefix>.<name>
   budget: []                # agent keys that only set the tuning budget (training targets)
   space:                    # parameter: range; float unless `type: int` or `choices`; `log: true` samples log-uniformly

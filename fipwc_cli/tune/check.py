@@ -58,10 +58,9 @@ def check_tune_config(cfg: DictConfig) -> None:
                           "for integer or categorical ones")
     check_storage(storage_url(cfg))
     check_writable(str(t.out_dir), "tune.out_dir")
+    _check_preset_name(cfg)
     _check_presets_writable(cfg)
-    if str(t.preset).strip() in ("", *SHIPPED):
-        raise ConfigError(f"tune.preset={t.preset!r} would replace a shipped preset; choose a new name "
-                          f"(e.g. tune.preset={t.target}_tuned)")
+    _check_preset_name(cfg)
     if t.target in CONTROLLER_TARGETS:
         from fipwc_cli.builders import controller_from_cfg, scenario_from_cfg
 
@@ -70,6 +69,35 @@ def check_tune_config(cfg: DictConfig) -> None:
         from fipwc_cli.train.checks import check_train_config
 
         check_train_config(cfg)
+
+
+def shipped_presets() -> set[str]:
+    """Every controller and agent preset name of the package's conf/ (plus :data:`SHIPPED`)."""
+    from fipwc_cli.paths import conf_dir
+
+    return {*SHIPPED, *(p.stem for g in ("controller", "agent") for p in (conf_dir() / g).glob("*.yaml"))}
+
+
+def _check_preset_name(cfg: DictConfig) -> None:
+    """The preset is a new name, written outside the package: Hydra searches the package's conf/ before
+    ``<out_dir>/conf``, so a preset named like a shipped one would be shadowed by it (used in silence)."""
+    from pathlib import Path
+
+    from fipwc_cli.paths import conf_dir
+
+    t = cfg.tune
+    name = str(t.preset).strip()
+    if not name or "/" in name or name.startswith("."):
+        raise ConfigError(f"tune.preset={t.preset!r} is not a preset name; pass e.g. tune.preset={t.target}_mine")
+    if name in shipped_presets():
+        raise ConfigError(f"tune.preset={name!r} would replace a shipped preset (conf/controller or conf/agent of "
+                          f"fipwc has {name}.yaml, which would shadow yours); choose a new name, e.g. "
+                          f"tune.name={t.target}_mine (the preset is then {t.target}_mine_tuned) or "
+                          f"tune.preset={name}_mine")
+    root, pkg = Path(str(preset_root(cfg))).resolve(), conf_dir().resolve()
+    if root == pkg or pkg in root.parents:
+        raise ConfigError(f"tune.preset_dir={preset_root(cfg)} is fipwc's own conf/ folder: presets are never "
+                          f"written into the package; pass --out DIR (presets go to DIR/conf) or leave tune.preset_dir")
 
 
 def _check_presets_writable(cfg: DictConfig) -> None:
@@ -110,9 +138,9 @@ def _check_seed(cfg: DictConfig) -> None:
 
 
 def preset_root(cfg: DictConfig):
-    """The conf/ folder the preset is written to (``tune.preset_dir``, else the one fipwc reads)."""
+    """The conf/ folder the preset is written to: ``tune.preset_dir``, by default ``<out_dir>/conf``, which
+    every command run with the same ``--out`` adds to Hydra's search path (:func:`fipwc_cli.composition.user_conf`)."""
     from pathlib import Path
 
-    from fipwc_cli.paths import conf_dir
-
-    return Path(str(cfg.tune.preset_dir)) if cfg.tune.preset_dir else conf_dir()
+    d = cfg.tune.get("preset_dir")
+    return Path(str(d)) if d else Path(str(cfg.get("out_dir") or "outputs")) / "conf"

@@ -1,7 +1,8 @@
 """What a study leaves: the best trial as a ready preset, the best trial and a top-5 table on the console,
 ``best.json`` and Optuna's plots in ``<tune.out_dir>/<tune.name>/``.
 
-Presets go to the conf/ folder fipwc reads (``tune.preset_dir`` overrides it), so ``controller=<preset>``
+Presets go to ``<out_dir>/conf`` (``tune.preset_dir`` overrides it), never into the package: every command with
+the same ``--out`` adds that folder to Hydra's search path, so ``controller=<preset>``
 (``pd``, ``nonlinear``) or ``agent=<preset>`` (``es``, ``ddpg``: the tuned hyper-parameters with the
 preset's own training length; ``controller=<preset>`` then selects the best trial's trained model) picks
 the result up like a shipped preset.
@@ -191,7 +192,9 @@ def report(cfg: DictConfig, study, params: list[Param], study_dir: Path, url: st
     write_text(study_dir / "best.json", json.dumps(info, indent=2, default=str) + "\n")
     for p in presets:
         group, name = p.parent.name, p.stem
-        print(f"Preset written to {p}: select it with {group}={name}")
+        out = str(cfg.get("out_dir") or "outputs")
+        where = "" if out == "outputs" else f" and --out {out}"
+        print(f"Preset written to {p}: select it with {group}={name}{where}")
     print(f"Plots and best.json in {study_dir}")
     return info
 
