@@ -132,12 +132,28 @@ def mc_eval_callback(cfg: DictConfig, d: Path, total: int, best: float | None = 
                 self.best, self.best_step = mean, int(self.num_timesteps)
                 atomic_write(d / "best_model.zip", lambda p: self.model.save(p))
             mean, med = append_evaluation(csv, self.num_timesteps, reward, div, means)
-            self.logger.record("eval/mean_reward", mean)
-            self.logger.record("eval/median_reward", med)
-            self.logger.record("eval/diverged", int(div.sum()))
+            # progress.csv gets them at SB3's next dump; TensorBoard gets them now, at the true transition
+            # count (SB3's own dump would stamp them with its log step, and the final one would never come).
+            self.logger.record("eval/mean_reward", mean, exclude="tensorboard")
+            self.logger.record("eval/median_reward", med, exclude="tensorboard")
+            self.logger.record("eval/diverged", int(div.sum()), exclude="tensorboard")
+            if cfg.train.tensorboard:
+                write_eval_scalars(d, int(self.num_timesteps),
+                                   {"mean_reward": mean, "median_reward": med, "diverged": int(div.sum()),
+                                    **{f"mean_reward/{k}": v for k, v in means.items()}})
             return mean
 
     return _CB()
+
+
+def write_eval_scalars(d: Path, step: int, values: dict[str, float]) -> None:
+    """One TensorBoard scalar ``eval/<key>`` per value at ``step`` (transitions), written and flushed now into
+    the run folder's event files (beside SB3's own), so every evaluation, the final one included, is there."""
+    from torch.utils.tensorboard import SummaryWriter
+
+    with SummaryWriter(log_dir=str(d), filename_suffix=".eval") as w:
+        for k, v in values.items():
+            w.add_scalar(f"eval/{k}", float(v), global_step=step)
 
 
 def _appending_csv(filename: str):
