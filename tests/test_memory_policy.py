@@ -64,3 +64,19 @@ def test_relative_fitness_needs_a_base_law():
         es_settings(compose(["agent=es_memory", "agent.residual.base=null"]))
     with pytest.raises(ConfigError, match="pooled' or 'relative'"):
         es_settings(compose(["agent=es", "+agent.es.fitness=ranked"]))
+
+
+def test_a_residual_tells_an_identifying_base_the_force_really_applied():
+    """The adaptive law's filter explains x_{k+1} − RK4(x_k, F_k) by the plant and the disturbances, so F_k must be
+    the force the engine applied (base + residual, saturated), not the base's own request."""
+    from fipwc_cli.builders import build_base_law
+    from fipwc_cli.config import controller_preset
+
+    sc = scenario_from_cfg(compose([]))
+    base = build_base_law(controller_preset("adaptive"), sc)
+    m = ActionMap(base={"name": "adaptive"}, scale=5.0).function(sc.sim, base)
+    m.reset(2)
+    x = np.zeros((2, 6))
+    x[:, 2] = [0.01, -0.02]
+    u = m(x, np.array([1.0, -0.4]))
+    np.testing.assert_array_equal(base.Fprev, np.clip(u, -20.0, 20.0))

@@ -64,7 +64,10 @@ class ResidualMap:
             self.base.reset(n)
 
     def __call__(self, x: np.ndarray, a: np.ndarray) -> np.ndarray:
-        return self.base(x) + self.scale * np.clip(a, -1.0, 1.0)
+        u = self.base(x) + self.scale * np.clip(a, -1.0, 1.0)
+        if hasattr(self.base, "applied"):  # a base that identifies the plant must know the force really applied
+            self.base.applied(u)
+        return u
 
 
 def label(m: ActionMap) -> str:

@@ -635,6 +635,13 @@ class AdaptiveController:
             self.history["yhat"].append(self.yhat.copy())
         return u
 
+    def applied(self, u: np.ndarray) -> None:
+        """Record the force the engine will really apply this step when it is not this law's own (a residual
+        policy or an MPC adds to it): ``u`` (N,) requested [N], saturated as the engine saturates it. Without this
+        the filter's next one-step residual would blame the difference on the plant and the disturbances."""
+        u = np.asarray(u, dtype=np.float64).reshape(self.n)
+        self.Fprev[:] = np.clip(u, -self.fmax, self.fmax) if self.bounded else u
+
     def estimates(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """The filter's current estimate of each uncertain parameter: name → (mean (N,), std (N,)) in SI units."""
         out = {}

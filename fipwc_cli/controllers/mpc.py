@@ -417,7 +417,7 @@ class MPCController:
         self.xprev = x.copy()
         self.Fprev = u.copy() if self.F_max is None else np.clip(u, -self.F_max, self.F_max)
         if self.adaptive is not None:
-            self.adaptive.Fprev[:] = self.Fprev  # its filter must see the force that was applied
+            self.adaptive.applied(self.Fprev)  # its filter must see the force that was applied
         self.k += 1
         return u
 
