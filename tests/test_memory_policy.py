@@ -60,7 +60,7 @@ def test_relative_fitness_needs_a_base_law():
     from fipwc_cli.train.es import es_settings
 
     assert es_settings(compose(["agent=es_memory"]))["fitness"] == "relative"
-    with pytest.raises(ConfigError, match="agent.es.fitness=relative"):
+    with pytest.raises(ConfigError, match=r"agent\.es\.fitness=relative"):
         es_settings(compose(["agent=es_memory", "agent.residual.base=null"]))
     with pytest.raises(ConfigError, match="pooled' or 'relative'"):
         es_settings(compose(["agent=es", "+agent.es.fitness=ranked"]))
