@@ -174,8 +174,8 @@ class TrainConf:
 @dataclass
 class CompareConf:
     # controller presets (conf/controller/*.yaml) or LABEL@PATH for any trained SB3 policy
-    controllers: list[str] = field(default_factory=lambda: ["pd", "ddpg", "best", "nonlinear", "adaptive", "zero",
-                                                            "lqr"])
+    controllers: list[str] = field(default_factory=lambda: ["pd", "ddpg", "best", "memory", "nonlinear", "adaptive",
+                                                            "zero", "lqr"])
     scenarios: list[str] = field(default_factory=lambda: ["no_zdot", "paper"])  # disturbance presets
     # learned methods over several training seeds: method -> comma list of run folders (globs) or shipped:NAME
     seeds: dict[str, str] = field(default_factory=dict)

@@ -80,3 +80,13 @@ def test_a_residual_tells_an_identifying_base_the_force_really_applied():
     x[:, 2] = [0.01, -0.02]
     u = m(x, np.array([1.0, -0.4]))
     np.testing.assert_array_equal(base.Fprev, np.clip(u, -20.0, 20.0))
+
+
+def test_the_shipped_memory_policy_is_a_residual_on_the_adaptive_law():
+    """shipped:memory records its base law (the adaptive law's whole config) and its ±5 N scale; it loads with
+    the adaptive filter inside and resets it per chunk (the chunk-independence test above covers the mechanism)."""
+    from fipwc_cli.builders import controller_from_cfg
+
+    ctrl = controller_from_cfg(compose(["controller=memory"]))
+    assert ctrl.name == "memory" and ctrl._u.scale == 5.0
+    assert ctrl._u.base.__class__.__name__ == "AdaptiveController"

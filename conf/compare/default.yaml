@@ -1,5 +1,5 @@
 # `fipwc compare`: the paper's Table 1 and figures, redone. mc.runs and seed apply to every study.
-controllers: [pd, ddpg, best, nonlinear, adaptive, zero, lqr]   # controller presets, or LABEL@PATH for any trained SB3 policy
+controllers: [pd, ddpg, best, memory, nonlinear, adaptive, zero, lqr]   # controller presets, or LABEL@PATH for any trained SB3 policy
 scenarios: [no_zdot, paper]          # disturbance presets (the paper's two Table 1 settings)
 seeds: {}                            # method -> "run folders (globs), shipped:NAME": seeds.md (README "Seeds")
 from_dir: null                       # re-render from Parquet studies only (a report folder or any folder of studies)

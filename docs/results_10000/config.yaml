@@ -1,5 +1,5 @@
 seed: 0
-threads: 1
+threads: null
 out_dir: /tmp/cmp10k_b
 plant:
   m_t: 0.019
@@ -153,6 +153,7 @@ compare:
   - pd
   - ddpg
   - best
+  - memory
   - nonlinear
   - adaptive
   - zero

@@ -24,7 +24,8 @@ PAPER_TABLE1 = {  # (kind, scenario) -> (average, standard deviation), the paper
 }
 PAPER_ORDER = [("pd", "no_zdot"), ("drl", "no_zdot"), ("pd", "paper"), ("drl", "paper")]
 SCENARIO_TEXT = {"paper": "", "no_zdot": " no d_ż", "none": " no disturbance"}
-NAMES = {"pd_paper_fit": "PD (fitted to the paper)", "pd_textbook": "PD (textbook)", "best": "Best learned (ES)"}
+NAMES = {"pd_paper_fit": "PD (fitted to the paper)", "pd_textbook": "PD (textbook)", "best": "Best learned (ES)",
+         "memory": "Learned with memory (ES on adaptive)"}
 """Labels of shipped presets whose row names say more than their law's title."""
 ORDER = ("zero", "pd", "lqr", "nonlinear", "adaptive")
 """Classical laws in the order their rows appear (others follow, by name)."""
