@@ -38,19 +38,12 @@ from fipwc_cli.errors import Interrupted, StudyError
 from fipwc_cli.logs import info
 from fipwc_cli.model.linearize import open_loop_stable
 from fipwc_cli.results import lock, manifest, store
+from fipwc_cli.results.atomic import sha256_file
 from fipwc_cli.results.summary import study_summary, summary_markdown
 from fipwc_cli.sim.batch import BatchResult, rollout
 from fipwc_cli.sim.scenario import Scenario
 
 IDENTITY_KEYS = ("seed", "plant", "disturbance", "uncertainty", "sim", "controller")
-
-
-def _file_digest(path: str) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def identity(cfg: DictConfig) -> dict:
@@ -68,7 +61,7 @@ def identity(cfg: DictConfig) -> dict:
 
         # The model's content, not its path, identifies the study (shipped:NAME included).
         f = resolve_path(str(path))
-        ident["controller"] = {**ident["controller"], "path": None, "sha256": _file_digest(str(f))}
+        ident["controller"] = {**ident["controller"], "path": None, "sha256": sha256_file(f)}
     # Presentation-only names do not change numbers.
     ident["disturbance"].pop("name", None)
     ident["uncertainty"].pop("name", None)
