@@ -111,7 +111,7 @@ def action_map(cfg: DictConfig):
         from fipwc_cli.model.params import DEFAULT_ACTION_SCALE
 
         return ActionMap(scale=float(DEFAULT_ACTION_SCALE if cfg.sim.F_max is None else cfg.sim.F_max))
-    base = controller_preset(str(r.base))
+    base = controller_preset(str(r.base), cfg.get("out_dir"))
     base.setdefault("label", str(r.base))
     return ActionMap(base=base, scale=float(r.scale))
 

@@ -202,13 +202,17 @@ class Config:
     tune: Any = None  # `fipwc tune TARGET` only (conf/tune/<target>.yaml); checked by fipwc_cli.tune.check
 
 
-def controller_preset(name: str) -> dict:
-    """The controller config of preset ``name`` (``conf/controller/<name>.yaml``) as a plain dict."""
+def controller_preset(name: str, out_dir: str | None = None) -> dict:
+    """The controller config of preset ``name`` as a plain dict: the package's ``conf/controller/<name>.yaml``, else
+    ``<out_dir>/conf/controller/<name>.yaml`` (``fipwc tune``'s presets), searched in Hydra's order."""
+    from pathlib import Path
+
     from fipwc_cli.paths import conf_dir
 
-    path = conf_dir() / "controller" / f"{name}.yaml"
-    if not path.is_file():
-        avail = sorted(p.stem for p in (conf_dir() / "controller").glob("*.yaml"))
+    folders = [conf_dir() / "controller", *([Path(out_dir) / "conf" / "controller"] if out_dir else [])]
+    path = next((f / f"{name}.yaml" for f in folders if (f / f"{name}.yaml").is_file()), None)
+    if path is None:
+        avail = sorted({p.stem for f in folders for p in f.glob("*.yaml")})
         raise ConfigError(f"unknown controller preset {name!r}; choose one of {avail}")
     d = OmegaConf.to_container(OmegaConf.load(path), resolve=True)
     d.pop("defaults", None)

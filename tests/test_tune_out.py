@@ -79,3 +79,17 @@ def test_a_shipped_name_or_the_package_folder_is_refused(tmp_path, cli, args, ms
     lines = err.strip().splitlines()
     assert code == 2 and len(lines) == 1 and msg in lines[0], err
     assert not (tmp_path / "X").exists() and _tree_hash(conf_dir()) == before
+
+
+def test_a_residual_base_may_be_a_preset_under_out(tmp_path):
+    """`fipwc tune` writes presets to <out>/conf; agent.residual.base finds them there too (after the package's)."""
+    from fipwc_cli.config import controller_preset
+    from fipwc_cli.errors import ConfigError as CE
+
+    d = tmp_path / "conf" / "controller"
+    d.mkdir(parents=True)
+    (d / "my_pd.yaml").write_text("defaults:\n  - pd_schema\n  - _self_\nname: pd\nlabel: my_pd\ngains: {kp_phi: 1.0}\n")
+    assert controller_preset("my_pd", str(tmp_path))["gains"] == {"kp_phi": 1.0}
+    assert controller_preset("pd", str(tmp_path))["name"] == "pd"  # the package's file
+    with pytest.raises(CE, match="my_pd"):
+        controller_preset("nothing_here", str(tmp_path))

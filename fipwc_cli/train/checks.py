@@ -85,7 +85,7 @@ def check_train_config(cfg: DictConfig) -> None:
             raise ConfigError(f"agent.residual.scale must be a positive number of newtons, got {a.residual.scale}")
         from fipwc_cli.config import controller_preset
 
-        base = controller_preset(str(a.residual.base))
+        base = controller_preset(str(a.residual.base), cfg.get("out_dir"))
         from fipwc_cli.controllers.registry import kind_of
 
         if kind_of(base.get("name")).memory and a.algo != "es":
