@@ -88,7 +88,8 @@ def test_a_residual_base_may_be_a_preset_under_out(tmp_path):
 
     d = tmp_path / "conf" / "controller"
     d.mkdir(parents=True)
-    (d / "my_pd.yaml").write_text("defaults:\n  - pd_schema\n  - _self_\nname: pd\nlabel: my_pd\ngains: {kp_phi: 1.0}\n")
+    (d / "my_pd.yaml").write_text("defaults:\n  - pd_schema\n  - _self_\nname: pd\nlabel: my_pd\n"
+                                  "gains: {kp_phi: 1.0}\n")
     assert controller_preset("my_pd", str(tmp_path))["gains"] == {"kp_phi": 1.0}
     assert controller_preset("pd", str(tmp_path))["name"] == "pd"  # the package's file
     with pytest.raises(CE, match="my_pd"):
