@@ -157,14 +157,14 @@ def compute(cfg: DictConfig, out: Path, base: list[str]) -> None:
             continue  # a training seed is summarised in seeds.md; its trajectories would only crowd the figures
         run = representative_run(df)
         sc = scenario_from_cfg(scfg)
-        traj, res = episode(controller_from_cfg(scfg, sc), sc, spec.seed, run)
+        ctrl = controller_from_cfg(scfg, sc)  # built once: the episode and the estimates both reset it
+        traj, res = episode(ctrl, sc, spec.seed, run)
         tdir = out / "trajectories"
         store.atomic_write(tdir / f"{spec.study}.parquet", lambda p, t=traj: t.to_parquet(p, index=False))
         store.write_json(tdir / f"{spec.study}.json", {
             "study": spec.study, "controller": spec.controller, "scenario": spec.scenario, "run": run,
             "seed": spec.seed, "reward": float(res.reward[0]), "study_mean": float(df["reward"].mean()),
             "F_max": sc.sim.F_max, "plant": OmegaConf.to_container(scfg.plant, resolve=True)})
-        ctrl = controller_from_cfg(scfg, sc)
         if hasattr(ctrl, "estimates") and hasattr(ctrl, "record") and not df["open_loop_stable"].all():
             record_estimates(ctrl, sc, spec, df, tdir / "estimates")
 

@@ -98,9 +98,9 @@ def render_figures(df: pd.DataFrame, out: Path, tdir: Path) -> list[tuple[str, s
 
     fdir = out / "figures"
     made: list[tuple[str, str]] = []
-    law = tables.laws(df)
-    names = {c: tables.controller_name(c, law[c]) for c in law}  # the tables' names, not internal labels
-    learned = {c for c in law if tables.kind(law[c]) == "drl"}
+    laws = tables.laws(df)  # label -> controller kind, from the studies' identities
+    names = {c: tables.controller_name(c, laws[c]) for c in laws}  # the tables' names, not internal labels
+    learned = {c for c in laws if tables.kind(laws[c]) == "drl"}
     made.append(("Reward distributions (ECDF, symlog axis)",
                  F.reward_ecdf(df, fdir / "reward_ecdf.png", names, learned).relative_to(out).as_posix()))
     made.append(("Reward against the sampled k1 and k2",
@@ -111,7 +111,7 @@ def render_figures(df: pd.DataFrame, out: Path, tdir: Path) -> list[tuple[str, s
         meta = json.loads(mf.read_text())
         traj = pd.read_parquet(mf.with_suffix(".parquet"))
         plant = PlantParams(**meta["plant"])
-        law = meta.get("law") or tables.laws(df).get(meta["controller"], "policy")
+        law = laws.get(meta["controller"], "policy")
         key = (tables.kind(law), tables.base_scenario(meta["scenario"]))
         nums = PAPER_FIGURES.get(key, (None, None, None))
         who = f"{tables.row_label(meta['controller'], meta['scenario'], law)}: run {meta['run']} " \
@@ -139,7 +139,7 @@ def render_figures(df: pd.DataFrame, out: Path, tdir: Path) -> list[tuple[str, s
     for mf in sorted((tdir / "estimates").glob("*.json")) if (tdir / "estimates").is_dir() else []:
         meta = json.loads(mf.read_text())
         est = pd.read_parquet(mf.with_suffix(".parquet"))
-        law = tables.laws(df).get(meta["controller"], "adaptive")
+        law = laws.get(meta["controller"], "adaptive")
         who = f"{tables.row_label(meta['controller'], meta['scenario'], law)}: run {meta['run']}"
         p = F.parameter_estimates(est, meta["truth"], meta["nominal"], meta["redesigns_s"],
                                   f"Parameter estimates, {who} (open-loop unstable; reward {meta['reward']:,.2f})",
