@@ -65,7 +65,9 @@ def load_or_create(cfg: DictConfig, storage, params: list[Param]):
         study.set_user_attr("identity", ident)
     elif old != ident:
         diff = sorted(k for k in set(old) | set(ident) if old.get(k) != ident.get(k))
-        raise ConfigError(f"study {name!r} in {cfg.tune.storage or 'the default storage'} was tuned with a "
+        from fipwc_cli.tune.storage import shown, storage_url
+
+        raise ConfigError(f"study {name!r} in {shown(storage_url(cfg))} was tuned with a "
                           f"different {', '.join(diff)}; its values would not compare: pass tune.name=NEW for a "
                           f"new study (or the old setting to continue it)")
     if study.direction.name.lower() != direction(cfg):
@@ -207,7 +209,12 @@ def optimize(cfg: DictConfig, study, params: list[Param], n_trials: int, worker:
 
     from fipwc_cli.tune.objective import make_objective
 
-    objective = make_objective(cfg, params, study_dir)
+    inner = make_objective(cfg, params, study_dir)
+
+    def objective(trial):
+        trial.set_user_attr("worker", worker)  # which process ran it (a launcher job's tune.worker)
+        return inner(trial)
+
     if cfg.tune.sampler == "nelder_mead":
         return nelder_mead(cfg, study, objective, params, n_trials, stop)
     study.sampler = make_sampler(cfg, worker, len(study.trials))
@@ -287,7 +294,7 @@ def run_tune(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
 
     from fipwc_cli.tune.check import check_tune_config
     from fipwc_cli.tune.results import report
-    from fipwc_cli.tune.storage import open_storage, storage_url
+    from fipwc_cli.tune.storage import open_storage, shown, storage_url
 
     check_tune_config(cfg)
     t = cfg.tune
@@ -308,7 +315,7 @@ def run_tune(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
         if done and done != "queued":
             print(done, flush=True)
     jobs = int(t.n_jobs)
-    print(f"Study {t.name!r} in {url}: {n0} trials so far; {int(t.trials)} more ({t.sampler}, "
+    print(f"Study {t.name!r} in {shown(url)}: {n0} trials so far; {int(t.trials)} more ({t.sampler}, "
           f"{jobs} worker{'s' if jobs > 1 else ''}), {int(t.runs)} runs per scenario of tuning seed {int(t.seed)}",
           flush=True)
     study_dir.mkdir(parents=True, exist_ok=True)
@@ -335,5 +342,5 @@ def run_tune(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
             raise RuntimeError(f"{len(bad)} tuning worker(s) failed (exit codes {bad}); their trials are "
                                f"marked failed in the study")
         study = load_or_create(cfg, open_storage(url), params)
-    report(cfg, study, params, study_dir, url)
+    report(cfg, study, params, study_dir, shown(url))  # printed and written: no password
     return study_dir

@@ -2,8 +2,13 @@
 
 The default is ``sqlite:///<tune.out_dir>/<tune.name>.db`` (a path relative to the working folder).
 Any SQLAlchemy URL that Optuna's ``RDBStorage`` accepts works (``postgresql://user@host/db``,
-``mysql+pymysql://...``), provided its driver is installed. Several processes may share one storage:
-Optuna hands each trial a unique number and every write is a transaction.
+``mysql+pymysql://...``), provided its driver is installed (``postgresql://`` is SQLAlchemy's psycopg 3
+dialect, installed by the ``dev`` extra as ``psycopg[binary]``; tested against a real server in
+``tests/test_tune_postgres.py``). A server URL is connected to once before anything is written, so a server
+that is down or a wrong host, user, password or database is refused in one line. Several processes may share
+one storage: Optuna hands each trial a unique number and every write is a transaction. A password in the URL
+is never printed or written by fipwc (:func:`shown`), but Hydra's ``.hydra/`` files keep the command line:
+prefer libpq's ``~/.pgpass`` or ``PGPASSWORD`` to a password in the URL.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ from omegaconf import DictConfig
 
 from fipwc_cli.errors import ConfigError
 
+CONNECT_TIMEOUT_S = 10  # seconds the up-front connection to a database server may take
 SQLITE_TIMEOUT_S = 60  # seconds a writer waits for another process's lock before failing
 SCHEMA_RETRIES = 5  # attempts to open a storage whose schema another process may be creating
 # A running trial records a heartbeat every HEARTBEAT_S; one silent for GRACE_S (its process was killed) is
@@ -28,6 +34,18 @@ MAX_RETRY = 3
 def storage_url(cfg: DictConfig) -> str:
     t = cfg.tune
     return str(t.storage) if t.storage else f"sqlite:///{Path(str(t.out_dir)) / str(t.name)}.db"
+
+
+def shown(url: str) -> str:
+    """``url`` as fipwc prints and writes it: its password, if any, as ``***``."""
+    from sqlalchemy.engine import make_url
+    from sqlalchemy.exc import ArgumentError
+
+    try:
+        u = make_url(url)
+    except (ArgumentError, ValueError):
+        return url
+    return u.render_as_string(hide_password=True) if u.password else url
 
 
 def sqlite_path(url: str) -> Path | None:
@@ -43,7 +61,7 @@ def check_storage(url: str) -> None:
 
     Checked without creating anything: the URL parses, names a SQLAlchemy dialect whose driver imports,
     and, for SQLite, names a file (not ``:memory:``, which no second process or rerun could see) in a
-    folder that can be created and written.
+    folder that can be created and written; any other back-end is connected to once (:func:`_check_connects`).
     """
     from sqlalchemy.engine import make_url
     from sqlalchemy.exc import ArgumentError, NoSuchModuleError
@@ -53,6 +71,7 @@ def check_storage(url: str) -> None:
         u = make_url(url)
     except (ArgumentError, ValueError):
         raise ConfigError(f"tune.storage={url!r} is not a database URL; {hint}") from None
+    url = shown(url)  # no password in any message
     try:
         dialect = u.get_dialect()
         dialect.import_dbapi()
@@ -61,7 +80,7 @@ def check_storage(url: str) -> None:
     except ImportError as e:
         raise ConfigError(f"tune.storage={url!r}: its driver is not installed ({e}); install it or {hint}") from None
     if u.get_backend_name() != "sqlite":
-        return
+        return _check_connects(url, u)
     if not u.database or u.database == ":memory:":
         raise ConfigError(f"tune.storage={url!r} is an in-memory SQLite database, which a rerun cannot continue; "
                           f"{hint}")
@@ -78,6 +97,29 @@ def check_storage(url: str) -> None:
         check_writable(str(p.parent), "tune.storage")
     except ConfigError:
         raise ConfigError(f"tune.storage={url!r} is not writable (cannot create {p}); {hint}") from None
+
+
+def _check_connects(url: str, u) -> None:
+    """A one-line :class:`ConfigError` naming ``url`` (its password hidden), the driver's own error and the fix,
+    unless the database server at ``u`` (``url`` parsed) accepts a connection (within :data:`CONNECT_TIMEOUT_S`)."""
+    import sqlalchemy as sa
+    from sqlalchemy.exc import SQLAlchemyError
+
+    args = {"connect_timeout": CONNECT_TIMEOUT_S} if u.get_backend_name() in ("postgresql", "mysql") else {}
+    engine = sa.create_engine(u, connect_args=args, poolclass=sa.pool.NullPool)
+    try:
+        with engine.connect():
+            pass
+    except SQLAlchemyError as e:
+        why = " ".join(str(getattr(e, "orig", None) or e).split())  # the driver's message, on one line
+        if u.password:
+            why = why.replace(str(u.password), "***")
+        raise ConfigError(f"tune.storage={url!r} does not connect "
+                          f"({why}); start the database server or fix the URL's host, port, user, password or "
+                          f"database (create it first, e.g. `createdb NAME`), or pass "
+                          f"tune.storage=sqlite:///outputs/tune/pd.db") from None
+    finally:
+        engine.dispose()
 
 
 def open_storage(url: str):
