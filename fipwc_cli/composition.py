@@ -57,10 +57,12 @@ def searchpath_overrides(overrides: list[str]) -> list[str]:
 
 
 SUBMITIT_LAUNCHERS = {"submitit_local": "local", "submitit_slurm": "slurm", "slurm": "slurm"}
+RAY_LAUNCHERS = ("ray_local", "ray")  # fipwc's preset (conf/hydra/launcher/ray_local.yaml) and the plugin's own
 
 
 def launcher_overrides(overrides: list[str], multirun: bool, cores: int | None = None) -> list[str]:
-    """``hydra.launcher.cpus_per_task=N`` for the submitit launchers when the command line sets none: a job's
+    """``hydra.launcher.cpus_per_task=N`` for the submitit launchers (the Ray launchers: :func:`_ray_cpus`)
+    when the command line sets none: a job's
     ``threads=N`` when given; else, on ``submitit_local`` (every job of the sweep a subprocess of this machine,
     up to ``array_parallelism`` at once) ``cores // parallel jobs``, and on ``submitit_slurm`` 1 (SLURM's own
     default: a job must not size its pools by the node's cores). The ``slurm`` preset keeps its
@@ -76,6 +78,8 @@ def launcher_overrides(overrides: list[str], multirun: bool, cores: int | None =
                 v = val.strip()
         return v
 
+    if last("hydra/launcher") in RAY_LAUNCHERS:
+        return _ray_cpus(overrides, multirun, last, cores)
     kind = SUBMITIT_LAUNCHERS.get(last("hydra/launcher") or "")
     if not multirun or kind is None or last("hydra.launcher.cpus_per_task") is not None:
         return []
@@ -92,6 +96,25 @@ def launcher_overrides(overrides: list[str], multirun: bool, cores: int | None =
         jobs = min(jobs, int(par))
     cores = cores or os.cpu_count() or 1
     return [f"hydra.launcher.cpus_per_task={max(1, cores // max(1, jobs))}"]
+
+
+def _ray_cpus(overrides: list[str], multirun: bool, last, cores: int | None) -> list[str]:
+    """``ray.remote.num_cpus`` per job for the Ray launchers (``hydra/launcher=ray_local`` or ``ray``) when the
+    command line sets none: ``threads=N`` when given; else, on a local instance (no ``ray.init.address``),
+    ``cores // jobs`` with cores ``ray.init.num_cpus`` or this machine's; on a cluster 1."""
+    import os
+
+    if not multirun or last("hydra.launcher.ray.remote.num_cpus") is not None:
+        return []
+    key = "++hydra.launcher.ray.remote.num_cpus"  # the plugin's own `ray` has no such key yet
+    threads = last("threads")
+    if threads is not None and threads.isdigit() and int(threads) > 0:
+        return [f"{key}={int(threads)}"]
+    if last("hydra.launcher.ray.init.address") not in (None, "null"):
+        return [f"{key}=1"]
+    n = last("hydra.launcher.ray.init.num_cpus")
+    cores = int(n) if n is not None and n.isdigit() and int(n) > 0 else cores or os.cpu_count() or 1
+    return [f"{key}={max(1, cores // max(1, len(expand(overrides, multirun))))}"]
 
 
 def compose(overrides: list[str]) -> DictConfig:

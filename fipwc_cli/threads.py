@@ -2,9 +2,9 @@
 
 ``threads`` in the config: ``null`` (auto) gives each job ``cores // parallel jobs`` threads, where
 the number of parallel jobs is the joblib launcher's ``n_jobs`` (or 1); under submitit the job's
-``cpus_per_task``; an integer sets it. It applies to torch (policy forward passes and training,
-unless ``train.torch_threads`` says otherwise), to numba and to the OpenMP pools (threadpoolctl); BLAS
-always gets one thread (see :func:`configure_threads`).
+``cpus_per_task``, under Ray its task's ``ray.remote.num_cpus``; an integer sets it. It applies to torch
+(policy forward passes and training, unless ``train.torch_threads`` says otherwise), to numba and to the
+OpenMP pools (threadpoolctl); BLAS always gets one thread (see :func:`configure_threads`).
 """
 
 from __future__ import annotations
@@ -24,6 +24,9 @@ def auto_threads(launcher: dict | None, cores: int | None = None) -> int:
     cpus = launcher.get("cpus_per_task")
     if isinstance(cpus, int) and cpus > 0:
         return cpus
+    cpus = ((launcher.get("ray") or {}).get("remote") or {}).get("num_cpus")  # hydra/launcher=ray_local
+    if isinstance(cpus, int | float) and not isinstance(cpus, bool) and cpus >= 1:
+        return int(cpus)
     return cores
 
 
