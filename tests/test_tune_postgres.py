@@ -16,6 +16,7 @@ import optuna
 import pytest
 import yaml
 
+from fipwc_cli.tune.storage import shown
 from tests.conftest import scaled
 from tests.test_tune import FAST, tune  # noqa: F401  (the in-process `fipwc tune` fixture)
 
@@ -44,12 +45,17 @@ def _tune(url: str, out: str, worker: int, cwd) -> subprocess.Popen:
 
 
 def test_two_processes_share_one_study_on_postgresql(tmp_path, postgres):
-    url = postgres.get_uri("fipwc")
-    ps = [_tune(url, out, w, tmp_path) for w, out in ((0, "A"), (1, "B"))]  # at once: both create the schema
-    res = [p.communicate(timeout=scaled(300)) for p in ps]
-    for p, (out, err) in zip(ps, res, strict=True):
+    url = postgres.get_uri("fipwc")  # postgresql://postgres:@/fipwc?host=<socket folder>
+    # B's URL carries a password (the server trusts local users, so it is not checked): fipwc never shows it
+    secret = url.replace("postgres:@", "postgres:s3cret@")
+    assert secret != url
+    urls = {"A": url, "B": shown(secret)}
+    ps = [_tune(u, out, w, tmp_path) for w, out, u in ((0, "A", url), (1, "B", secret))]  # at once: both create
+    res = [p.communicate(timeout=scaled(300)) for p in ps]                                # the schema
+    for p, (out, err), o in zip(ps, res, "AB", strict=True):
         assert p.returncode == 0, err
-        assert f"Study 'pd' in {url}" in out
+        assert f"Study 'pd' in {urls[o]}" in out and "s3cret" not in out + err
+    assert "***" in urls["B"]
     S = optuna.trial.TrialState
     ts = optuna.load_study(study_name="pd", storage=url).trials
     assert sorted(t.number for t in ts) == list(range(6))  # one numbering across both processes
@@ -64,13 +70,15 @@ def test_two_processes_share_one_study_on_postgresql(tmp_path, postgres):
     # Each process reports the study as it found it at its end; the one that ended last saw all six trials.
     assert any(i["states"] == {"complete": 6} and i["best"]["number"] == best.number for i in infos.values())
     for o, info in infos.items():
-        assert info["storage"] == url and 3 <= info["trials"] <= 6
+        assert info["storage"] == urls[o] and 3 <= info["trials"] <= 6
         mine = by_number[info["best"]["number"]]
         assert info["best"]["value"] == mine.value and info["best"]["params"] == mine.params
         if info["presets"]:  # withheld only while the baseline (maybe the other process's trial) was running
             preset = yaml.safe_load((tmp_path / o / "conf" / "controller" / "pd_retuned.yaml").read_text())
             assert preset["gains"] == mine.params
         assert not list((tmp_path / o).rglob("*.db"))  # no SQLite file beside the server
+        mine_files = [*(tmp_path / o / "tune").rglob("*.json"), *(tmp_path / o / "conf").rglob("*.yaml")]
+        assert mine_files and not any("s3cret" in f.read_text() for f in mine_files)
     assert any(i["presets"] for i in infos.values())
 
 
