@@ -62,6 +62,14 @@ def identity(cfg: DictConfig) -> dict:
         # The model's content, not its path, identifies the study (shipped:NAME included).
         f = resolve_path(str(path))
         ident["controller"] = {**ident["controller"], "path": None, "sha256": sha256_file(f)}
+        from fipwc_cli.controllers.zoo import stats_file
+
+        stats = stats_file(f)
+        if stats is not None:  # the frozen observation normalisation changes every action
+            ident["controller"]["normalization_sha256"] = sha256_file(stats)
+    if ident["controller"].get("precision") == "float64":
+        # The default, dropped so the hashes of studies made before the option existed did not change.
+        ident["controller"].pop("precision")
     # Presentation-only names do not change numbers.
     ident["disturbance"].pop("name", None)
     ident["uncertainty"].pop("name", None)
@@ -87,9 +95,17 @@ def spec_from_cfg(cfg: DictConfig) -> StudySpec:
     ident = identity(cfg)
     ctrl = default_label(OmegaConf.to_container(cfg.controller, resolve=True))
     scen = C.scenario_name(cfg)
-    sid = f"{ctrl}-{scen}-{identity_hash(ident)}"
+    tail = f"-{scen}-{identity_hash(ident)}"
+    sid = f"{ctrl}{tail}"
+    root = Path(cfg.mc.studies_dir)
+    if cfg.mc.get("reuse_any_label", True) and not (root / sid).exists() and root.is_dir():
+        # The label leads the folder's name but changes no number: the same identity stored under another
+        # label is that study (issue 24), not a second copy. compare turns this off: its rows are its labels.
+        same = sorted(d for d in root.glob(f"*{tail}") if (d / manifest.MANIFEST).is_file())
+        if same:
+            sid, ctrl = same[0].name, same[0].name[:-len(tail)]
     return StudySpec(study=sid, controller=ctrl, scenario=scen, seed=int(cfg.seed), runs=int(cfg.mc.runs),
-                     directory=Path(cfg.mc.studies_dir) / sid)
+                     directory=root / sid)
 
 
 def batch_frame(res: BatchResult, spec: StudySpec, sc: Scenario) -> pd.DataFrame:
@@ -274,6 +290,10 @@ def run_study(cfg: DictConfig, resume_hint: str = "rerun the same command with -
     lock is held throughout: a second writer of the same study waits.
     """
     spec = spec_from_cfg(cfg)
+    want = default_label(OmegaConf.to_container(cfg.controller, resolve=True))
+    if spec.controller != want:
+        info(f"Label {want!r} names the same numbers as the stored study {spec.study}: using it (a label changes "
+             f"no number; pass mc.reuse_any_label=false for a copy under the new label)")
     with lock.exclusive(spec.directory, "Study"):
         return _run_locked(cfg, spec, resume_hint)
 

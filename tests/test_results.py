@@ -193,3 +193,17 @@ def test_an_unfinished_study_run_again_says_resume_would_continue_it(tmp_path, c
     run_study(cfg_for(tmp_path))
     assert any("3 chunk(s) stored from an unfinished run; starting over (--resume would continue from them)"
                in r.getMessage() for r in caplog.records)
+
+
+def test_a_label_never_splits_one_study_in_two(tmp_path):
+    """Issue 24: `controller.label=X` on a stored study's identity uses that study (no recompute, no second
+    copy); mc.reuse_any_label=false (what compare sets, whose rows are its labels) keeps the labels apart."""
+    d = run_study(cfg_for(tmp_path))
+    stamp = (d / "results.parquet").stat().st_mtime_ns
+    again = spec_from_cfg(cfg_for(tmp_path, "controller.label=mine"))
+    assert again.directory == d and again.controller == "pd"
+    assert run_study(cfg_for(tmp_path, "controller.label=mine")) == d
+    assert (d / "results.parquet").stat().st_mtime_ns == stamp
+    assert [p.name for p in (tmp_path / "studies").iterdir()] == [d.name]
+    apart = spec_from_cfg(cfg_for(tmp_path, "controller.label=mine", "mc.reuse_any_label=false"))
+    assert apart.study.startswith("mine-paper-") and apart.directory != d

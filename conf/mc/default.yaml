@@ -7,3 +7,4 @@ studies_dir: ${out_dir}/studies  # studies are stored by config hash under here
 record: false       # keep full trajectories (memory heavy)
 bootstrap: 2000     # bootstrap resamples for the 95% CI of the mean
 progress: true
+reuse_any_label: true  # a label changes no number: a stored study of the same identity under another label is reused

@@ -144,6 +144,7 @@ def compute(cfg: DictConfig, out: Path, base: list[str]) -> None:
         scfg = _compose(ovs)
         OmegaConf.set_struct(scfg, False)
         scfg.mc.progress = cfg.mc.progress
+        scfg.mc.reuse_any_label = False  # each row keeps its own label (a seed may be the shipped policy)
         spec = spec_from_cfg(scfg)
         d = run_study(scfg)  # reuses a complete study of the same identity, and says so
         dest = out / "studies" / spec.study

@@ -14,6 +14,11 @@ from fipwc_cli.results import store
 
 def mc(cfg: DictConfig, hydra_dir: Path | None) -> Path:
     """Run the study ``cfg`` describes, point ``hydra_dir`` at it, print and log its summary."""
+    from fipwc_cli.controllers.policy import normalization_note
+
+    note = normalization_note(cfg.controller)
+    if note:  # the policy sees normalised observations, not the env's: say so before the run
+        info(note)
     d = run_study(cfg, resume_hint="rerun the same command with --resume")
     if hydra_dir is not None:
         # A pointer from the Hydra job folder to its study, so `compare --from` can gather a multirun.

@@ -10,8 +10,16 @@ policy keeps the bound it trained with; a model without one uses ``sim.F_max``, 
 ``sim.F_max`` is null). Observations are built by :func:`fipwc_cli.transition.observe`,
 as the env builds them.
 
-``path`` may be a file, or ``shipped:NAME`` for a policy that ships with the
-package (``shipped:ddpg`` is the default DDPG policy).
+``path`` may be a file, a run folder (fipwc's, or rl-zoo3's: :mod:`fipwc_cli.controllers.zoo`), or
+``shipped:NAME`` for a policy that ships with the package (``shipped:ddpg`` is the default DDPG policy). A
+model trained behind VecNormalize acts on its frozen normalised observation (``vecnormalize.pkl``, found as
+rl-zoo3 stores it).
+
+``precision`` (:data:`PRECISIONS`): ``float64`` (the default) evaluates a small actor in numpy in float64, in
+fixed blocks of rows: fast, and a run's numbers do not depend on its chunk. ``float32`` calls the torch actor
+on one row at a time and rescales its action as ``model.predict`` does, in float32, so every run reproduces
+SB3's own rollout of the model in the Gymnasium env (tested); it is about 10x slower. The two agree in the
+mean; single runs can differ, because the closed loop is chaotic enough to grow a last-bit difference.
 """
 
 from __future__ import annotations
@@ -26,12 +34,14 @@ import numpy as np
 
 from fipwc_cli import policy_inputs as feats
 from fipwc_cli.algorithms import ACTOR_LOADERS
+from fipwc_cli.controllers import zoo
 from fipwc_cli.controllers.action import ActionMap
 from fipwc_cli.errors import ControllerError, PolicyError
 from fipwc_cli.model.params import DEFAULT_ACTION_SCALE
 from fipwc_cli.transition import observe
 
 SHIPPED_DIR = Path(__file__).resolve().parent.parent / "policies"
+PRECISIONS = ("float64", "float32")
 
 
 def resolve_path(path: str | None) -> Path:
@@ -53,18 +63,24 @@ def resolve_path(path: str | None) -> Path:
     if p.is_dir():
         if (p / "model.zip").is_file():
             return p / "model.zip"
-        raise PolicyError(f"{str(path)!r} is a directory without model.zip; pass the .zip file")
+        if zoo.model_in_run(p) is not None:  # rl-zoo3's final model, as `rl_zoo3.enjoy` loads it
+            return zoo.model_in_run(p)
+        raise PolicyError(f"{str(path)!r} is a directory without model.zip (nor an rl-zoo3 run's <env-id>.zip); "
+                          f"pass the .zip file")
     return p
 
 
 def policy_label(path: str | None) -> str:
     """A readable default label: ``shipped:ddpg`` → ``ddpg``; ``outputs/models/td3-seed1/model.zip`` →
-    ``td3-seed1`` (its run folder); any other file → its stem."""
+    ``td3-seed1`` (its run folder); a model of an rl-zoo3 run → ``zoo-td3-1`` (:func:`zoo.label`); any other
+    file → its stem."""
     if not path:
         return "policy"
     if str(path).startswith("shipped:"):
         return str(path).split(":", 1)[1] or "policy"
     p = Path(path)
+    if (p.is_dir() and zoo.is_zoo_run(p)) or zoo.label(p):
+        return zoo.label(p / "x.zip" if p.is_dir() else p)
     folder = p if p.is_dir() else p.parent
     if (folder / "config.yaml").is_file() and (folder / "model.zip").exists():
         return folder.name
@@ -170,7 +186,7 @@ class PolicyController:
 
     def __init__(self, actor, F_max: float | None, bound: float, name: str = "policy", deterministic_kw: bool = False,
                  source: str = "", features=feats.RAW, action_map=None, steps: int = 1000, numpy: bool = True,
-                 mlp=None) -> None:
+                 mlp=None, obs_norm: zoo.ObsNorm | None = None, per_row_space=None) -> None:
         if mlp is None:
             import torch
 
@@ -192,9 +208,14 @@ class PolicyController:
         self.history = feats.History(self.features, steps)
         scale = DEFAULT_ACTION_SCALE if F_max is None else F_max
         self._u = action_map or (lambda x, a: a * scale)
+        self.obs_norm = obs_norm
+        # (low, high) of the model's action space: float32 mode, one torch call per row (module docstring)
+        self.per_row_space = per_row_space
 
     def actions(self, obs: np.ndarray) -> np.ndarray:
         """Normalised actions (N,) for float32 inputs (N, d): one forward pass per block of BLOCK rows."""
+        if self.per_row_space is not None:
+            return self._actions_per_row(obs)
         if self.mlp is not None:
             return np.clip(self.mlp.actions(obs), -1.0, 1.0)
         n = obs.shape[0]
@@ -205,9 +226,21 @@ class PolicyController:
             a = self.torch.cat([self.actor(x[s:s + BLOCK], **self._kw) for s in range(0, len(x), BLOCK)])
         return np.clip(a.cpu().numpy()[:n, 0].astype(np.float64), -1.0, 1.0)
 
+    def _actions_per_row(self, obs: np.ndarray) -> np.ndarray:
+        """``model.predict`` row by row: the float32 actor on a batch of one, then SB3's rescaling from [−1, 1]
+        to the action space in float32 (``low + 0.5·(a + 1)·(high − low)``, not the identity in float32)."""
+        low, high = self.per_row_space
+        out = np.empty(obs.shape[0])
+        with self.torch.inference_mode():
+            for i in range(obs.shape[0]):
+                a = self.actor(self.torch.from_numpy(obs[i:i + 1]).to(self.device), **self._kw).cpu().numpy()
+                out[i] = (low + (0.5 * (a.reshape(-1) + 1.0) * (high - low)))[0]
+        return np.clip(out, -1.0, 1.0)
+
     def inputs(self, x: np.ndarray) -> np.ndarray:
         if self.features == feats.RAW:
-            return observe(x, self.bound)
+            o = observe(x, self.bound)
+            return o if self.obs_norm is None else self.obs_norm(o)
         return self.history.inputs(x)
 
     def reset(self, n: int) -> None:
@@ -224,15 +257,42 @@ class PolicyController:
         return f"PolicyController({self.source})"
 
 
-def controller_from_model(model, sim, reward, source: str = "", build_base=None) -> PolicyController:
+def controller_from_model(model, sim, reward, source: str = "", build_base=None, precision: str = "float64",
+                          obs_norm: zoo.ObsNorm | None = None) -> PolicyController:
     """Wrap an in-memory SB3 model's actor (used for evaluation during training too)."""
     from stable_baselines3 import SAC
 
     features, amap = model_inputs(model)
     _check_spaces(features, model.observation_space.shape, model.action_space.shape, source)
     u = _build_map(amap, sim, build_base, source)
+    space = (model.action_space.low, model.action_space.high) if precision == "float32" else None
     return PolicyController(model.policy.actor, sim.F_max, reward.bound, deterministic_kw=isinstance(model, SAC),
-                            source=source, features=features, action_map=u, steps=sim.steps)
+                            source=source, features=features, action_map=u, steps=sim.steps,
+                            numpy=precision == "float64", obs_norm=obs_norm, per_row_space=space)
+
+
+def normalization_note(conf) -> str | None:
+    """One line for the log when the policy of controller config ``conf`` acts behind frozen statistics."""
+    if conf.get("name") != "policy" or not conf.get("path"):
+        return None
+    f = zoo.stats_file(resolve_path(str(conf.get("path"))))
+    return None if f is None else (f"Applying the frozen observation normalisation in {f} (observations only, as "
+                                   f"VecNormalize(training=False)); its hash is part of the study's identity")
+
+
+def normalization(p: Path, features, obs_shape) -> zoo.ObsNorm | None:
+    """The frozen observation normalisation of the model file ``p`` (None without one); refuses what fipwc
+    cannot apply: statistics for another observation, or a run that says it normalised but left no file."""
+    f = zoo.stats_file(p)
+    if f is None:
+        if zoo.normalize_requested(p):
+            raise PolicyError(f"{str(p)!r} was trained with normalize: true (its run's config.yml), but no "
+                              f"{zoo.STATS} is beside it or in its <env-id>/ folder; copy the run's {zoo.STATS} there")
+        return None
+    if tuple(features) != feats.RAW:
+        raise PolicyError(f"{str(p)!r} records fipwc policy inputs {list(features)} and has a {zoo.STATS} beside it; "
+                          f"fipwc's inputs are scaled already, so the file does not belong to this model: move it")
+    return zoo.load_stats(f, tuple(obs_shape))
 
 
 @lru_cache(maxsize=4)
@@ -254,37 +314,45 @@ def _load_light(path: str, size: int, mtime_ns: int):
     return data, mlp
 
 
-def load_policy_controller(path: str | None, sim, reward, device: str = "cpu", build_base=None) -> PolicyController:
+def load_policy_controller(path: str | None, sim, reward, device: str = "cpu", build_base=None,
+                           precision: str = "float64") -> PolicyController:
     """The policy in the model file ``path`` as a batch controller.
 
     A plain MLP actor is read straight from the file's weights (:func:`~fipwc_cli.controllers.mlp.from_sb3_state_dict`);
-    anything else (or ``device`` other than cpu) loads the whole SB3 model.
+    anything else (``device`` other than cpu, or ``precision="float32"``) loads the whole SB3 model.
     """
+    if precision not in PRECISIONS:
+        raise PolicyError(f"controller.precision={precision!r} is not one of {list(PRECISIONS)}; "
+                          f"use float64 (fast, the default) or float32 (SB3's own rollouts, run for run)")
     p = resolve_path(None if path is None else str(path))
     light = None
-    if device == "cpu":
+    if device == "cpu" and precision == "float64":
         st = p.stat()
         light = _load_light(str(p.resolve()), st.st_size, st.st_mtime_ns)
     if light is None:
         model, p = load_sb3_model(path, device=device)
-        return controller_from_model(model, sim, reward, source=str(p), build_base=build_base)
+        norm = normalization(p, model_inputs(model)[0], model.observation_space.shape)
+        return controller_from_model(model, sim, reward, source=str(p), build_base=build_base, precision=precision,
+                                     obs_norm=norm)
     data, mlp = light
     features, amap = model_inputs(data.get("policy_kwargs") or {})
     _check_spaces(features, data["observation_space"].shape, data["action_space"].shape, str(p))
+    norm = normalization(p, features, data["observation_space"].shape)
     u = _build_map(amap, sim, build_base, str(p))
     return PolicyController(None, sim.F_max, reward.bound, source=str(p), features=features, action_map=u,
-                            steps=sim.steps, mlp=mlp)
+                            steps=sim.steps, mlp=mlp, obs_norm=norm)
 
 
 @dataclass
 class PolicyConf:
     name: str = "policy"
     label: str | None = None
-    path: str | None = None  # a model .zip, its run folder, or shipped:NAME
+    path: str | None = None  # a model .zip, its run folder (fipwc's or rl-zoo3's), or shipped:NAME
     device: str = "cpu"
+    precision: str = "float64"  # float64 (numpy, fast) | float32 (SB3's model.predict, run for run): PRECISIONS
 
 
 def build_policy(conf: dict, sc, build_base=None) -> PolicyController:
     """A trained policy from ``conf.path``; ``build_base(conf)`` builds a residual's base law."""
     return load_policy_controller(conf.get("path"), sim=sc.sim, reward=sc.reward, device=conf.get("device") or "cpu",
-                                  build_base=build_base)
+                                  build_base=build_base, precision=conf.get("precision") or "float64")
