@@ -26,6 +26,8 @@ VARIANTS = {  # name -> (overrides, fused Adam)
     "2x1024": (["agent.gradient_steps=2", "agent.batch_size=1024"], False),
     "fused-adam": ([], True),
     "1x2048": (["agent.gradient_steps=1", "agent.batch_size=2048"], False),
+    "4x512": (["agent.gradient_steps=4", "agent.batch_size=512"], False),
+    "4x512-fused": (["agent.gradient_steps=4", "agent.batch_size=512"], True),
 }
 
 

@@ -89,6 +89,7 @@ class MCConf:
     record: bool = False  # keep full trajectories (memory: runs x steps x 6 x 8 bytes)
     bootstrap: int = 2000  # resamples for the CI of the mean
     progress: bool = True
+    reuse_any_label: bool = True  # a stored study of the same identity under another label is reused, not redone
 
 
 @dataclass
@@ -100,7 +101,7 @@ class SimulateConf:
 
 @dataclass
 class NoiseConf:
-    kind: str = "annealed_ou"  # annealed_ou | gaussian | none (SAC explores by its own entropy)
+    kind: str = "annealed_ou"  # annealed_ou | gaussian | annealed_gaussian | none (SAC explores by its own entropy)
     sigma: float = 0.3  # initial scale ε₀, in normalised action units
     sigma_min: float = 0.0  # ε at the end of the anneal
     anneal_fraction: float = 1.0  # anneal over this share of total_timesteps
@@ -114,6 +115,7 @@ class AidsConf:
     obs_clip: float = 10.0  # clamp scaled observations to ±obs_clip
     reward_scale: float = 1.0
     reward_clip: float | None = None  # floor on each scaled training reward
+    reward_log: float | None = None  # c0: a decision's cost c becomes c0·log(1 + c/c0) (fipwc_cli/train/aids.py)
     terminate_angle_deg: float | None = None  # end training episodes when |φ| or |θ| exceeds this
     terminate_penalty: float = 0.0  # reward of that final step
     action_repeat: int = 1  # hold each training action for this many steps (evaluation: every step)

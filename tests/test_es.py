@@ -20,7 +20,7 @@ def test_es_run_is_reproducible_by_seed_and_writes_a_loadable_model(tmp_path):
     t = [(d / "theta.json").read_text() for d in (d1, d2, d3)]
     assert t[0] == t[1] and t[0] != t[2]
     header = (d1 / "evaluations.csv").read_text().splitlines()[0]
-    assert header == "timesteps,mean,median,std,diverged,mean_paper,mean_no_zdot"
+    assert header == "timesteps,mean,median,std,diverged,mean_paper,mean_no_zdot,median_paper,median_no_zdot"
     assert [r.split(",")[0] for r in (d1 / "evaluations.csv").read_text().splitlines()[1:]] == ["2", "3"]
     for f in ("model.zip", "best_model.zip", "learning_curve.png", "es_log.csv", "eval_baselines.json"):
         assert (d1 / f).stat().st_size > 0, f

@@ -84,7 +84,7 @@ def test_train_writes_model_logs_curve_and_config(tiny_run):
         assert (d / f).stat().st_size > 0, f
     assert latest_checkpoint(d)[1] == 320
     ev = (d / "evaluations.csv").read_text().splitlines()
-    assert ev[0] == "timesteps,mean,median,std,diverged,mean_paper,mean_no_zdot"
+    assert ev[0] == "timesteps,mean,median,std,diverged,mean_paper,mean_no_zdot,median_paper,median_no_zdot"
     assert [r.split(",")[0] for r in ev[1:]] == ["160", "320"]
     assert load_info(d)["steps_per_second"] > 0
 
@@ -265,3 +265,51 @@ def test_learning_curve_orders_the_episodes_of_resumed_sessions():
 
     m = _session_times(pd.DataFrame({"r": [1, 2, 3, 4, 5], "l": 1, "t": [1.0, 2.0, 0.5, 1.5, 0.2]}))
     assert m["t"].tolist() == [1.0, 2.0, 2.5, 3.5, 3.7]
+
+
+def test_evaluation_rows_give_each_scenarios_median_and_keep_an_older_header(tmp_path):
+    """The pooled rewards are split per scenario in ``score``'s order; a file begun before the per-scenario
+    medians keeps its columns, so a resumed run's CSV stays rectangular."""
+    import numpy as np
+    import pandas as pd
+
+    from fipwc_cli.train.evaluation import append_evaluation
+
+    r = np.array([-1.0, -2.0, -9.0, -10.0, -20.0, -300.0])
+    csv = tmp_path / "evaluations.csv"
+    assert append_evaluation(csv, 5, r, np.zeros(6, bool), {"paper": -4.0, "no_zdot": -110.0}) == (r.mean(), -9.5)
+    row = pd.read_csv(csv).iloc[0]
+    assert (row["median_paper"], row["median_no_zdot"]) == (-2.0, -20.0)
+    old = tmp_path / "old.csv"
+    old.write_text("timesteps,mean,median,std,diverged,mean_paper,mean_no_zdot\n")
+    append_evaluation(old, 7, r, np.zeros(6, bool), {"paper": -4.0, "no_zdot": -110.0})
+    ev = pd.read_csv(old)
+    assert list(ev.columns)[-1] == "mean_no_zdot" and ev.iloc[0]["timesteps"] == 7
+
+
+def test_annealed_gaussian_noise_decays_linearly_and_plain_gaussian_does_not():
+    """agent.noise.kind=annealed_gaussian: ε goes from σ to σ_min over its share of the steps, the samples'
+    spread with it; kind=gaussian keeps σ (the shipped ddpg preset's sigma_min is not used by it)."""
+    import numpy as np
+
+    from fipwc_cli.train.noise import GaussianActionNoise
+
+    n = GaussianActionNoise(1, 0.3, seed=2, sigma_min=0.03, anneal_steps=1000)
+    early = np.array([n() for _ in range(200)])
+    assert n.current_sigma() == pytest.approx(0.3 - 0.27 * 0.2)
+    for _ in range(800):
+        n()
+    late = np.array([n() for _ in range(200)])
+    assert n.current_sigma() == 0.03
+    assert 0.25 < early.std() < 0.33 and 0.025 < late.std() < 0.035
+    plain = GaussianActionNoise(1, 0.3, seed=2)
+    for _ in range(2000):
+        plain()
+    assert plain.current_sigma() == 0.3
+    # and the preset builds it: each env's noise anneals over its own share of the transitions
+    from fipwc_cli.train.sb3_model import action_noise
+    from fipwc_cli.validate import compose
+
+    a = compose(["agent=ddpg_fast"]).agent
+    vec = action_noise(a, 0, 64)
+    assert vec.noises[0].anneal_steps == int(a.total_timesteps) // 64 and vec.noises[5].sigma_min == 0.03

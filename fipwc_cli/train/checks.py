@@ -12,7 +12,7 @@ from fipwc_cli.errors import ConfigError
 from fipwc_cli.sim.scenario import VARIANTS
 
 ACTIVATIONS = ("relu", "tanh", "elu")
-NOISES = ("annealed_ou", "gaussian", "none")
+NOISES = ("annealed_ou", "gaussian", "annealed_gaussian", "none")
 DEVICES = ("cpu", "cuda", "auto")
 
 
@@ -71,6 +71,12 @@ def check_train_config(cfg: DictConfig) -> None:
                           f"got {scen}")
     if scen != ["paper"] and not uses_batched_env(cfg):
         raise ConfigError("agent.scenarios other than [paper] need the batched env (train.n_envs > 1)")
+    rl = a.aids.get("reward_log")
+    if rl is not None:
+        if not (math.isfinite(float(rl)) and float(rl) > 0):
+            raise ConfigError(f"agent.aids.reward_log must be a positive cost per decision or null, got {rl}")
+        if not uses_batched_env(cfg):
+            raise ConfigError("agent.aids.reward_log needs the batched env (train.n_envs > 1)")
     ap = float(a.aids.action_penalty)
     if not (math.isfinite(ap) and ap >= 0):
         raise ConfigError(f"agent.aids.action_penalty must be a non-negative number, got {a.aids.action_penalty}")

@@ -3,7 +3,7 @@
 Each evaluation scores ``train.eval_runs`` runs of ``train.eval_seed`` in every scenario of
 ``agent.scenarios`` (the paper's, and d_ż off). ``evaluations.csv`` has one row per evaluation::
 
-    timesteps,mean,median,std,diverged[,mean_<scenario>...]
+    timesteps,mean,median,std,diverged[,mean_<scenario>...][,median_<scenario>...]
 
 (the first column counts transitions for SB3 learners and generations for ES; ``mean``, ``median`` and
 ``std`` pool the runs of all scenarios, so ``mean`` is the average of the scenario means, the
@@ -56,15 +56,24 @@ def write_baselines(cfg: DictConfig, sc, d: Path) -> None:
 
 def append_evaluation(csv: Path, step: int, reward: np.ndarray, diverged: np.ndarray,
                       means: dict[str, float] | None = None) -> tuple[float, float]:
-    """Append one evaluation row; returns (mean, median) of the pooled rewards."""
+    """Append one evaluation row; returns (mean, median) of the pooled rewards.
+
+    ``reward`` pools the scenarios of ``means`` in order, with equal runs each (as ``score`` returns them), so
+    each scenario's median is its slice's. A file begun with fewer columns (before the per-scenario medians
+    were recorded) keeps its header and gets the columns it has.
+    """
     mean, med = float(reward.mean()), float(np.median(reward))
     means = means or {}
-    new = not csv.exists()
+    parts = np.split(reward, len(means)) if means else []
+    row = {"timesteps": str(step), "mean": f"{mean:.6f}", "median": f"{med:.6f}",
+           "std": f"{float(reward.std()):.6f}", "diverged": str(int(diverged.sum())),
+           **{f"mean_{k}": f"{v:.6f}" for k, v in means.items()},
+           **{f"median_{k}": f"{float(np.median(p)):.6f}" for k, p in zip(means, parts, strict=True)}}
+    header = csv.read_text().splitlines()[0].split(",") if csv.exists() else list(row)
     with csv.open("a") as f:
-        if new:
-            f.write(",".join(["timesteps", "mean", "median", "std", "diverged", *[f"mean_{k}" for k in means]]) + "\n")
-        extra = "".join(f",{v:.6f}" for v in means.values())
-        f.write(f"{step},{mean:.6f},{med:.6f},{float(reward.std()):.6f},{int(diverged.sum())}{extra}\n")
+        if not csv.stat().st_size:
+            f.write(",".join(header) + "\n")
+        f.write(",".join(row.get(c, "") for c in header) + "\n")
     return mean, med
 
 

@@ -1,4 +1,5 @@
-"""Exploration noise: keras-rl's annealed Ornstein-Uhlenbeck process as an SB3 ``ActionNoise``.
+"""Exploration noise as SB3 ``ActionNoise``: keras-rl's annealed Ornstein-Uhlenbeck process, and Gaussian noise,
+plain or annealed (``annealed_gaussian``: n_k = ε(k) ξ_k with the same linear ε(k)).
 
     n_{k+1} = n_k + θ (μ − n_k) dt + ε(k) √dt ξ_k,    ξ_k ~ N(0, 1)
     ε(k)    = max(ε_min, ε₀ − (ε₀ − ε_min) k / K)       (linear anneal over K calls)
@@ -48,12 +49,27 @@ class AnnealedOUActionNoise(ActionNoise):
 
 
 class GaussianActionNoise(ActionNoise):
-    """Plain N(0, σ²) action noise with its own generator (TD3's usual choice)."""
+    """N(0, ε(k)²) action noise with its own generator (TD3's usual choice): plain (ε = σ) unless
+    ``sigma_min`` and ``anneal_steps`` are given, then ε decays linearly from σ to σ_min over that many calls.
 
-    def __init__(self, size: int, sigma: float, seed: int | None = None) -> None:
+    Why anneal: a fixed σ of 3 N per decision keeps the quiet states near upright out of the replay buffer, so
+    the critic never learns that the residual's force there only costs (README "Training", issue 25)."""
+
+    def __init__(self, size: int, sigma: float, seed: int | None = None, sigma_min: float | None = None,
+                 anneal_steps: int | None = None) -> None:
         super().__init__()
         self.size, self.sigma = size, sigma
+        self.sigma_min, self.anneal_steps = sigma_min, anneal_steps
         self.rng = np.random.default_rng(seed)
+        self.calls = 0
+
+    def current_sigma(self) -> float:
+        if self.sigma_min is None or not self.anneal_steps:
+            return self.sigma
+        frac = min(1.0, self.calls / self.anneal_steps)
+        return max(self.sigma_min, self.sigma - (self.sigma - self.sigma_min) * frac)
 
     def __call__(self) -> np.ndarray:
-        return (self.sigma * self.rng.standard_normal(self.size)).astype(np.float32)
+        eps = self.current_sigma()
+        self.calls += 1
+        return (eps * self.rng.standard_normal(self.size)).astype(np.float32)

@@ -89,6 +89,7 @@ def make_vec_env(cfg: DictConfig, d: Path):
                            features=list(cfg.agent.features), action_fn=action_function(cfg, sc),
                            action_repeat=int(aids.action_repeat), reward_scale=float(aids.reward_scale),
                            reward_clip=None if aids.reward_clip is None else float(aids.reward_clip),
+                           reward_log=None if aids.get("reward_log") is None else float(aids.reward_log),
                            action_penalty=float(aids.action_penalty), variants=list(cfg.agent.scenarios),
                            monitor=d / "monitor-0.csv")
     return DummyVecEnv([make_env(cfg, d, i) for i in range(int(cfg.train.n_envs))])

@@ -23,6 +23,9 @@ def action_noise(a: DictConfig, seed: int, n_envs: int):
     def make(i: int):
         if n.kind == "gaussian":
             return GaussianActionNoise(1, float(n.sigma), seed=seed * 1000 + i)
+        if n.kind == "annealed_gaussian":
+            return GaussianActionNoise(1, float(n.sigma), seed=seed * 1000 + i, sigma_min=float(n.sigma_min),
+                                       anneal_steps=steps)
         return AnnealedOUActionNoise(1, float(n.sigma), float(n.sigma_min), steps, theta=float(n.theta),
                                      dt=float(n.dt), seed=seed * 1000 + i)
 

@@ -51,6 +51,7 @@ class FIPWCVecEnv(VecEnv):
 
     def __init__(self, sc: Scenario, n_envs: int, stream_seed: int, features=feats.RAW, action_fn=None,
                  action_repeat: int = 1, reward_scale: float = 1.0, reward_clip: float | None = None,
+                 reward_log: float | None = None,
                  action_penalty: float = 0.0, variants=("paper",), monitor: str | Path | None = None) -> None:
         if int(n_envs) < 1:
             raise ValueError(f"train.n_envs must be a positive integer, got {n_envs}")
@@ -64,6 +65,7 @@ class FIPWCVecEnv(VecEnv):
         self.repeat = int(action_repeat)
         self.reward_scale = float(reward_scale)
         self.reward_clip = reward_clip
+        self.reward_log = reward_log
         self.action_penalty = float(action_penalty)
         n = int(n_envs)
         d = feats.dim(self.features)
@@ -161,7 +163,7 @@ class FIPWCVecEnv(VecEnv):
         if len(ended):
             self._start(ended)
             obs[ended] = self._obs(ended)
-        shaped = shape_reward(rew, a, self.reward_scale, self.reward_clip, self.action_penalty)
+        shaped = shape_reward(rew, a, self.reward_scale, self.reward_clip, self.action_penalty, self.reward_log)
         return obs, shaped.astype(np.float32), done, infos
 
     # -- VecEnv plumbing ------------------------------------------------------------------------
