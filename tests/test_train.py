@@ -313,3 +313,32 @@ def test_annealed_gaussian_noise_decays_linearly_and_plain_gaussian_does_not():
     a = compose(["agent=ddpg_fast"]).agent
     vec = action_noise(a, 0, 64)
     assert vec.noises[0].anneal_steps == int(a.total_timesteps) // 64 and vec.noises[5].sigma_min == 0.03
+
+
+def test_log_compressed_training_cost_keeps_small_costs_and_compresses_large_ones():
+    """agent.aids.reward_log = c0: a decision's cost c is trained on as c0·log(1 + c/c0); the order of any two
+    costs is kept (it is monotone), a quiet decision's cost barely changes and a fall's is compressed."""
+    import numpy as np
+
+    from fipwc_cli.train.aids import shape_reward
+
+    rew = -np.array([0.0, 0.005, 2.5, 1e3, 1e7])
+    got = shape_reward(rew, np.zeros(5), reward_log=0.03)
+    np.testing.assert_allclose(got, -0.03 * np.log1p(-rew / 0.03))
+    assert got[0] == 0.0 and np.all(np.diff(got) < 0)
+    assert got[1] == pytest.approx(rew[1], rel=0.1) and got[4] > -1.0
+    # the action penalty and the scale apply after the compression; without it nothing changes
+    np.testing.assert_allclose(shape_reward(rew, np.full(5, 0.5), 2.0, None, 0.1, 0.03), 2.0 * got - 0.025)
+    np.testing.assert_array_equal(shape_reward(rew, np.zeros(5)), rew)
+
+
+def test_reward_log_is_checked():
+    from fipwc_cli.errors import ConfigError
+    from fipwc_cli.train.checks import check_train_config
+    from fipwc_cli.validate import compose
+
+    for bad, why in ((["agent.aids.reward_log=-1"], "must be a positive cost"),
+                     (["train.n_envs=1", "agent.scenarios=[paper]", "agent.features=[raw]", "agent.residual.base=null",
+                      "agent.aids.action_penalty=0"], "reward_log needs the batched env")):
+        with pytest.raises(ConfigError, match=why):
+            check_train_config(compose(["agent=ddpg_fast", *bad]))

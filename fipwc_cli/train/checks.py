@@ -76,7 +76,7 @@ def check_train_config(cfg: DictConfig) -> None:
         if not (math.isfinite(float(rl)) and float(rl) > 0):
             raise ConfigError(f"agent.aids.reward_log must be a positive cost per decision or null, got {rl}")
         if not uses_batched_env(cfg):
-            raise ConfigError("agent.aids.reward_log needs the batched env (train.n_envs > 1)")
+            raise ConfigError("agent.aids.reward_log needs the batched env (train.n_envs > 1 or agent.features)")
     ap = float(a.aids.action_penalty)
     if not (math.isfinite(ap) and ap >= 0):
         raise ConfigError(f"agent.aids.action_penalty must be a non-negative number, got {a.aids.action_penalty}")
