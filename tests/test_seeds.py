@@ -39,6 +39,12 @@ def test_iqm_probability_of_improvement_and_the_seed_table():
     assert row["share_seeds_beating_pd"] == 0.8  # seed 4 (-4 + PD's +3 offset) is worse than PD: a paired loss
     assert row["median_train_wall_s"] == 300.0 and row["shipped_seed_rank"] == "2 of 5"
     assert "m" in S.markdown(t) and "0:" in row["seed_means"]
+    # the typical run: each seed's median against PD's, and the seeds beating PD in both mean and median
+    medians = np.array([np.median(rows[k]) for k in ("m-s0", "m-s1", "m-s2", "m-s3", "m-s4")])
+    assert row["seed_medians"].split() == [f"{i}:{v:.2f}" for i, v in enumerate(medians)]
+    assert (row["pd_mean"], row["pd_median"]) == (pytest.approx(pdm), pytest.approx(np.median(rows["pd"])))
+    assert row["share_seeds_beating_pd_mean_and_median"] == 0.8
+    assert "seeds beating both: 80%" in S.markdown(t)
 
 
 def test_probability_of_improvement_counts_ties_half():

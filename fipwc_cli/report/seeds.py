@@ -12,7 +12,9 @@ every comparison below is paired. Per method and scenario:
 * the probability of improvement P(X > Y) over the nonlinear law and over PD (rliable's definition: the
   Mann–Whitney statistic of the seeds' means against the baseline's, ties counted half), with a bootstrap CI
   over seeds;
-* the median training wall time (``train_info.json``).
+* the median training wall time (``train_info.json``);
+* each seed's median reward, PD's mean and median, and the share of seeds whose mean and median both beat PD's
+  (a point comparison: the median run is the typical run, which a mean dominated by falls can hide).
 
 rliable itself is not used: its 1.2 release pins ``arch<8``, and arch 7 fails to import beside pandas 3
 (``deprecate_kwarg() missing ... 'new_arg_name'``), while arch 8+ rejects rliable's bootstrap calls. The few
@@ -29,7 +31,8 @@ from fipwc_cli.results.summary import bootstrap_mean_ci
 
 COLUMNS = ["method", "scenario", "n_seeds", "iqm", "ci_low", "ci_high", "worst_seed_mean", "best_seed_mean",
            "share_seeds_beating_pd", "poi_vs_nonlinear", "poi_vs_nonlinear_ci", "poi_vs_pd", "poi_vs_pd_ci",
-           "median_train_wall_s", "shipped_seed_rank", "seed_means"]
+           "median_train_wall_s", "shipped_seed_rank", "seed_means", "seed_medians", "pd_mean", "pd_median",
+           "share_seeds_beating_pd_mean_and_median"]
 
 
 def iqm(x: np.ndarray) -> float:
@@ -71,13 +74,18 @@ def aggregate(df: pd.DataFrame, methods: dict[str, list[dict]], reps: int = 2000
             if not have:
                 continue
             means = np.array([wide[s["label"]].mean() for s in have])
+            medians = np.array([wide[s["label"]].median() for s in have])
             lo, hi = bootstrap_ci(means, iqm, reps)
             row = {"method": m, "scenario": scen, "n_seeds": len(have), "iqm": iqm(means), "ci_low": lo,
                    "ci_high": hi, "worst_seed_mean": float(means.min()), "best_seed_mean": float(means.max()),
-                   "seed_means": " ".join(f"{s['seed']}:{v:.2f}" for s, v in zip(have, means, strict=True))}
+                   "seed_means": " ".join(f"{s['seed']}:{v:.2f}" for s, v in zip(have, means, strict=True)),
+                   "seed_medians": " ".join(f"{s['seed']}:{v:.2f}" for s, v in zip(have, medians, strict=True))}
             if "pd" in wide.columns:
                 beats = [bootstrap_mean_ci((wide[s["label"]] - wide["pd"]).to_numpy(), reps)[0] > 0 for s in have]
                 row["share_seeds_beating_pd"] = float(np.mean(beats))
+                row["pd_mean"], row["pd_median"] = float(wide["pd"].mean()), float(wide["pd"].median())
+                row["share_seeds_beating_pd_mean_and_median"] = float(np.mean(
+                    (means > row["pd_mean"]) & (medians > row["pd_median"])))
             for base in ("nonlinear", "pd"):
                 if base in wide.columns:
                     b = np.array([wide[base].mean()])
@@ -106,6 +114,11 @@ def markdown(t: pd.DataFrame) -> str:
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "Per-seed means (seed:mean):", ""]
     lines += [f"- {r['method']} / {r['scenario']}: {r['seed_means']}" for _, r in t.iterrows()]
+    lines += ["", "Per-seed medians (seed:median), and PD's mean and median on the same runs:", ""]
+    lines += [f"- {r['method']} / {r['scenario']}: {r['seed_medians']} (PD: mean {r['pd_mean']:.2f}, median "
+              f"{r['pd_median']:.2f}; seeds beating both: {r['share_seeds_beating_pd_mean_and_median']:.0%})"
+              if isinstance(r["pd_mean"], float) and np.isfinite(r["pd_mean"]) else
+              f"- {r['method']} / {r['scenario']}: {r['seed_medians']}" for _, r in t.iterrows()]
     return "\n".join(lines) + "\n"
 
 
