@@ -18,7 +18,8 @@ rl-zoo3 stores it).
 ``precision`` (:data:`PRECISIONS`): ``float64`` (the default) evaluates a small actor in numpy in float64, in
 fixed blocks of rows: fast, and a run's numbers do not depend on its chunk. ``float32`` calls the torch actor
 on one row at a time and rescales its action as ``model.predict`` does, in float32, so every run reproduces
-SB3's own rollout of the model in the Gymnasium env (tested); it is much slower (benchmarks/policy_precision.py). The two agree in the
+SB3's own rollout of the model in the Gymnasium env (tested); it is much slower
+(benchmarks/policy_precision.py). The two agree in the
 mean; single runs can differ, because the closed loop is chaotic enough to grow a last-bit difference.
 """
 
