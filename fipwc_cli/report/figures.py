@@ -142,9 +142,12 @@ def _reward_axis(ax, values) -> None:
     if len(v) and v.max() <= 100 * max(v.min(), 1e-9):
         return
     ax.set_yscale("symlog", linthresh=10)
-    from matplotlib.ticker import SymmetricalLogLocator
+    from matplotlib.ticker import FuncFormatter, NullFormatter, SymmetricalLogLocator
 
-    ax.yaxis.set_major_locator(SymmetricalLogLocator(base=10, linthresh=10, subs=[1.0, 2.0, 5.0]))
+    # One labelled tick per decade, written out (−1,000, not −10³ or crowded −2 × 10² minors)
+    ax.yaxis.set_major_locator(SymmetricalLogLocator(base=10, linthresh=10, subs=[1.0]))
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:,.0f}".replace("-", "−")))
+    ax.yaxis.set_minor_formatter(NullFormatter())
 
 
 def _session_times(m: pd.DataFrame) -> pd.DataFrame:
