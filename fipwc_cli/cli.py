@@ -199,7 +199,8 @@ def simulate(
 @app.command()
 def train(
     overrides: list[str] | None = OVERRIDES,
-    agent: str | None = typer.Option(None, "--agent", "-a", help="ddpg | ddpg_paper | td3 | sac | es (agent=...)."),
+    agent: str | None = typer.Option(None, "--agent", "-a",
+                                     help="ddpg | ddpg_fast | ddpg_paper | td3 | sac | es | es_memory (agent=...)."),
     steps: int | None = typer.Option(None, "--steps", help="Training steps (agent.total_timesteps)."),
     seed: int | None = typer.Option(None, "--seed", help="Training seed (seed)."),
     device: str | None = typer.Option(None, "--device", help="cpu | cuda | auto (train.device)."),
