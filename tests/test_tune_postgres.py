@@ -24,8 +24,13 @@ from tests.test_tune import FAST, tune  # noqa: F401  (the in-process `fipwc tun
 @pytest.fixture(scope="module")
 def postgres(tmp_path_factory):
     """A PostgreSQL server with an empty database ``fipwc``; its data folder is in a temporary folder."""
+    import logging
+
     import pgserver
 
+    # pgserver logs its clean-up at interpreter exit, after pytest has closed the streams ("I/O operation on
+    # closed file" in every test run's output); its warnings still get through.
+    logging.getLogger("pgserver").setLevel(logging.WARNING)
     data = tmp_path_factory.mktemp("pg") / "data"
     srv = pgserver.get_server(data, cleanup_mode="stop")
     try:
