@@ -44,7 +44,7 @@ def test_pd_presets_are_pd_rows_beside_the_paper():
     assert tables.row_label("ddpg_tuned", "paper", "policy") == "DRL (ddpg_tuned)"
     # a PD preset with a name of its own is a PD row (it was "DRL (stiff_pd)" when read from the label)
     assert tables.row_label("stiff_pd", "paper", "pd") == "PD (stiff_pd)"
-    assert tables.row_label("best", "paper", "policy") == "Best learned (ES)"
+    assert tables.row_label("best", "paper", "policy") == "Best learned (ES on nonlinear)"
     df = pd.DataFrame({"controller": ["pd_paper_fit"] * 3 + ["pd_textbook"] * 3 + ["stiff_pd"] * 3,
                        "law": "pd", "scenario": "paper+unbounded",
                        "reward": [-1.0, -2.0, -3.0] * 3, "diverged": False, "run": [0, 1, 2] * 3})

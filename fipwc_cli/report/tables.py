@@ -4,7 +4,8 @@ Rows follow the paper's order (PD no d_ż, DRL no d_ż, PD, DRL), then any extra
 rows. Whether a row is classical or learned comes from its study's stored identity (the controller kind,
 ``controller.name``, looked up in :mod:`fipwc_cli.controllers.registry`), never from its label: the paper's
 PD numbers appear beside every PD law, its DRL numbers beside every learned policy. The shipped ``best``
-policy (found by an evolution strategy, not by DRL) is labelled "Best learned".
+policy (found by an evolution strategy, not by DRL: a residual on the nonlinear law) is labelled "Best learned (ES on
+nonlinear)".
 """
 
 from __future__ import annotations
@@ -24,8 +25,8 @@ PAPER_TABLE1 = {  # (kind, scenario) -> (average, standard deviation), the paper
 }
 PAPER_ORDER = [("pd", "no_zdot"), ("drl", "no_zdot"), ("pd", "paper"), ("drl", "paper")]
 SCENARIO_TEXT = {"paper": "", "no_zdot": " no d_ż", "none": " no disturbance"}
-NAMES = {"pd_paper_fit": "PD (fitted to the paper)", "pd_textbook": "PD (textbook)", "best": "Best learned (ES)",
-         "memory": "Learned with memory (ES on adaptive)"}
+NAMES = {"pd_paper_fit": "PD (fitted to the paper)", "pd_textbook": "PD (textbook)",
+         "best": "Best learned (ES on nonlinear)", "memory": "Learned with memory (ES on adaptive)"}
 """Labels of shipped presets whose row names say more than their law's title."""
 ORDER = ("zero", "pd", "lqr", "nonlinear", "adaptive")
 """Classical laws in the order their rows appear (others follow, by name)."""
