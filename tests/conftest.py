@@ -48,3 +48,26 @@ def cli(tmp_path):
 
     _run.cwd = tmp_path
     return _run
+
+
+@pytest.fixture
+def in_process(tmp_path, monkeypatch, capsys):
+    """``in_process(*args)`` runs ``fipwc ARGS`` in this process (real Hydra, no interpreter start-up: the
+    mechanics take seconds) in ``tmp_path``, one thread; returns (exit code, stdout, stderr)."""
+    from fipwc_cli.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
+    monkeypatch.setenv("FIPWC_THREADS", os.environ.get("FIPWC_THREADS", "1"))  # restored after the test
+
+    def _run(*args: str) -> tuple[int, str, str]:
+        capsys.readouterr()
+        try:
+            main(list(args))
+            code = 0
+        except SystemExit as e:
+            code = int(e.code or 0)
+        out = capsys.readouterr()
+        return code, out.out, out.err
+
+    return _run

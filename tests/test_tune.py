@@ -23,26 +23,9 @@ def trials(db, name: str) -> list:
 
 
 @pytest.fixture
-def tune(tmp_path, monkeypatch, capsys):
-    """``tune(*args)`` runs ``fipwc tune ARGS`` in this process (real Hydra, no interpreter start-up: the
-    mechanics take seconds) in ``tmp_path``; returns (exit code, stdout, stderr)."""
-    from fipwc_cli.cli import main
-
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
-    monkeypatch.setenv("FIPWC_THREADS", os.environ.get("FIPWC_THREADS", "1"))  # restored after the test
-
-    def _run(*args: str) -> tuple[int, str, str]:
-        capsys.readouterr()
-        try:
-            main(["tune", *args])
-            code = 0
-        except SystemExit as e:
-            code = int(e.code or 0)
-        out = capsys.readouterr()
-        return code, out.out, out.err
-
-    return _run
+def tune(in_process):
+    """``tune(*args)`` runs ``fipwc tune ARGS`` in this process (``tests/conftest.in_process``)."""
+    return lambda *args: in_process("tune", *args)
 
 
 def test_pd_twice_on_one_sqlite_file_continues_the_study(tmp_path, tune):

@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import hashlib
-import os
 
 import pytest
 import yaml
@@ -24,24 +23,9 @@ def _tree_hash(root) -> str:
 
 
 @pytest.fixture
-def cli(tmp_path, monkeypatch, capsys):
-    from fipwc_cli.cli import main
-
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
-    monkeypatch.setenv("FIPWC_THREADS", os.environ.get("FIPWC_THREADS", "1"))
-
-    def _run(*args: str) -> tuple[int, str, str]:
-        capsys.readouterr()
-        try:
-            main(list(args))
-            code = 0
-        except SystemExit as e:
-            code = int(e.code or 0)
-        out = capsys.readouterr()
-        return code, out.out, out.err
-
-    return _run
+def cli(in_process):
+    """``fipwc ARGS`` in this process (``tests/conftest.in_process``)."""
+    return in_process
 
 
 def test_tune_writes_its_preset_under_out_and_mc_finds_it(tmp_path, cli):

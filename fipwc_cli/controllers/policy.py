@@ -64,8 +64,8 @@ def resolve_path(path: str | None) -> Path:
     if p.is_dir():
         if (p / "model.zip").is_file():
             return p / "model.zip"
-        if zoo.model_in_run(p) is not None:  # rl-zoo3's final model, as `rl_zoo3.enjoy` loads it
-            return zoo.model_in_run(p)
+        if (final := zoo.model_in_run(p)) is not None:  # rl-zoo3's final model, as `rl_zoo3.enjoy` loads it
+            return final
         raise PolicyError(f"{str(path)!r} is a directory without model.zip (nor an rl-zoo3 run's <env-id>.zip); "
                           f"pass the .zip file")
     return p
@@ -80,9 +80,9 @@ def policy_label(path: str | None) -> str:
     if str(path).startswith("shipped:"):
         return str(path).split(":", 1)[1] or "policy"
     p = Path(path)
-    if (p.is_dir() and zoo.is_zoo_run(p)) or zoo.label(p):
-        return zoo.label(p / "x.zip" if p.is_dir() else p)
     folder = p if p.is_dir() else p.parent
+    if (zl := zoo.label(folder)) is not None:
+        return zl
     if (folder / "config.yaml").is_file() and (folder / "model.zip").exists():
         return folder.name
     return p.stem

@@ -44,10 +44,9 @@ def is_zoo_run(run: Path) -> bool:
     return run.is_dir() and model_in_run(run) is not None
 
 
-def label(model: Path) -> str | None:
-    """``logs/td3/fipwc-FIPWC-v0_1/best_model.zip`` → ``zoo-td3-1`` (the algorithm's folder and the run's
-    number), so two zoo runs never share a label; None for a file outside a zoo run folder."""
-    run = model.parent
+def label(run: Path) -> str | None:
+    """``logs/td3/fipwc-FIPWC-v0_1`` (the run folder of any of its models) → ``zoo-td3-1`` (the algorithm's
+    folder and the run's number), so two zoo runs never share a label; None for a folder that is no zoo run."""
     if not is_zoo_run(run):
         return None
     stem, _, number = run.name.rpartition("_")

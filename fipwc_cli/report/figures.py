@@ -141,11 +141,16 @@ def _reward_axis(ax, values) -> None:
     v = np.abs(np.asarray([x for x in values if np.isfinite(x)], dtype=float))
     if len(v) and v.max() <= 100 * max(v.min(), 1e-9):
         return
-    ax.set_yscale("symlog", linthresh=10)
+    _symlog_y(ax, linthresh=10, subs=(1.0,))  # one labelled tick per decade
+
+
+def _symlog_y(ax, linthresh: float, subs: tuple[float, ...]) -> None:
+    """A symlog y axis whose ticks are written out (−1,000, not −10³) at ``subs`` of each decade, minor ticks
+    unlabelled: a panel spanning one decade still gets readable values."""
     from matplotlib.ticker import FuncFormatter, NullFormatter, SymmetricalLogLocator
 
-    # One labelled tick per decade, written out (−1,000, not −10³ or crowded −2 × 10² minors)
-    ax.yaxis.set_major_locator(SymmetricalLogLocator(base=10, linthresh=10, subs=[1.0]))
+    ax.set_yscale("symlog", linthresh=linthresh)
+    ax.yaxis.set_major_locator(SymmetricalLogLocator(base=10, linthresh=linthresh, subs=list(subs)))
     ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:,.0f}".replace("-", "−")))
     ax.yaxis.set_minor_formatter(NullFormatter())
 
@@ -320,7 +325,7 @@ def reward_vs_stiffness(results: pd.DataFrame, path: Path, names: dict[str, str]
                 sty = st[c]
                 ax.plot(centre, med, color=sty["color"], ls=sty["ls"], lw=sty["lw"], marker=sty["marker"], ms=4,
                         zorder=sty["zorder"], label=names.get(c, c))
-            ax.set_yscale("symlog", linthresh=1.0)
+            _symlog_y(ax, linthresh=1.0, subs=(1.0, 2.0, 5.0))  # the paper's panel spans one decade
             ax.set(xlabel=f"sampled {k} [N/m] (bins of equal run counts)", title=f"{_scenario_title(s)}: vs {k}")
             ax.grid(alpha=0.3)
         row[0].set_ylabel("median episode reward (symlog)")

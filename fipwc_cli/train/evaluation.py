@@ -69,9 +69,14 @@ def append_evaluation(csv: Path, step: int, reward: np.ndarray, diverged: np.nda
            "std": f"{float(reward.std()):.6f}", "diverged": str(int(diverged.sum())),
            **{f"mean_{k}": f"{v:.6f}" for k, v in means.items()},
            **{f"median_{k}": f"{float(np.median(p)):.6f}" for k, p in zip(means, parts, strict=True)}}
-    header = csv.read_text().splitlines()[0].split(",") if csv.exists() else list(row)
+    new = not csv.exists() or not csv.stat().st_size
+    if new:
+        header = list(row)
+    else:
+        with csv.open() as f:
+            header = f.readline().strip().split(",")
     with csv.open("a") as f:
-        if not csv.stat().st_size:
+        if new:
             f.write(",".join(header) + "\n")
         f.write(",".join(row.get(c, "") for c in header) + "\n")
     return mean, med
