@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from tests.golden.goldens import CONTROLLERS, PATH, SCENARIOS, compute
+from tests.golden.goldens import CONTROLLERS, GAIN_PATH, PATH, SCENARIOS, compute, design_gain
 
 
 @pytest.fixture(scope="module")
@@ -25,3 +25,8 @@ def test_study_mean_equals_its_golden(numbers, key):
         assert numbers[key] == pytest.approx(stored, rel=1e-6), "run `python -m tests.golden.goldens --update`"
     else:
         assert numbers[key] == stored, "a deliberate change? run `python -m tests.golden.goldens --update`"
+
+
+def test_lqr_design_equals_its_golden_gain():
+    # The simulated LQR row uses this gain rounded (goldens.GAIN_DIGITS): the design itself is pinned here.
+    assert design_gain() == pytest.approx(json.loads(GAIN_PATH.read_text()), rel=1e-9, abs=0)
