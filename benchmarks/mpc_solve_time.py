@@ -19,19 +19,26 @@ import numpy as np
 
 from fipwc_cli.builders import controller_from_cfg, scenario_from_cfg
 from fipwc_cli.config import register_configs
+from fipwc_cli.controllers.base import Controller
 from fipwc_cli.sim.batch import rollout
 from fipwc_cli.sim.scenario import variant
 from fipwc_cli.validate import compose
 
 
-class _Timed:
+class _Timed(Controller):
     """Wraps the controller and keeps the wall time of each of its calls (one per engine step)."""
 
     def __init__(self, ctrl):
         self.ctrl, self.name, self.t = ctrl, ctrl.name, []
 
+    def bind_plant(self, p):
+        self.ctrl.bind_plant(p)
+
     def reset(self, n):
         self.ctrl.reset(n)
+
+    def run_stats(self):
+        return self.ctrl.run_stats()
 
     def __call__(self, x):
         t = time.perf_counter()

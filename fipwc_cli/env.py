@@ -13,9 +13,8 @@ from gymnasium import spaces
 
 from fipwc_cli.disturbances import OUDisturbance, Uncertainty, run_rng
 from fipwc_cli.model.params import UNCERTAIN, PlantParams, SimParams
-from fipwc_cli.sim.episodes import action_to_force
 from fipwc_cli.sim.kernel import Chunk
-from fipwc_cli.transition import RewardSpec, observe
+from fipwc_cli.transition import RewardSpec, action_to_force, observe
 
 
 class FIPWCEnv(gym.Env):

@@ -22,6 +22,29 @@ from numba.extending import register_jitable
 from fipwc_cli.model.integrators import rk4_one
 
 
+@register_jitable(inline="always")
+def saturate_scalar(u, fmax, bounded):
+    """The one saturation rule: ``F = clip(u, −F_max, F_max)`` [N] when ``bounded``, else ``u`` (``sim.F_max =
+    null``). The lower bound is applied first, ``np.clip``'s order, so :func:`saturate` gives the same bits."""
+    return min(max(u, -fmax), fmax) if bounded else u
+
+
+def saturate(u, F_max: float | None):
+    """:func:`saturate_scalar` for a float or an array ``u`` [N], with ``F_max = None`` meaning no limit."""
+    if F_max is None:
+        return u
+    if np.ndim(u) == 0:
+        return saturate_scalar(float(u), float(F_max), True)
+    return np.clip(u, -F_max, F_max)
+
+
+def action_to_force(a: np.ndarray, action_scale: float) -> np.ndarray:
+    """The one action-to-force rule of every env and plain policy: ``u = a · action_scale`` [N]
+    (``SimParams.action_scale``: ``F_max``, or 20 N with no limit). The kernel then saturates ``u`` at ``F_max``;
+    ``a`` is never clipped here, so with no limit ``a = 3`` applies 60 N, and with one it saturates at ``F_max``."""
+    return np.asarray(a, dtype=np.float64) * float(action_scale)
+
+
 @dataclass(frozen=True)
 class RewardSpec:
     """The paper's reward (eq. 12) and divergence rule.

@@ -15,8 +15,8 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from fipwc_cli.sim.episodes import Episodes, action_to_force
-from fipwc_cli.transition import observe
+from fipwc_cli.sim.episodes import Episodes
+from fipwc_cli.transition import action_to_force, observe
 
 
 class FIPWCVectorEnv(VectorEnv):

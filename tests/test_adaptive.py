@@ -233,7 +233,7 @@ def test_drift_handover_latches_to_the_nonlinear_law():
 def test_no_fused_kernel_and_state_reset_per_run():
     sc = scenario(1.0, "paper")
     ctrl = build_adaptive({"name": "adaptive", "drift_handover": None}, sc)
-    assert not hasattr(ctrl, "kernel_gains")
+    assert ctrl.kernel_gains is None
     runs = np.arange(6)
     a = rollout(ctrl, sc, 5, runs)
     est_a = ctrl.estimates()

@@ -10,6 +10,7 @@ import numba
 import numpy as np
 import pytest
 
+from fipwc_cli.controllers.base import Controller
 from fipwc_cli.controllers.linear import LinearFeedback, PDGains, pd, zero
 from fipwc_cli.disturbances import OUDisturbance, Uncertainty
 from fipwc_cli.model.params import PlantParams, SimParams
@@ -36,7 +37,7 @@ def same(a, b):
         np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
 
 
-class Callable:
+class Callable(Controller):
     """A linear law the engine can only call per step (no kernel_gains): the step-by-step path."""
 
     def __init__(self, law):

@@ -7,6 +7,7 @@ import pytest
 
 from fipwc_cli.builders import scenario_from_cfg
 from fipwc_cli.controllers.action import ActionMap, ResidualMap
+from fipwc_cli.controllers.base import Controller
 from fipwc_cli.errors import ConfigError
 from fipwc_cli.sim.batch import rollout
 from fipwc_cli.sim.scenario import variant
@@ -19,7 +20,7 @@ TINY = ["agent=es_memory", "agent.es.generations=2", "agent.es.pairs=2", "agent.
         "train.eval_runs=3", "sim.duration=0.3", "train.progress=false", "agent.actor_layers=[4]"]
 
 
-class Counter:
+class Counter(Controller):
     """A base law with memory: its force is the number of steps since its last reset."""
 
     def reset(self, n):

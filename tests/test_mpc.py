@@ -14,6 +14,7 @@ import scipy.linalg as sl
 import yaml
 
 from fipwc_cli.controllers.adaptive import discrete_model
+from fipwc_cli.controllers.base import Controller
 from fipwc_cli.controllers.mpc import DEFAULTS, MPCConf, MPCController, MPCHybridConf, build_mpc
 from fipwc_cli.controllers.nonlinear import NAMES, NonlinearLaw
 from fipwc_cli.controllers.nonlinear import shipped_params as shipped_nonlinear_params
@@ -41,14 +42,20 @@ def law() -> NonlinearLaw:
     return NonlinearLaw([p[k] for k in NAMES])
 
 
-class Recorder:
+class Recorder(Controller):
     """Wraps a controller and keeps every requested force (the engine saturates afterwards)."""
 
     def __init__(self, ctrl):
         self.ctrl, self.name, self.u = ctrl, ctrl.name, []
 
+    def bind_plant(self, p):
+        self.ctrl.bind_plant(p)
+
     def reset(self, n):
         self.ctrl.reset(n)
+
+    def run_stats(self):
+        return self.ctrl.run_stats()
 
     def __call__(self, x):
         u = self.ctrl(x)

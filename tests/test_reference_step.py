@@ -29,6 +29,7 @@ import sympy as sp
 from scipy.integrate import solve_ivp
 
 from fipwc_cli import builders as B
+from fipwc_cli.controllers.base import Controller
 from fipwc_cli.model.derivation import derive
 from fipwc_cli.model.params import PlantParams
 from fipwc_cli.sim.batch import rollout
@@ -315,7 +316,7 @@ def test_reference_rk4_agrees_with_solve_ivp():
     assert np.max(np.abs(xs[0] - exact)) < 1e-5
 
 
-class _Linear:
+class _Linear(Controller):
     """``F = G·x`` [N], a fixed law strong enough to reach the 20 N limit now and then."""
 
     name = "reference-linear"

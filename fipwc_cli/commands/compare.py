@@ -166,7 +166,7 @@ def compute(cfg: DictConfig, out: Path, base: list[str]) -> None:
             "study": spec.study, "controller": spec.controller, "scenario": spec.scenario, "run": run,
             "seed": spec.seed, "reward": float(res.reward[0]), "study_mean": float(df["reward"].mean()),
             "F_max": sc.sim.F_max, "plant": OmegaConf.to_container(scfg.plant, resolve=True)})
-        if hasattr(ctrl, "estimates") and hasattr(ctrl, "record") and not df["open_loop_stable"].all():
+        if ctrl.identifies and not df["open_loop_stable"].all():
             record_estimates(ctrl, sc, spec, df, tdir / "estimates")
 
 
@@ -193,7 +193,7 @@ def record_estimates(ctrl, sc, spec, df, folder: Path) -> None:
         "seed": spec.seed, "reward": float(res.reward[0]),
         "truth": {nm: float(res.params[nm][0]) for nm in UNCERTAIN},
         "nominal": {nm: float(sc.plant.nominal_of(nm)) for nm in UNCERTAIN},
-        "redesigns_s": [float(k * sc.sim.dt) for k in getattr(ctrl, "schedule", ())]})
+        "redesigns_s": [float(k * sc.sim.dt) for k in ctrl.schedule]})
 
 
 def compare(cfg: DictConfig, out: Path, base_overrides: list[str] | None = None) -> Path:

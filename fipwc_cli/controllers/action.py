@@ -19,6 +19,9 @@ from typing import Any
 
 import numpy as np
 
+from fipwc_cli.controllers.base import Hooks
+from fipwc_cli.transition import action_to_force
+
 
 @dataclass(frozen=True)
 class ActionMap:
@@ -46,27 +49,53 @@ class ActionMap:
         """
         scale = float(sim.action_scale if self.scale is None else self.scale)
         if self.base is None:
-            return lambda x, a: a * scale
+            return PlainMap(scale)
         if base is None:
             raise ValueError("a residual action map needs its base law: pass base=the built controller")
         return ResidualMap(base, scale)
 
 
-class ResidualMap:
-    """``u = base(x) + scale · clip(a, −1, 1)`` [N]. ``reset(n)`` resets a base law that keeps per-run state
-    (the adaptive law's filter), so a policy on such a base has memory, reset with every chunk of runs."""
+class PlainMap(Hooks):
+    """``u = a · scale`` [N] (:func:`~fipwc_cli.sim.episodes.action_to_force`, the env's rule); no base, no hooks."""
+
+    def __init__(self, scale: float) -> None:
+        self.scale = float(scale)
+
+    def __call__(self, x: np.ndarray, a: np.ndarray) -> np.ndarray:
+        return action_to_force(a, self.scale)
+
+
+class ResidualMap(Hooks):
+    """``u = base(x) + scale · clip(a, −1, 1)`` [N], forwarding every hook of the controller contract
+    (:mod:`fipwc_cli.controllers.base`) to its base law: a policy on a law with memory (the adaptive filter, an
+    MPC's plans) has that memory, reset with every chunk of runs, bound to an oracle's plant, counted in
+    ``run_stats``, and told the force really requested after every call."""
 
     def __init__(self, base, scale: float) -> None:
         self.base, self.scale = base, float(scale)
 
+    @property
+    def kernel_gains(self):
+        return None  # the policy's correction is not linear in x
+
+    def bind_plant(self, p) -> None:
+        self.base.bind_plant(p)
+
     def reset(self, n: int) -> None:
-        if hasattr(self.base, "reset"):
-            self.base.reset(n)
+        self.base.reset(n)
+
+    def applied(self, u: np.ndarray) -> None:
+        self.base.applied(u)
+
+    def run_stats(self) -> dict[str, np.ndarray]:
+        return self.base.run_stats()
+
+    def estimates(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        return self.base.estimates()
 
     def __call__(self, x: np.ndarray, a: np.ndarray) -> np.ndarray:
         u = self.base(x) + self.scale * np.clip(a, -1.0, 1.0)
-        if hasattr(self.base, "applied"):  # a base that identifies the plant must know the force really applied
-            self.base.applied(u)
+        self.base.applied(u)  # a base that infers the plant from residuals must know the force really requested
         return u
 
 

@@ -71,11 +71,13 @@ import numpy as np
 from numba import njit, prange
 from numba.extending import register_jitable
 
+from fipwc_cli.controllers.base import Controller, saturate
 from fipwc_cli.controllers.nonlinear import NonlinearLaw, handover_law
 from fipwc_cli.errors import ControllerError
 from fipwc_cli.model.dynamics import m_phi_of
 from fipwc_cli.model.integrators import rk4_one
 from fipwc_cli.model.params import UNCERTAIN
+from fipwc_cli.transition import saturate_scalar
 
 NP = 5  # uncertain parameters
 NY = 3  # OU channels
@@ -530,7 +532,7 @@ def _run_step(i, x, unl, k, do_design, xprev, Fprev, eta, yhat, P, K, designed, 
         u = unl[i]
     for j in range(NX):
         xprev[i, j] = x[i, j]
-    Fprev[i] = min(max(u, -fmax), fmax) if bounded else u
+    Fprev[i] = saturate_scalar(u, fmax, bounded)
     return u
 
 
@@ -555,12 +557,14 @@ PARALLEL_MIN_RUNS = 512
 
 
 # --------------------------------------------------------------------------- the controller
-class AdaptiveController:
+class AdaptiveController(Controller):
     """EKF identification + scheduled certainty-equivalence LQR + nonlinear handover (module docstring).
 
     Per-run state lives in arrays of the chunk's size, allocated by :meth:`reset`. Set ``record = True``
     before a rollout to keep the estimates of every step in :attr:`history` (for figures).
     """
+
+    identifies = True
 
     def __init__(self, *, mean, sd, nominal, lo_eta, pc, ou, Q, R, schedule, before, handover_angle, drift,
                  feedforward, walk, meas_std, fd_step, iterations, tol, max_iter, F_max, nonlinear: NonlinearLaw,
@@ -640,7 +644,7 @@ class AdaptiveController:
         policy or an MPC adds to it): ``u`` (N,) requested [N], saturated as the engine saturates it. Without this
         the filter's next one-step residual would blame the difference on the plant and the disturbances."""
         u = np.asarray(u, dtype=np.float64).reshape(self.n)
-        self.Fprev[:] = np.clip(u, -self.fmax, self.fmax) if self.bounded else u
+        self.Fprev[:] = saturate(u, self.fmax if self.bounded else None)
 
     def estimates(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """The filter's current estimate of each uncertain parameter: name → (mean (N,), std (N,)) in SI units."""

@@ -13,13 +13,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fipwc_cli.controllers.base import Controller
 from fipwc_cli.errors import ControllerError
 from fipwc_cli.model.linearize import linearize
 from fipwc_cli.model.params import PlantParams
 from fipwc_cli.numerics import rowdot
 
 
-class LinearFeedback:
+class LinearFeedback(Controller):
     """``u = −K x`` for a gain row K (6,) [N per state unit], or one row per run (N, 6) (a population)."""
 
     def __init__(self, K: np.ndarray, name: str) -> None:

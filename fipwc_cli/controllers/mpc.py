@@ -61,6 +61,7 @@ from typing import Any
 
 import numpy as np
 
+from fipwc_cli.controllers.base import Controller, saturate
 from fipwc_cli.controllers.nonlinear import NonlinearLaw, handover_law
 from fipwc_cli.errors import ControllerError
 from fipwc_cli.model.dynamics import RATE_INDICES, m_phi_of
@@ -294,7 +295,7 @@ class _Problem:
         return np.r_[U2, X2.ravel()]
 
 
-class MPCController:
+class MPCController(Controller):
     """The MPC of the module docstring over a chunk of runs (per-run plans, warm starts and counts)."""
 
     def __init__(self, *, problem: _Problem, plant: str, nominal: np.ndarray, sc, law: NonlinearLaw, replan: int,
@@ -356,6 +357,14 @@ class MPCController:
                 "drift_handover": self.latched.copy(), "solve_time_s": self.solve_time.copy(),
                 "solve_time_max_s": self.solve_time_max.copy()}
 
+    def applied(self, u: np.ndarray) -> None:
+        """The force really requested this step when it is not this law's own (a residual policy on the MPC):
+        its drift inference, its handover and (``plant: adaptive``) its filter must see the force applied, not
+        the MPC's own; ``u`` (N,) [N] before saturation, saturated here as the engine saturates it."""
+        self.Fprev = saturate(np.asarray(u, dtype=float).reshape(self.n).copy(), self.F_max)
+        if self.adaptive is not None:
+            self.adaptive.applied(self.Fprev)
+
     @property
     def solve_times(self) -> np.ndarray:
         """Wall time of every solve of the current chunk, in order [s] (the benchmark's figures)."""
@@ -415,7 +424,7 @@ class MPCController:
         else:
             u = np.where(self.plan_ok, planned, unl)
         self.xprev = x.copy()
-        self.Fprev = u.copy() if self.F_max is None else np.clip(u, -self.F_max, self.F_max)
+        self.Fprev = saturate(u.copy(), self.F_max)
         if self.adaptive is not None:
             self.adaptive.applied(self.Fprev)  # its filter must see the force that was applied
         self.k += 1

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fipwc_cli.controllers.base import Controller
 from fipwc_cli.errors import ControllerError
 
 NAMES = ("sin_phi", "phidot_cos_phi", "sin_theta", "thetadot_cos_theta", "phidot", "thetadot", "z", "zdot",
@@ -37,7 +38,7 @@ def terms(x: np.ndarray) -> list[np.ndarray]:
             sp * (0.5 + 0.5 * cp), st * (0.5 + 0.5 * ct)]
 
 
-class NonlinearLaw:
+class NonlinearLaw(Controller):
     """``F = Σ pⱼ fⱼ(x)`` (module docstring); ``params`` (10,) for all runs or (N, 10) per run."""
 
     def __init__(self, params, name: str = "nonlinear") -> None:

@@ -36,7 +36,8 @@ import numpy as np
 from fipwc_cli import policy_inputs as feats
 from fipwc_cli.algorithms import ACTOR_LOADERS
 from fipwc_cli.controllers import zoo
-from fipwc_cli.controllers.action import ActionMap
+from fipwc_cli.controllers.action import ActionMap, PlainMap
+from fipwc_cli.controllers.base import Controller
 from fipwc_cli.errors import ControllerError, PolicyError
 from fipwc_cli.model.params import DEFAULT_ACTION_SCALE
 from fipwc_cli.transition import observe
@@ -173,7 +174,7 @@ def _build_map(amap: ActionMap, sim, build_base, source: str):
         raise PolicyError(f"{source or 'the model'}: its base law is invalid ({e})") from None
 
 
-class PolicyController:
+class PolicyController(Controller):
     """``u = ActionMap(x, a)`` for a torch actor ``a`` (inputs (N, d) float32 → actions (N, 1) in [−1, 1]).
 
     An MLP actor up to :data:`~fipwc_cli.controllers.mlp.MAX_WIDTH` units wide is evaluated in numpy with
@@ -208,7 +209,7 @@ class PolicyController:
         self.features = feats.check(features)
         self.history = feats.History(self.features, steps)
         scale = DEFAULT_ACTION_SCALE if F_max is None else F_max
-        self._u = action_map or (lambda x, a: a * scale)
+        self._u = action_map or PlainMap(scale)
         self.obs_norm = obs_norm
         # (low, high) of the model's action space: float32 mode, one torch call per row (module docstring)
         self.per_row_space = per_row_space
@@ -244,10 +245,22 @@ class PolicyController:
             return o if self.obs_norm is None else self.obs_norm(o)
         return self.history.inputs(x)
 
+    # The contract's hooks reach the action map: a residual's base law (its memory, plant and counts).
+    def bind_plant(self, p) -> None:
+        self._u.bind_plant(p)
+
     def reset(self, n: int) -> None:
         self.history.reset(n)
-        if hasattr(self._u, "reset"):  # a residual on a law with memory (the adaptive law's filter)
-            self._u.reset(n)
+        self._u.reset(n)
+
+    def applied(self, u: np.ndarray) -> None:
+        self._u.applied(u)
+
+    def run_stats(self) -> dict[str, np.ndarray]:
+        return self._u.run_stats()
+
+    def estimates(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        return self._u.estimates()
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         a = self.actions(self.inputs(x))

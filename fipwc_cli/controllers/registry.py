@@ -1,8 +1,8 @@
 """Every kind of controller, in one table: name → config schema, builder and kind (classical or learned).
 
-A controller maps a batch of full states ``x`` (N, 6) [SI, rad] to requested cart forces ``u`` (N,) [N],
-positive towards +z; the engine saturates them (:mod:`fipwc_cli.sim.kernel`). A controller that remembers
-earlier steps has a ``reset(n)`` method, called before the first step of every chunk of n runs.
+Every controller subclasses :class:`fipwc_cli.controllers.base.Controller` (the contract: states (N, 6) →
+requested forces (N,) [N], positive towards +z, and the hooks the engine calls); a kind with ``memory=True``
+overrides its ``reset(n)``, called before the first step of every chunk of n runs (tests/test_contract.py).
 
 Adding a controller is one module (the law, its schema dataclass and ``build(conf, scenario)``), one
 entry in :data:`CONTROLLERS` and one preset YAML in ``conf/controller/`` whose defaults list names the schema
@@ -18,6 +18,7 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from fipwc_cli.controllers import adaptive, linear, mpc, nonlinear, policy
+from fipwc_cli.controllers.base import Controller
 from fipwc_cli.errors import ControllerError
 
 
@@ -93,5 +94,8 @@ def build(conf: dict[str, Any], sc):
         raise ControllerError(f"unknown key(s) {sorted(extra)} for controller {k.name!r}; "
                               f"allowed: {sorted(k.keys - {'name'})}")
     ctrl = k.build(conf, sc)
+    if not isinstance(ctrl, Controller):
+        raise ControllerError(f"controller {k.name!r} built a {type(ctrl).__name__}, which is not a "
+                              f"fipwc_cli.controllers.base.Controller; subclass it (its hooks are no-ops by default)")
     ctrl.name = default_label(conf)
     return ctrl

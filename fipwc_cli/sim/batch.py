@@ -55,13 +55,12 @@ def rollout(controller: Controller, sc: Scenario, seed: int, runs: np.ndarray, r
     ``(param_xi (N, 5), ou_xi (N, steps, 3))`` as :func:`draw_runs` returns them (a population search
     reuses one draw for every candidate).
 
-    A linear law (one that exposes ``kernel_gains``: zero, PD, LQR) runs the whole chunk in the fused
-    kernel (:meth:`fipwc_cli.sim.kernel.Chunk.run_linear`); ``fused=False`` forces the step-by-step path
-    (the benchmark's baseline; both give the same bits, tested). Any other controller is called once per
-    step with the states (N, 6). An oracle with ``bind_plant(p)`` is given the chunk's drawn plants first, and
-    a controller with ``run_stats()`` reports its per-run ``solver_failures``. A controller with a ``reset(n)``
-    method (one that remembers earlier steps,
-    such as a policy with ``delta`` or ``last_action`` inputs) is reset before the first step.
+    The hooks of the controller contract (:mod:`fipwc_cli.controllers.base`) are called in its order:
+    ``bind_plant(p)`` with the chunk's drawn plants; a linear law (``kernel_gains`` not None: zero, PD, LQR) runs
+    the whole chunk in the fused kernel (:meth:`fipwc_cli.sim.kernel.Chunk.run_linear`; ``fused=False`` forces the
+    step-by-step path, the benchmark's baseline, with the same bits, tested); any other controller is
+    ``reset(n)`` and then called once per step with the states (N, 6); ``run_stats()`` gives the per-run
+    ``solver_failures``.
     """
     from fipwc_cli.sim.kernel import Chunk
 
@@ -69,11 +68,9 @@ def rollout(controller: Controller, sc: Scenario, seed: int, runs: np.ndarray, r
     steps, dt = sc.sim.steps, sc.sim.dt
     pxi, oxi = draw_runs(seed, runs, steps) if draws is None else draws
     p = sc.uncertainty.apply(sc.plant, pxi)
-    bind = getattr(controller, "bind_plant", None)
-    if bind is not None:  # an oracle (controller=mpc_oracle) is given the chunk's drawn plants
-        bind(p)
+    controller.bind_plant(p)  # an oracle (controller=mpc_oracle) is given the chunk's drawn plants
     ch = Chunk(sc, p, oxi)
-    K = getattr(controller, "kernel_gains", None)
+    K = controller.kernel_gains
     if K is not None and not record and fused is not False:
         ch.run_linear(K)
         if on_step is not None:
@@ -99,7 +96,7 @@ def rollout(controller: Controller, sc: Scenario, seed: int, runs: np.ndarray, r
 def _solver_failures(controller, n: int) -> np.ndarray:
     """Per run, the solves an optimising controller handed to its fallback in this chunk (its ``run_stats()``);
     0 for a controller without them."""
-    stats = controller.run_stats() if hasattr(controller, "run_stats") else {}
+    stats = controller.run_stats()
     return np.asarray(stats.get("solver_failures", np.zeros(n)), dtype=np.int64).reshape(n)
 
 
@@ -112,8 +109,7 @@ def _step_by_step(controller: Controller, ch, steps: int, record: bool, on_step)
         traj = {"x": np.zeros((n, steps + 1, 6)), "force": np.zeros((n, steps)),
                 "disturbance": np.zeros((n, steps, 3)), "reward": np.zeros((n, steps)),
                 "alive": np.zeros((n, steps), dtype=bool)}
-    if hasattr(controller, "reset"):
-        controller.reset(n)
+    controller.reset(n)
     for k in range(steps):
         if record:
             traj["alive"][:, k] = ch.alive

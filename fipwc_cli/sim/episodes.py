@@ -23,13 +23,6 @@ from fipwc_cli.sim.kernel import Chunk
 from fipwc_cli.sim.scenario import Scenario, variant
 
 
-def action_to_force(a: np.ndarray, action_scale: float) -> np.ndarray:
-    """The one action-to-force rule of every env: ``u = a · action_scale`` [N] (``SimParams.action_scale``:
-    ``F_max``, or 20 N with no limit). The kernel then saturates ``u`` at ``F_max``; ``a`` is never clipped here,
-    so with no limit ``a = 3`` applies 60 N, and with one it saturates at ``F_max``."""
-    return np.asarray(a, dtype=np.float64) * float(action_scale)
-
-
 class Episodes:
     """N rows of episodes stepped together (module docstring)."""
 

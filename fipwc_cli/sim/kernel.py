@@ -30,7 +30,7 @@ from numba.extending import register_jitable
 
 from fipwc_cli.disturbances import ou_update
 from fipwc_cli.threads import spare_core
-from fipwc_cli.transition import step_scalar
+from fipwc_cli.transition import saturate_scalar, step_scalar
 
 PARALLEL_MIN_RUNS = 512
 """Batches at least this large may use numba's thread pool (``threads`` config); smaller ones run serially,
@@ -41,12 +41,8 @@ where a thread pool costs more than it saves (the env steps N = 1)."""
 def _advance_one(u, x0, x1, x2, x3, x4, x5, y0, y1, y2, xi0, xi1, xi2, k1, k2, b1, b2, b3, pc, ou, w, fw, bound,
                  div_r, fmax, bounded):
     """Steps 1-3 of the module docstring for one run; returns ``(F, sat, y0, y1, y2, x⁺ (6), r, bad)``."""
-    if bounded:
-        F = min(max(u, -fmax), fmax)  # np.clip's order: lower bound first
-        sat = abs(u) >= fmax
-    else:
-        F = u
-        sat = False
+    F = saturate_scalar(u, fmax, bounded)
+    sat = bounded and abs(u) >= fmax
     # ou rows: a, c, s, on (OUDisturbance.coefficients), one column per channel.
     y0 = ou_update(ou[0, 0], ou[1, 0], ou[2, 0], ou[3, 0], y0, xi0)
     y1 = ou_update(ou[0, 1], ou[1, 1], ou[2, 1], ou[3, 1], y1, xi1)

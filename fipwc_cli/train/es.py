@@ -41,6 +41,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from fipwc_cli import logs
 from fipwc_cli import policy_inputs as feats
+from fipwc_cli.controllers.base import Controller
 from fipwc_cli.controllers.mlp import ACTS, MLP
 from fipwc_cli.errors import ConfigError, Interrupted
 from fipwc_cli.results.store import write_text
@@ -131,7 +132,7 @@ def unflatten(theta: np.ndarray, shapes) -> list[tuple[np.ndarray, np.ndarray]]:
     return out
 
 
-class PopulationMLP:
+class PopulationMLP(Controller):
     """Batch controller for C candidates × R runs (rows ``c·R + r``), each candidate with its own weights."""
 
     def __init__(self, thetas: np.ndarray, shapes, act: str, features, u_map, steps: int, runs: int) -> None:
@@ -141,10 +142,19 @@ class PopulationMLP:
         self.u_map = u_map
         self.name = "es-population"
 
+    # The contract's hooks reach the action map: a residual's base law (its memory, plant and counts).
+    def bind_plant(self, p) -> None:
+        self.u_map.bind_plant(p)
+
     def reset(self, n: int) -> None:
         self.history.reset(n)
-        if hasattr(self.u_map, "reset"):  # a residual on a law with memory
-            self.u_map.reset(n)
+        self.u_map.reset(n)
+
+    def applied(self, u: np.ndarray) -> None:
+        self.u_map.applied(u)
+
+    def run_stats(self) -> dict[str, np.ndarray]:
+        return self.u_map.run_stats()
 
     def actions(self, f: np.ndarray) -> np.ndarray:
         return self.mlp.forward(f)

@@ -36,6 +36,7 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from fipwc_cli import policy_inputs as feats
+from fipwc_cli.controllers.action import PlainMap
 from fipwc_cli.sim.episodes import Episodes
 from fipwc_cli.sim.scenario import Scenario
 from fipwc_cli.train.aids import shape_reward
@@ -60,7 +61,7 @@ class FIPWCVecEnv(VecEnv):
         self.sc = sc
         self.features = feats.check(features)
         scale = float(sc.sim.action_scale)
-        self._u = action_fn or (lambda x, a: a * scale)
+        self._u = action_fn or PlainMap(scale)
         self.stream_seed = int(stream_seed)
         self.repeat = int(action_repeat)
         self.reward_scale = float(reward_scale)

@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fipwc_cli.controllers.base import Controller
+
 
 @dataclass
 class CartBrakeConf:
@@ -27,7 +29,7 @@ class CartBrakeConf:
     gain: float = 1.0  # N*s/m
 
 
-class CartBrake:
+class CartBrake(Controller):
     def __init__(self, gain):
         self.gain = float(gain)
         self.name = "cart_brake"
