@@ -76,3 +76,20 @@ def spare_core() -> bool:
         return os.getloadavg()[0] <= cores - 1 + 0.5
     except OSError:  # not available on this platform: assume the cores are ours
         return True
+
+
+PARALLEL_MIN_RUNS = 512
+"""Batches at least this large may use numba's thread pool (``threads`` config); smaller ones run serially,
+where a thread pool costs more than it saves (the env steps N = 1). Serial and parallel give the same bits."""
+
+
+def use_thread_pool(n: int, per_step: bool = False) -> bool:
+    """The one serial-or-parallel choice of the numba kernels, for a batch of ``n`` runs.
+
+    Parallel when ``n ≥`` :data:`PARALLEL_MIN_RUNS` and numba has more than one thread; a kernel called once per
+    step (``per_step``: one thread-pool region per call) also needs a core idle right now (:func:`spare_core`),
+    since a region waits for its slowest thread.
+    """
+    import numba
+
+    return n >= PARALLEL_MIN_RUNS and numba.get_num_threads() > 1 and (not per_step or spare_core())

@@ -15,8 +15,8 @@ from fipwc_cli.controllers.linear import LinearFeedback, PDGains, pd, zero
 from fipwc_cli.disturbances import OUDisturbance, Uncertainty
 from fipwc_cli.model.params import PlantParams, SimParams
 from fipwc_cli.sim.batch import rollout
-from fipwc_cli.sim.kernel import PARALLEL_MIN_RUNS
 from fipwc_cli.sim.scenario import Scenario
+from fipwc_cli.threads import PARALLEL_MIN_RUNS
 from fipwc_cli.transition import RewardSpec
 
 FIELDS = ("reward", "steps", "diverged", "max_abs_phi_deg", "max_abs_theta_deg", "max_abs_z", "rms_force",

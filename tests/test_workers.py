@@ -52,7 +52,8 @@ def _parallel_equals_serial() -> None:
     from fipwc_cli.disturbances import OUDisturbance
     from fipwc_cli.model.params import PlantParams, SimParams
     from fipwc_cli.sim import kernel
-    from fipwc_cli.sim.kernel import PARALLEL_MIN_RUNS, transition
+    from fipwc_cli.sim.kernel import transition
+    from fipwc_cli.threads import PARALLEL_MIN_RUNS
     from fipwc_cli.transition import RewardSpec
 
     assert N_PARALLEL >= PARALLEL_MIN_RUNS

@@ -23,18 +23,13 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 from numba import njit, prange
 from numba.extending import register_jitable
 
 from fipwc_cli.disturbances import ou_update
-from fipwc_cli.threads import spare_core
+from fipwc_cli.threads import use_thread_pool
 from fipwc_cli.transition import saturate_scalar, step_scalar
-
-PARALLEL_MIN_RUNS = 512
-"""Batches at least this large may use numba's thread pool (``threads`` config); smaller ones run serially,
-where a thread pool costs more than it saves (the env steps N = 1)."""
 
 
 @register_jitable(inline="always")
@@ -217,13 +212,13 @@ class Chunk:
             arr[idx] = 0
 
     def _parallel(self) -> bool:
-        return self.n >= PARALLEL_MIN_RUNS and numba.get_num_threads() > 1
+        return use_thread_pool(self.n)
 
     def _parallel_steps(self) -> bool:
         """Per-step calls run in parallel only when a core is idle as the chunk starts: each call is a
         thread-pool region, and a region waits for its slowest thread, so with the other core busy a thousand
         regions per chunk cost more than they save (benchmarks/mc_throughput.py measures both)."""
-        return self._parallel() and spare_core()
+        return use_thread_pool(self.n, per_step=True)
 
     def run_linear(self, K: np.ndarray) -> None:
         """All steps under ``u = −K x``; ``K`` (6,) for every run or (N, 6) per run."""
