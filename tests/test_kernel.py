@@ -94,7 +94,9 @@ def test_parallel_kernels_equal_serial(monkeypatch):
     import fipwc_cli.sim.kernel as kernel
 
     chosen = []
-    monkeypatch.setattr(kernel, "spare_core", lambda: True)  # parallel steps whatever the machine's load
+    import fipwc_cli.threads as threads
+
+    monkeypatch.setattr(threads, "spare_core", lambda: True)  # parallel steps whatever the machine's load
     real = kernel.Chunk._parallel_steps
     monkeypatch.setattr(kernel.Chunk, "_parallel_steps", lambda self: chosen.append(real(self)) or chosen[-1])
     runs = np.arange(PARALLEL_MIN_RUNS + 7)
