@@ -19,9 +19,33 @@ from pathlib import Path
 
 import typer
 
-from fipwc_cli.paths import conf_dir
-
-CONF_DIR = conf_dir()
+from fipwc_cli.cli_options import (
+    AGENT,
+    CHUNK,
+    CONF_DIR,
+    CONTROLLER,
+    MULTIRUN,
+    OUT,
+    OVERRIDES,
+    PROGRESS,
+    RERUN,
+    RESUME,
+    RUNS,
+    SEED,
+    WORKERS,
+    agent_algo,
+    as_overrides,
+    compare_rows,
+    fail,
+    given,
+    is_true,
+    one_controller,
+    out_override,
+    positive,
+    quote,
+    raw_value,
+    study_overrides,
+)
 
 
 def _groups_help() -> str:
@@ -42,71 +66,6 @@ app = typer.Typer(
          "`fipwc --version` prints the version.\n\n"
          + _groups_help(),
 )
-
-OVERRIDES = typer.Argument(None, help="Hydra overrides, e.g. controller=lqr disturbance=no_zdot sim.F_max=10",
-                           show_default=False)
-MULTIRUN = typer.Option(False, "-m", "--multirun", help="Sweep comma-separated overrides with Hydra's launcher.")
-RUNS = typer.Option(None, "--runs", "-n", help="Monte Carlo runs per study (mc.runs).")
-SEED = typer.Option(None, "--seed", help="Study seed (seed): run i draws from the stream (seed, i).")
-CHUNK = typer.Option(None, "--chunk-size", help="Runs per Parquet part (mc.chunk_size).")
-WORKERS = typer.Option(None, "--workers", help="Processes simulating chunks in parallel (mc.workers).")
-RESUME = typer.Option(False, "--resume", help="Skip chunks already written (mc.resume=true).")
-RERUN = typer.Option(False, "--rerun", help="Recompute a study even if a complete one is stored (mc.rerun=true).")
-OUT = typer.Option(None, "--out", help="Folder for every output: run folders, studies/, models/ (out_dir).")
-PROGRESS = typer.Option(True, "--progress/--no-progress", help="Show a progress bar.")
-CONTROLLER = typer.Option(None, "--controller", "-c", help="zero | pd | lqr | ddpg | policy (controller=...).")
-
-
-def _given(overrides: list[str] | None, key: str) -> str | None:
-    """The value the last ``KEY=VALUE`` override (``+KEY``/``++KEY`` too) gives ``key``, or None."""
-    found = None
-    for ov in overrides or []:
-        k, eq, v = ov.lstrip("+").partition("=")
-        if eq and k == key:
-            found = v.strip().strip("'\"")
-    return found
-
-
-def _true(overrides, key: str) -> bool:
-    return (_given(overrides, key) or "").lower() == "true"
-
-
-def _one_controller(controller: str | None, overrides: list[str] | None) -> None:
-    other = _given(overrides, "controller")
-    if controller is not None and other is not None and other != controller:
-        fail(f"--controller {controller} and the override controller={other} contradict; pass one of them")
-
-
-def _study_overrides(runs, seed, chunk_size, workers, resume, progress, rerun=False, out=None,
-                     overrides=None) -> list[str]:
-    """The study options shared by ``mc`` and ``evaluate`` as Hydra overrides (after checking them)."""
-    if (resume or _true(overrides, "mc.resume")) and (rerun or _true(overrides, "mc.rerun")):
-        fail("--resume continues a stored study and --rerun recomputes it from scratch: pass one of them")
-    _positive("runs", runs)
-    _positive("chunk_size", chunk_size)
-    _positive("workers", workers)
-    return _ov({"mc.runs": runs, "seed": seed, "mc.chunk_size": chunk_size, "mc.workers": workers,
-                "mc.resume": resume or None, "mc.rerun": rerun or None,
-                "mc.progress": None if progress else False, **_out(out)})
-
-
-def _out(out: str | None) -> dict[str, str]:
-    """``--out DIR`` as the ``out_dir`` override (every output folder derives from it in conf/)."""
-    if out is not None and not out.strip():
-        fail("--out must name a folder, got an empty string; pass e.g. --out results/run1")
-    return {"out_dir": _quote(out)} if out else {}
-
-
-def fail(msg: str) -> None:
-    typer.echo(f"Error: {msg}", err=True)
-    raise typer.Exit(2)
-
-
-def _positive(name: str, v: int | None) -> None:
-    if v is not None and v <= 0:
-        example = {"workers": 2, "steps": 100000, "n_envs": 1}.get(name, 1000)
-        fail(f"{name} must be a positive integer, got {v}; pass e.g. --{name.replace('_', '-')} {example}")
-
 
 def launch(command: str, overrides: list[str], multirun: bool) -> None:
     """Check the config, then run ``command`` under Hydra (a real run: output dir, .hydra/, launchers)."""
@@ -137,17 +96,6 @@ def launch(command: str, overrides: list[str], multirun: bool) -> None:
         sys.argv = old
 
 
-def _ov(pairs: dict[str, object]) -> list[str]:
-    out = []
-    for k, v in pairs.items():
-        if v is None:
-            continue
-        if isinstance(v, bool):
-            v = str(v).lower()
-        out.append(f"{k}={v}")
-    return out
-
-
 @app.command()
 def mc(
     overrides: list[str] | None = OVERRIDES,
@@ -168,9 +116,9 @@ def mc(
 
     Example: fipwc mc --runs 10000 --controller pd disturbance=no_zdot
     """
-    _one_controller(controller, overrides)
-    ovs = [*(overrides or []), *_ov({"controller": controller}),
-           *_study_overrides(runs, seed, chunk_size, workers, resume, progress, rerun, out, overrides)]
+    one_controller(controller, overrides)
+    ovs = [*(overrides or []), *as_overrides({"controller": controller}),
+           *study_overrides(runs, seed, chunk_size, workers, resume, progress, rerun, out, overrides)]
     launch("mc", ovs, multirun)
 
 
@@ -190,17 +138,16 @@ def simulate(
     """
     if run is not None and run < 0:
         fail(f"run must be a non-negative integer, got {run}; pass e.g. --run 0")
-    _one_controller(controller, overrides)
-    ovs = [*(overrides or []), *_ov({"controller": controller, "seed": seed, "simulate.run": run,
-                                     "simulate.gif": gif or None, **_out(out)})]
+    one_controller(controller, overrides)
+    ovs = [*(overrides or []), *as_overrides({"controller": controller, "seed": seed, "simulate.run": run,
+                                     "simulate.gif": gif or None, **out_override(out)})]
     launch("simulate", ovs, multirun)
 
 
 @app.command()
 def train(
     overrides: list[str] | None = OVERRIDES,
-    agent: str | None = typer.Option(None, "--agent", "-a",
-                                     help="ddpg | ddpg_fast | ddpg_paper | td3 | sac | es | es_memory (agent=...)."),
+    agent: str | None = AGENT,
     steps: int | None = typer.Option(None, "--steps", help="Training steps (agent.total_timesteps)."),
     seed: int | None = typer.Option(None, "--seed", help="Training seed (seed)."),
     device: str | None = typer.Option(None, "--device", help="cpu | cuda | auto (train.device)."),
@@ -215,20 +162,20 @@ def train(
 
     Example: fipwc train agent=ddpg seed=1
     """
-    _positive("steps", steps)
-    _positive("n_envs", n_envs)
-    if (resume or _true(overrides, "train.resume")) and (overwrite or _true(overrides, "train.overwrite")):
+    positive("steps", steps)
+    positive("n_envs", n_envs)
+    if (resume or is_true(overrides, "train.resume")) and (overwrite or is_true(overrides, "train.overwrite")):
         fail("--resume continues a run and --overwrite replaces it: pass one of them")
-    name = agent or _given(overrides, "agent")
-    if agent and _given(overrides, "agent") not in (None, agent):
-        fail(f"--agent {agent} and the override agent={_given(overrides, 'agent')} contradict; pass one of them")
-    if steps is not None and (_given(overrides, "agent.algo") == "es" or _agent_algo(name) == "es"):
+    name = agent or given(overrides, "agent")
+    if agent and given(overrides, "agent") not in (None, agent):
+        fail(f"--agent {agent} and the override agent={given(overrides, 'agent')} contradict; pass one of them")
+    if steps is not None and agent_algo([*(overrides or []), *([f"agent={agent}"] if agent else [])]) == "es":
         fail(f"agent={name or 'es'} trains for agent.es.generations, not --steps (which it would ignore): drop "
              f"--steps and pass e.g. agent.es.generations=150")
-    ovs = [*(overrides or []), *_ov({"agent": agent, "agent.total_timesteps": steps, "seed": seed,
+    ovs = [*(overrides or []), *as_overrides({"agent": agent, "agent.total_timesteps": steps, "seed": seed,
                                      "train.device": device, "train.n_envs": n_envs,
                                      "train.resume": resume or None, "train.overwrite": overwrite or None,
-                                     "train.progress": None if progress else False, **_out(out)})]
+                                     "train.progress": None if progress else False, **out_override(out)})]
     launch("train", ovs, multirun)
 
 
@@ -251,13 +198,15 @@ def evaluate(
 
     Example: fipwc evaluate outputs/models/ddpg-seed0/model.zip --runs 10000 disturbance=no_zdot
     """
-    ovs = ["controller=policy", f"controller.path={_quote(model_path)}",
+    ovs = ["controller=policy", f"controller.path={quote(model_path)}",
            *([f"controller.label={label}"] if label else []), *(overrides or []),
-           *_study_overrides(runs, seed, chunk_size, workers, resume, progress, rerun, out, overrides)]
+           *study_overrides(runs, seed, chunk_size, workers, resume, progress, rerun, out, overrides)]
     launch("evaluate", ovs, multirun)
 
 
-@app.command()
+@app.command(help=f"Reproduce the paper's Table 1 and figures, with and without d_ż. Rows by default (compare."
+                  f"controllers): {', '.join(compare_rows())}.\n\nExample: fipwc compare --runs 1000          "
+                  f"(fipwc compare --from outputs/compare/... re-renders)")
 def compare(
     overrides: list[str] | None = OVERRIDES,
     runs: int | None = RUNS,
@@ -274,32 +223,29 @@ def compare(
     progress: bool = PROGRESS,
     multirun: bool = MULTIRUN,
 ) -> None:
-    """Reproduce the paper's Table 1 and figures: PD and DRL, with and without d_ż, plus zero and LQR rows.
-
-    Example: fipwc compare --runs 1000          (fipwc compare --from outputs/compare/... re-renders)
-    """
-    _positive("runs", runs)
-    src = from_dir or _given(overrides, "compare.from_dir")
+    """Reproduce the paper's Table 1 and figures (the help text is the decorator's: its rows come from conf/)."""
+    positive("runs", runs)
+    src = from_dir or given(overrides, "compare.from_dir")
     if src and src != "null":
         ignored = [o for o, v in (("--runs", runs), ("--seed", seed), ("--controllers", controllers),
                                   ("--scenarios", scenarios)) if v is not None]
         ignored += [k for k in ("mc.runs", "seed", "compare.controllers", "compare.scenarios", "controller",
-                                "disturbance") if _given(overrides, k) is not None]
+                                "disturbance") if given(overrides, k) is not None]
         if ignored:
             fail(f"--from {src} re-renders the stored studies as they are, so {', '.join(ignored)} would be "
                  f"ignored: drop {'it' if len(ignored) == 1 else 'them'} (or compute new studies without --from)")
     ovs = [*(overrides or []),
-           *_ov({"mc.runs": runs, "seed": seed,
+           *as_overrides({"mc.runs": runs, "seed": seed,
                  "compare.controllers": f"[{controllers}]" if controllers else None,
                  "compare.scenarios": f"[{scenarios}]" if scenarios else None,
-                 "compare.from_dir": _quote(from_dir) if from_dir else None,
+                 "compare.from_dir": quote(from_dir) if from_dir else None,
                  "compare.allow_mixed": allow_mixed or None, "mc.progress": None if progress else False,
-                 **_out(out)})]
+                 **out_override(out)})]
     for entry in seeds or []:
         method, _, runs_ = entry.partition("=")
         if not method.isidentifier() or not runs_:
             fail(f"--seeds takes METHOD=RUNS (e.g. --seeds 'es=outputs/models/es-seed*'), got {entry!r}")
-        ovs.append(f"+compare.seeds.{method}={_quote(runs_)}")
+        ovs.append(f"+compare.seeds.{method}={quote(runs_)}")
     launch("compare", ovs, multirun)
 
 
@@ -321,15 +267,15 @@ def tune(
 
     Example: fipwc tune pd --trials 50 --runs 200 sim=unbounded   (then: fipwc mc --controller pd_retuned)
     """
-    _positive("trials", trials)
-    _positive("runs", runs)
-    _positive("n_jobs", n_jobs)
+    positive("trials", trials)
+    positive("runs", runs)
+    positive("n_jobs", n_jobs)
     known = sorted(p.stem for p in (CONF_DIR / "tune").glob("*.yaml"))
     if target not in known:
         fail(f"unknown tune target {target!r}; choose one of {', '.join(known)} (e.g. fipwc tune pd)")
     ovs = [f"+tune={target}", *(overrides or []),
-           *_ov({"tune.trials": trials, "tune.runs": runs, "tune.seed": seed, "tune.n_jobs": n_jobs,
-                 "tune.storage": _quote(storage) if storage else None}), *_ov(_out(out))]
+           *as_overrides({"tune.trials": trials, "tune.runs": runs, "tune.seed": seed, "tune.n_jobs": n_jobs,
+                 "tune.storage": quote(storage) if storage else None}), *as_overrides(out_override(out))]
     launch("tune", ovs, multirun)  # launch checks storage, seed and search space before any file is made
 
 
@@ -376,35 +322,6 @@ def studies_show(ctx: typer.Context,
         fail(str(e))
 
 
-def _agent_algo(name: str | None) -> str | None:
-    """The ``algo`` of agent preset ``name`` (conf/agent/NAME.yaml), without composing the config."""
-    import re
-
-    f = CONF_DIR / "agent" / f"{name or 'ddpg'}.yaml"
-    try:
-        m = re.search(r"^algo:\s*([A-Za-z0-9_]+)", f.read_text(), re.M)
-    except OSError:
-        return None
-    return m.group(1) if m else None
-
-
-def _quote(v: str) -> str:
-    """Quote a path for a Hydra override (paths may hold '=', ',' or spaces)."""
-    return "'" + v.replace("\\", "\\\\").replace("'", "\\'") + "'"
-
-
-def _raw_value(e, argv: list[str]) -> str | None:
-    """The command-line text the user gave for the option a click error is about."""
-    opts = getattr(getattr(e, "param", None), "opts", None) or []
-    for i, a in enumerate(argv):
-        for o in opts:
-            if a == o and i + 1 < len(argv):
-                return argv[i + 1]
-            if a.startswith(o + "="):
-                return a[len(o) + 1:]
-    return None
-
-
 def main(argv: list[str] | None = None) -> None:
     """Console-script entry point: click's usage errors become one line and exit code 2."""
     from typer.exceptions import Abort, Exit, TyperException
@@ -429,7 +346,7 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(e.exit_code)
     except TyperException as e:
         msg = " ".join(e.format_message().split())
-        raw = _raw_value(e, argv)
+        raw = raw_value(e, argv)
         if raw is not None and repr(raw) not in msg:
             msg += f" (got {raw!r})"
         known = {c.name or c.callback.__name__ for c in app.registered_commands} | {

@@ -1,7 +1,7 @@
 """The Hydra task: one entry point that every ``fipwc`` command runs under Hydra.
 
 The command is carried in ``hydra.job.name`` (so it survives launchers that run
-jobs in other processes) and is looked up in :data:`fipwc_cli.commands.COMMANDS`.
+jobs in other processes) and is looked up in :data:`fipwc_cli.commands.dispatch.COMMANDS`.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ def output_dir():
 
 def run_command(cfg: DictConfig, command: str) -> object:
     """Run one command on a composed config (no Hydra needed; the tests call this directly)."""
-    from fipwc_cli.commands import run
+    from fipwc_cli.commands.dispatch import run
 
     return run(command, cfg, output_dir())
 

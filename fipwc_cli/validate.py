@@ -52,8 +52,8 @@ def check_hydra_dirs(overrides: list[str], multirun: bool) -> None:
 
 
 def check_config(command: str, cfg) -> None:
-    """The command's checks on one composed config (:func:`fipwc_cli.commands.check`)."""
-    from fipwc_cli.commands import check
+    """The command's checks on one composed config (:func:`fipwc_cli.commands.dispatch.check`)."""
+    from fipwc_cli.commands.dispatch import check
 
     check(command, cfg)
 

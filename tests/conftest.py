@@ -54,13 +54,19 @@ def cli(tmp_path):
 def in_process(tmp_path, monkeypatch, capsys):
     """``in_process(*args)`` runs ``fipwc ARGS`` in this process (real Hydra, no interpreter start-up: the
     mechanics take seconds) in ``tmp_path``, one thread; returns (exit code, stdout, stderr)."""
+    run = in_process_runner(monkeypatch, capsys)
+    return lambda *args: run(list(args), tmp_path)
+
+
+def in_process_runner(monkeypatch, capsys):
+    """``run(args, cwd)``: ``fipwc ARGS`` in this process in folder ``cwd`` (see :func:`in_process`)."""
     from fipwc_cli.cli import main
 
-    monkeypatch.chdir(tmp_path)
     monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
     monkeypatch.setenv("FIPWC_THREADS", os.environ.get("FIPWC_THREADS", "1"))  # restored after the test
 
-    def _run(*args: str) -> tuple[int, str, str]:
+    def _run(args: list[str], cwd: Path) -> tuple[int, str, str]:
+        monkeypatch.chdir(cwd)
         capsys.readouterr()
         try:
             main(list(args))

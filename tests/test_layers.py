@@ -53,6 +53,7 @@ def imports_of(mod: str) -> set[str]:
                 up = pkg.split(".")[: len(pkg.split(".")) - node.level + 1]
                 base = ".".join([*up, *([node.module] if node.module else [])])
             found.update(f"{base}.{a.name}" if f"{base}.{a.name}" in MODULES else base for a in node.names)
+            found.add(base)  # `from pkg import mod` runs pkg/__init__ first: an edge to the package too
     out = {_resolve(t) for t in found if t.startswith("fipwc_cli")}
     return {m for m in out if m and m not in (mod, "fipwc_cli")}
 
@@ -101,7 +102,10 @@ def test_the_checker_sees_cycles_and_lazy_imports():
     """The old circle (validate imported cli lazily; report.render and report.compare imported each other)
     would be caught: function-local imports count, and a cycle is found."""
     assert "fipwc_cli.paths" in GRAPH["fipwc_cli.composition"]  # a lazy import inside compose()
-    assert "fipwc_cli.commands" in GRAPH["fipwc_cli.validate"]  # a lazy import inside check_config()
+    assert "fipwc_cli.commands.dispatch" in GRAPH["fipwc_cli.validate"]  # a lazy import inside check_config()
+    # `from fipwc_cli.commands import mc` (in commands/compare.py) runs commands/__init__ first: when that
+    # __init__ imported compare, this was the cycle commands ↔ commands.compare.
+    assert "fipwc_cli.commands" in GRAPH["fipwc_cli.commands.compare"]
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
     assert find_cycle({"a": {"b"}, "b": set()}) is None
 
@@ -132,3 +136,28 @@ def test_no_two_modules_share_a_file_name():
         if p.name != "__init__.py":
             names.setdefault(p.name, []).append(m)
     assert not {n: ms for n, ms in names.items() if len(ms) > 1}
+
+
+MAX_MODULE_LINES = 400
+MAX_FUNCTION_LINES = 80
+
+
+def _long_functions(tree: ast.AST, limit: int) -> list[tuple[str, int]]:
+    """``(name, lines)`` of every function longer than ``limit`` lines, its docstring included."""
+    return [(n.name, n.end_lineno - n.lineno + 1) for n in ast.walk(tree)
+            if isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef) and n.end_lineno - n.lineno + 1 > limit]
+
+
+def test_modules_and_functions_are_small_enough_to_hold_in_ones_head():
+    """No module over 400 lines and no function over 80 (docstring included); the offenders are listed."""
+    big = {m: n for m, p in MODULES.items() if (n := len(p.read_text(encoding="utf-8").splitlines()))
+           > MAX_MODULE_LINES}
+    long = {f"{m}.{f}": n for m, p in MODULES.items()
+            for f, n in _long_functions(ast.parse(p.read_text(encoding="utf-8")), MAX_FUNCTION_LINES)}
+    assert not big and not long, f"modules over {MAX_MODULE_LINES} lines: {big}; functions over " \
+                                 f"{MAX_FUNCTION_LINES} lines: {long}"
+
+
+def test_the_size_check_sees_a_long_function():
+    src = "def f():\n" + "    x = 1\n" * 85
+    assert _long_functions(ast.parse(src), MAX_FUNCTION_LINES) == [("f", 86)]

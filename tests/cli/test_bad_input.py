@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import run_cli
+from tests.conftest import in_process_runner, run_cli
 
 FILE = "a_regular_file"  # created in the working directory; a folder "inside" it cannot be made
 
@@ -161,11 +161,27 @@ def test_an_unwritable_place_is_one_line_naming_the_path_and_the_fix(workdir, ar
 
 
 @pytest.mark.parametrize("args, fragment", CASES, ids=[" ".join(c[0]) for c in CASES])
-def test_bad_input(workdir, args, fragment):
+def test_bad_input(workdir, args, fragment, monkeypatch, capsys):
+    """In this process (the checks are the same code; an interpreter start costs 1-3 s a case)."""
+    before = _snapshot(workdir)
+    code, out, err = in_process_runner(monkeypatch, capsys)(args, workdir)
+    _one_line_and_nothing_written(workdir, before, code, out, err.strip(), fragment)
+
+
+# The console script itself, on the cases whose text click writes (parsing) and one config check.
+THROUGH_THE_SCRIPT = [c for c in CASES if c[0] in (["mc", "--runs", "abc"], ["mc", "--runs", "-1"],
+                                                     ["mc", "sim.Fmax=3"])]
+
+
+@pytest.mark.parametrize("args, fragment", THROUGH_THE_SCRIPT, ids=[" ".join(c[0]) for c in THROUGH_THE_SCRIPT])
+def test_bad_input_through_the_console_script(workdir, args, fragment):
     before = _snapshot(workdir)
     r = run_cli(args, workdir)
-    err = r.stderr.strip()
-    assert r.returncode == 2, (r.returncode, r.stdout, err)
+    _one_line_and_nothing_written(workdir, before, r.returncode, r.stdout, r.stderr.strip(), fragment)
+
+
+def _one_line_and_nothing_written(workdir, before, code, out, err, fragment):
+    assert code == 2, (code, out, err)
     assert fragment in err, err
     assert "Traceback" not in err, err
     assert len(err.splitlines()) == 1, err

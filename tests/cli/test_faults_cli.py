@@ -124,6 +124,8 @@ def test_es_ctrl_c_saves_a_checkpoint_and_never_crashes(tmp_path):
     (["compare", "--from", "somewhere", "--runs", "100", "--controllers", "pd"],
      "--from somewhere re-renders the stored studies as they are, so --runs, --controllers would be ignored"),
     (["train", "agent=es", "--steps", "100"], "agent=es trains for agent.es.generations, not --steps"),
+    # es_memory inherits algo: es through its defaults list; the old regex on the preset file missed it.
+    (["train", "--agent", "es_memory", "--steps", "100"], "agent=es_memory trains for agent.es.generations"),
     (["mc", "-c", "ddpg", "threads=-2"], "threads must be null (auto), 0 (auto) or a positive integer, got -2"),
 ])
 def test_contradictory_or_ignored_options_are_refused_in_one_line(tmp_path, args, msg):
