@@ -103,6 +103,7 @@ def test_reward_stats_against_numpy():
 def test_bootstrap_is_seeded():
     r = np.random.default_rng(1).exponential(size=100)
     assert bootstrap_mean_ci(r, 300, seed=3) == bootstrap_mean_ci(r, 300, seed=3)
+    assert bootstrap_mean_ci(r, 300, seed=3) != bootstrap_mean_ci(r, 300, seed=4)  # the seed is used
 
 
 @pytest.mark.parametrize("n, resamples, level", [(100, 300, 0.95), (1000, 700, 0.9)])

@@ -28,8 +28,6 @@ SCENARIO_TEXT = {"paper": "", "no_zdot": " no d_ż", "none": " no disturbance"}
 NAMES = {"pd_paper_fit": "PD (fitted to the paper)", "pd_textbook": "PD (textbook)",
          "best": "Best learned (ES on nonlinear)", "memory": "Learned with memory (ES on adaptive)"}
 """Labels of shipped presets whose row names say more than their law's title."""
-ORDER = ("zero", "pd", "lqr", "nonlinear", "adaptive")
-"""Classical laws in the order their rows appear (others follow, by name)."""
 
 
 def law_kind(law: str) -> tuple[bool, str]:
@@ -38,6 +36,15 @@ def law_kind(law: str) -> tuple[bool, str]:
 
     k = CONTROLLERS.get(law)
     return (k.learned, k.title) if k is not None else (True, law)
+
+
+def _law_position(law: str) -> int:
+    """A classical law's place among the rows: the registry's order (zero, PD, LQR, nonlinear, adaptive, MPC, ...);
+    a law the registry does not know comes last."""
+    from fipwc_cli.controllers.registry import CONTROLLERS
+
+    names = [n for n, k in CONTROLLERS.items() if not k.learned]
+    return names.index(law) if law in names else len(names)
 
 
 def kind(law: str) -> str:
@@ -79,7 +86,7 @@ def _order_key(controller: str, scenario: str, law: str) -> tuple:
     k = (kind(law), base_scenario(scenario))
     paper_pos = PAPER_ORDER.index(k) if k in PAPER_ORDER else len(PAPER_ORDER)
     learned, _ = law_kind(law)
-    pos = -1 if learned else (ORDER.index(law) if law in ORDER else len(ORDER))
+    pos = -1 if learned else _law_position(law)
     return (paper_pos, scenario, pos, controller)
 
 

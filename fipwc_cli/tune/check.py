@@ -10,9 +10,6 @@ from fipwc_cli.tune import CONTROLLER_TARGETS, TARGETS
 
 SAMPLERS = ("tpe", "random", "nelder_mead")
 PRUNERS = ("none", "median", "halving", "threshold")
-SHIPPED = ("zero", "pd", "pd_textbook", "pd_paper_fit", "lqr", "nonlinear", "policy", "ddpg", "best", "ddpg_paper",
-           "td3", "sac", "es")
-"""Preset names that ship with fipwc: a tuning result never overwrites them."""
 EVALUATION_SEED = 0  # `fipwc mc` and `fipwc compare`'s default study seed: never tuned on
 
 
@@ -72,10 +69,14 @@ def check_tune_config(cfg: DictConfig) -> None:
 
 
 def shipped_presets() -> set[str]:
-    """Every controller and agent preset name of the package's conf/ (plus :data:`SHIPPED`)."""
+    """The names a tuning result may never take: every controller and agent preset of the package's conf/ and
+    every controller kind and algorithm of the registries (derived, so a new preset is protected at once)."""
+    from fipwc_cli.algorithms import ALGORITHMS
+    from fipwc_cli.controllers.registry import CONTROLLERS
     from fipwc_cli.paths import conf_dir
 
-    return {*SHIPPED, *(p.stem for g in ("controller", "agent") for p in (conf_dir() / g).glob("*.yaml"))}
+    presets = {p.stem for g in ("controller", "agent") for p in (conf_dir() / g).glob("*.yaml")}
+    return {*CONTROLLERS, *ALGORITHMS, *presets}
 
 
 def _check_preset_name(cfg: DictConfig) -> None:

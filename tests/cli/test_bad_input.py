@@ -231,3 +231,20 @@ def test_write_error_that_is_not_a_full_disk_does_not_blame_disk_space(tmp_path)
     err = r.stderr.strip()
     assert r.returncode == 2, err
     assert "Permission denied" in err and "free some space" not in err and "choose another output folder" in err
+
+
+def test_help_lists_come_from_the_registry_and_conf():
+    """The --controller and --agent help texts and compare's row list are read from conf/, and every registered
+    controller kind and algorithm has its preset there, so the help cannot go stale."""
+    from typer.testing import CliRunner
+
+    from fipwc_cli.algorithms import ALGORITHMS
+    from fipwc_cli.cli import app
+    from fipwc_cli.cli_options import compare_rows, presets
+    from fipwc_cli.controllers.registry import CONTROLLERS
+
+    assert set(CONTROLLERS) <= set(presets("controller")) and set(ALGORITHMS) <= set(presets("agent"))
+    flat = lambda cmd: " ".join(CliRunner().invoke(app, [cmd, "--help"], terminal_width=400).output.split())  # noqa: E731
+    assert " | ".join(presets("controller")) in flat("mc")
+    assert " | ".join(presets("agent")) in flat("train")
+    assert ", ".join(compare_rows()) in flat("compare") and compare_rows()[:3] == ["pd", "ddpg", "best"]
