@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from fipwc_cli.builders import action_function, policy_from_model, scenario_from_cfg
-from fipwc_cli.train import es
+from fipwc_cli.train import es, es_policy
 from fipwc_cli.train.run import load_info, train
 from fipwc_cli.validate import compose
 from tests.helpers import load_policy
@@ -39,16 +39,17 @@ def test_es_resume_equals_an_uninterrupted_run(tmp_path, method):
                           "train.resume=true"]))
     assert (full / "theta.json").read_text() == (part / "theta.json").read_text()
     assert load_info(part)["resumed_from"] == 2
+    assert load_info(part)["episodes"] == load_info(full)["episodes"] == 4 * (2 * 2) * 3 * 2  # gens·2·pairs·runs·S
 
 
 def test_numpy_population_mlp_matches_the_saved_torch_actor():
     cfg = compose(["agent=es", "agent.actor_layers=[16, 8]"])
     sc = scenario_from_cfg(cfg)
-    shapes = es.layer_shapes(18, [16, 8])
+    shapes = es_policy.layer_shapes(18, [16, 8])
     rng = np.random.default_rng(0)
-    th = rng.normal(0, 0.4, es.n_params(shapes))
-    ctrl = policy_from_model(es.to_sb3(th, cfg, sc, shapes), sc)
-    pop = es.PopulationMLP(th[None], shapes, "tanh", cfg.agent.features,
+    th = rng.normal(0, 0.4, es_policy.n_params(shapes))
+    ctrl = policy_from_model(es_policy.to_sb3(th, cfg, sc, shapes), sc)
+    pop = es_policy.PopulationMLP(th[None], shapes, "tanh", cfg.agent.features,
                            action_function(cfg, sc), 1000, 40)
     x = rng.normal(0, 1, (40, 6))
     ctrl.reset(40)
@@ -75,3 +76,27 @@ def test_ask_and_tell_climb_a_toy_fitness(method):
         opt.tell(-np.sum((cands - target) ** 2, axis=1))
     assert np.linalg.norm(opt.theta - target) < 0.5 * start
 
+
+
+def test_relative_fitness_is_the_scaled_paired_gain_over_the_base():
+    """fit_c = (1/S) Σ_s mean_r(rewards[c,s,r] − base[s,r]) / (|mean_r base[s,r]| + RELATIVE_FLOOR), by hand:
+    a candidate better than the base has a positive fitness, the base itself 0 (reversing the sign fails)."""
+    assert es.RELATIVE_FLOOR == 0.1
+    base = np.array([[-1.0, -3.0],  # scenario 0: base cost 2 → scale 2.1
+                     [-0.1, -0.1]])  # scenario 1: base cost 0.1 → scale 0.2
+    rewards = np.array([[[-0.5, -2.5], [-0.1, -0.1]],  # better by 0.5 in scenario 0, equal in 1
+                        [[-1.0, -3.0], [-0.2, -0.2]],  # equal in 0, worse by 0.1 in 1
+                        [[-1.0, -3.0], [-0.1, -0.1]]])  # the base itself
+    fit = es.relative_fitness(rewards, base)
+    np.testing.assert_allclose(fit, [(0.5 / 2.1 + 0) / 2, (0 - 0.1 / 0.2) / 2, 0.0], rtol=1e-12, atol=1e-15)
+    assert fit[0] > 0 > fit[1]
+
+
+def test_pooled_fitness_is_the_mean_reward_over_scenarios_and_runs():
+    rewards = np.array([[[-1.0, -3.0], [-0.5, -0.5]], [[0.0, -2.0], [-4.0, -6.0]]])
+    np.testing.assert_allclose(es.pooled_fitness(rewards), [(-2.0 - 0.5) / 2, (-1.0 - 5.0) / 2], rtol=1e-12)
+
+
+def test_relative_validation_gain_matches_the_fitness_scale():
+    gain = es.relative_gain({"paper": -1.5, "no_zdot": -0.2}, {"paper": -2.0, "no_zdot": -0.1})
+    assert gain == pytest.approx((0.5 / 2.1 - 0.1 / 0.2) / 2, rel=1e-12)

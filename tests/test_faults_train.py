@@ -1,9 +1,12 @@
-"""Fault injection on training (issue 23): kills while a checkpoint is written, resumes without a checkpoint or of
-a finished run, duplicated logs, two trainers, ES's best model against its validation rows (S3). Tiny runs."""
+"""Fault injection on training (issue 23): kills while a checkpoint is written (in this process, and a real process
+exit inside the checkpoint's temporary folder), resumes without a checkpoint or of a finished run, duplicated logs,
+two trainers, ES's best model against its validation rows (S3), ES's episode count across a resume. Tiny runs."""
 
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
 
@@ -11,8 +14,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from fipwc_cli.errors import ConfigError, UserError
-from fipwc_cli.train import checkpoints
+from fipwc_cli.errors import ConfigError, Interrupted, UserError
+from fipwc_cli.train import checkpoints, es
 from fipwc_cli.train.run import check_run_folder, load_info, run_dir, train
 from fipwc_cli.validate import compose
 from tests.conftest import REPO
@@ -23,6 +26,9 @@ TINY = ["agent.total_timesteps=320", "agent.learning_starts=100", "agent.actor_l
         "train.n_envs=4", "agent.buffer_size=2000"]
 TINY_ES = ["agent=es", "agent.es.generations=4", "agent.es.pairs=2", "agent.es.runs=3", "agent.es.eval_every=1",
            "train.eval_runs=3", "sim.duration=0.5", "train.progress=false", "agent.actor_layers=[4]"]
+TINY_MEMORY = ["agent=es_memory", "agent.es.generations=2", "agent.es.pairs=2", "agent.es.runs=3",
+               "agent.es.eval_every=1", "train.eval_runs=3", "sim.duration=0.3", "train.progress=false",
+               "agent.actor_layers=[4]"]  # tests/test_memory_policy.py's TINY: the relative fitness on a base law
 
 
 class Killed(BaseException):
@@ -163,3 +169,41 @@ def test_s3_es_best_model_and_its_validation_row_are_one_state(tmp_path, monkeyp
     state = json.loads((d / "checkpoints" / "ckpt_4" / "state.json").read_text())
     assert state["best"] == pytest.approx(ev["mean"].max(), abs=1e-6)
     assert np.argmax(ev["mean"].to_numpy()) + 1 == state["best_step"]
+
+
+@pytest.mark.parametrize("how", ["SIGTERM", "kill"])
+def test_es_episodes_after_a_resume_equal_an_uninterrupted_runs(tmp_path, monkeypatch, how):
+    """train_info.json's episodes count the whole run: a session stopped by SIGTERM after its first generation, or
+    killed after that generation's checkpoint, writes no train_info.json, and the resumed one counted only its own
+    generations (it read the earlier sessions' totals from train_info.json). Checkpoints carry the totals now."""
+    full = train(cfg(tmp_path / "full", base=TINY_MEMORY))
+    with monkeypatch.context() as mp:
+        if how == "SIGTERM":
+            real = es.ESTraining.generation
+
+            def generation(self, g):
+                if g == 0:
+                    os.kill(os.getpid(), signal.SIGTERM)  # the handler sets the stop flag: stop after this one
+                return real(self, g)
+
+            mp.setattr(es.ESTraining, "generation", generation)
+            with pytest.raises(Interrupted, match="stopped by SIGTERM after generation 1 of 2"):
+                train(cfg(tmp_path / "part", base=TINY_MEMORY))
+        else:
+            real_save = checkpoints.save
+
+            def save(*args, **kw):
+                real_save(*args, **kw)
+                raise Killed  # right after the first checkpoint: nothing else of the session is written
+
+            mp.setattr(checkpoints, "save", save)
+            with pytest.raises(Killed):
+                train(cfg(tmp_path / "part", base=TINY_MEMORY))
+    d = run_dir(cfg(tmp_path / "part", base=TINY_MEMORY))
+    assert _ckpts(d) == [1] and not (d / "train_info.json").exists()
+    d = train(cfg(tmp_path / "part", "train.resume=true", base=TINY_MEMORY))
+    info, ref = load_info(d), load_info(full)
+    assert info["resumed_from"] == 1 and ref["resumed_from"] == 0
+    assert info["episodes"] == ref["episodes"] == 2 * (2 * 2) * 3 * 2  # generations · 2·pairs · runs · scenarios
+    assert (full / "theta.json").read_text() == (d / "theta.json").read_text()
+    assert pd.read_csv(full / "evaluations.csv").equals(pd.read_csv(d / "evaluations.csv"))

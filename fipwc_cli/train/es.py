@@ -8,15 +8,18 @@ Each generation g:
 
 1. draw ``pairs`` antithetic perturbations ±εᵢ, εᵢ ~ N(0, I), from the run's own generator;
 2. score every candidate θ ± σ εᵢ on the same ``runs`` episodes (common random numbers within a
-   generation), in every scenario of ``agent.scenarios`` (the paper's, and d_ż off): fitness is the
-   mean paper reward over scenarios and runs. Generation g uses runs ``g·runs … (g+1)·runs − 1`` of
-   the training stream seed (``TRAIN_STREAM_BASE + seed``), so every generation meets new plants
-   and gusts, and none of them are the validation (10000) or evaluation (0) seeds;
+   generation), in every scenario of ``agent.scenarios`` (the paper's, and d_ż off). Generation g uses runs
+   ``g·runs … (g+1)·runs − 1`` of the training stream seed (``TRAIN_STREAM_BASE + seed``), so every generation
+   meets new plants and gusts, and none of them are the validation (10000) or evaluation (0) seeds. The fitness
+   (higher is better) is, with ``agent.es.fitness``, ``pooled``: the mean paper reward over scenarios and runs
+   (:func:`pooled_fitness`); ``relative``: each scenario's paired gain over the residual's base law on the same
+   runs, scaled by the base's cost there, averaged over scenarios (:func:`relative_fitness`);
 3. centred ranks of the fitnesses give the search direction
    ``ĝ = Σᵢ (rank⁺ᵢ − rank⁻ᵢ) εᵢ / (2 · pairs · σ)``, applied with Adam (``lr``) and weight decay.
 
 All candidates of a generation run as one batch: row ``c·R + r`` is candidate c on run r, and the
-MLP is evaluated for all candidates at once with batched matrix products (no torch per step).
+MLP is evaluated for all candidates at once with batched matrix products (no torch per step): the policy and its
+flat weights are :mod:`fipwc_cli.train.es_policy`.
 Every ``eval_every`` generations the mean θ is saved as an SB3 TD3 model (the same file format as
 DDPG/TD3/SAC, so ``fipwc evaluate``, ``controller=policy`` and ``compare`` load it alike) and scored
 on the validation seed with the batch engine; the best is ``best_model.zip``.
@@ -25,7 +28,9 @@ Each evaluation is one checkpoint (:mod:`fipwc_cli.train.checkpoints`, ``ckpt_<g
 state, the mean θ's model, and the run's logs with the new validation row and, if it is the best, the new best
 model, written as one atomic folder and then copied into the run folder. The best is chosen on the full-precision
 mean kept in the checkpoint, not the CSV's 6 decimals. SIGINT/SIGTERM stop after the current generation with a
-checkpoint (:mod:`fipwc_cli.train.signals`).
+checkpoint (:mod:`fipwc_cli.train.signals`). A checkpoint also records the run's totals so far (episodes,
+wall time), so a resumed run's ``train_info.json`` counts the whole run, whether its earlier session finished,
+stopped on a signal or was killed.
 """
 
 from __future__ import annotations
@@ -41,14 +46,14 @@ from omegaconf import DictConfig, OmegaConf
 
 from fipwc_cli import logs
 from fipwc_cli import policy_inputs as feats
-from fipwc_cli.controllers.base import Controller
-from fipwc_cli.controllers.mlp import ACTS, MLP
+from fipwc_cli.controllers.mlp import ACTS
 from fipwc_cli.errors import ConfigError, Interrupted
 from fipwc_cli.results.store import write_text
 from fipwc_cli.sim.batch import rollout
 from fipwc_cli.sim.population import evaluate as evaluate_population
-from fipwc_cli.sim.scenario import Scenario, variant
+from fipwc_cli.sim.scenario import variant
 from fipwc_cli.train import checkpoints
+from fipwc_cli.train.es_policy import PopulationMLP, init_theta, layer_shapes, to_sb3
 
 ES_DEFAULTS = {
     "method": "openai",  # openai (antithetic ES + Adam) or cma (CMA-ES, for small policies)
@@ -64,7 +69,6 @@ ES_DEFAULTS = {
 RELATIVE_FLOOR = 0.1
 """Added to a scenario's base cost in the relative fitness, so a base that is nearly perfect (cost → 0) still
 gives finite weights."""
-
 
 
 def es_settings(cfg: DictConfig) -> dict:
@@ -96,118 +100,11 @@ def es_settings(cfg: DictConfig) -> dict:
     return s
 
 
-# ------------------------------------------------------------------------------------------------
-# the MLP as a flat vector
-# ------------------------------------------------------------------------------------------------
-def layer_shapes(d_in: int, hidden: list[int]) -> list[tuple[int, int]]:
-    sizes = [d_in, *hidden, 1]
-    return [(sizes[i], sizes[i + 1]) for i in range(len(sizes) - 1)]
-
-
-def n_params(shapes) -> int:
-    return sum(i * o + o for i, o in shapes)
-
-
-def init_theta(shapes, rng: np.random.Generator) -> np.ndarray:
-    """Hidden layers ~ U(±1/√fan_in) (torch's Linear default); the output layer 0, so the first policy
-    is the base law itself (or F = 0 without one)."""
-    parts = []
-    for j, (i, o) in enumerate(shapes):
-        b = 1.0 / np.sqrt(i)
-        last = j == len(shapes) - 1
-        parts += [np.zeros(i * o) if last else rng.uniform(-b, b, i * o), np.zeros(o)]
-    return np.concatenate(parts)
-
-
-def unflatten(theta: np.ndarray, shapes) -> list[tuple[np.ndarray, np.ndarray]]:
-    """θ (..., n) → [(W (..., in, out), b (..., out))] per layer."""
-    out, k = [], 0
-    lead = theta.shape[:-1]
-    for i, o in shapes:
-        W = theta[..., k:k + i * o].reshape(*lead, i, o)
-        k += i * o
-        b = theta[..., k:k + o]
-        k += o
-        out.append((W, b))
-    return out
-
-
-class PopulationMLP(Controller):
-    """Batch controller for C candidates × R runs (rows ``c·R + r``), each candidate with its own weights."""
-
-    def __init__(self, thetas: np.ndarray, shapes, act: str, features, u_map, steps: int, runs: int) -> None:
-        self.mlp = MLP(unflatten(np.asarray(thetas), shapes), act)
-        self.C, self.R = thetas.shape[0], runs
-        self.history = feats.History(features, steps)
-        self.u_map = u_map
-        self.name = "es-population"
-
-    # The contract's hooks reach the action map: a residual's base law (its memory, plant and counts).
-    def bind_plant(self, p) -> None:
-        self.u_map.bind_plant(p)
-
-    def reset(self, n: int) -> None:
-        self.history.reset(n)
-        self.u_map.reset(n)
-
-    def applied(self, u: np.ndarray) -> None:
-        self.u_map.applied(u)
-
-    def run_stats(self) -> dict[str, np.ndarray]:
-        return self.u_map.run_stats()
-
-    def actions(self, f: np.ndarray) -> np.ndarray:
-        return self.mlp.forward(f)
-
-    def __call__(self, x: np.ndarray) -> np.ndarray:
-        a = self.actions(self.history.inputs(x))
-        self.history.record(x, a)
-        return self.u_map(x, a)
-
-
 def centred_ranks(v: np.ndarray) -> np.ndarray:
     """Ranks of v scaled to [−0.5, 0.5] (ties broken by order)."""
     r = np.empty(v.size)
     r[np.argsort(v.ravel(), kind="stable")] = np.arange(v.size)
     return (r / (v.size - 1) - 0.5).reshape(v.shape)
-
-
-# ------------------------------------------------------------------------------------------------
-# saving as an SB3 model
-# ------------------------------------------------------------------------------------------------
-def to_sb3(theta: np.ndarray, cfg: DictConfig, sc: Scenario, shapes):
-    """An SB3 TD3 model whose actor computes exactly this MLP (its critic is an unused stub)."""
-    import torch
-    from stable_baselines3 import TD3
-
-    from fipwc_cli.builders import action_map
-    from fipwc_cli.train.vecenv import FIPWCVecEnv
-
-    a = cfg.agent
-    amap = action_map(cfg)
-    env = FIPWCVecEnv(sc, 1, 0, features=list(a.features))  # only its spaces are used
-    from fipwc_cli.train.features import PolicyInputs
-
-    act = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "elu": torch.nn.ELU}[a.activation]
-    model = TD3("MlpPolicy", env, seed=int(cfg.seed), device="cpu", verbose=0, buffer_size=1,
-                policy_kwargs={"net_arch": {"pi": [int(h) for h in a.actor_layers], "qf": [8]}, "activation_fn": act,
-                               "features_extractor_class": PolicyInputs,
-                               "features_extractor_kwargs": {"features": [str(f) for f in a.features],
-                                                             "action_map": amap.to_dict()}})
-    linears = [m for m in model.actor.mu if isinstance(m, torch.nn.Linear)]
-    with torch.no_grad():
-        for lin, (W, b) in zip(linears, unflatten(theta, shapes), strict=True):
-            lin.weight.copy_(torch.as_tensor(W.T, dtype=torch.float32))
-            lin.bias.copy_(torch.as_tensor(b, dtype=torch.float32))
-    model.actor_target.load_state_dict(model.actor.state_dict())
-    env.close()
-    return model
-
-
-def save_model(model, path: Path) -> None:
-    tmp = path.with_name(path.stem + ".tmp.zip")
-    model.save(tmp)
-    tmp.replace(path)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -270,69 +167,151 @@ def make_optimizer(s: dict, theta: np.ndarray, seed: int):
     return (CMAES if s["method"] == "cma" else OpenAIES)(theta, s, seed)
 
 
+
+
+# ------------------------------------------------------------------------------------------------
+# the fitness of a generation (module docstring, step 2)
+# ------------------------------------------------------------------------------------------------
+def pooled_fitness(rewards: np.ndarray) -> np.ndarray:
+    r"""``agent.es.fitness=pooled``: per candidate c, from episode rewards ``rewards[c, s, r]`` (C, S, R),
+
+    ``fit_c = (1/S) · Σ_s mean_r rewards[c, s, r]``
+
+    the mean paper reward over scenarios and runs; higher is better (the search ascends it)."""
+    fit = np.zeros(rewards.shape[0])
+    for s in range(rewards.shape[1]):
+        fit += rewards[:, s].mean(axis=1) / rewards.shape[1]
+    return fit
+
+
+def relative_fitness(rewards: np.ndarray, base: np.ndarray) -> np.ndarray:
+    r"""``agent.es.fitness=relative``: per candidate c, from its episode rewards ``rewards[c, s, r]`` (C, S, R)
+    and the residual's base law's rewards ``base[s, r]`` (S, R) on the same runs (same plants and gusts),
+
+    ``fit_c = (1/S) · Σ_s mean_r(rewards[c, s, r] − base[s, r]) / (|mean_r base[s, r]| + RELATIVE_FLOOR)``
+
+    each scenario's paired gain over the base, scaled by the base's cost in that scenario, so a scenario where
+    the base is nearly perfect counts as much as one where it is not. Rewards are negated costs, so the sign
+    convention is that of a reward: a candidate better than the base (a larger reward) has a positive fitness,
+    the base itself 0, a worse one a negative fitness; higher is better (the search ascends it)."""
+    fit = np.zeros(rewards.shape[0])
+    S = rewards.shape[1]
+    for s in range(S):
+        fit += (rewards[:, s] - base[s]).mean(axis=1) / (abs(base[s].mean()) + RELATIVE_FLOOR) / S
+    return fit
+
+
+def relative_gain(means: dict[str, float], base: dict[str, float]) -> float:
+    """The validation measure of ``fitness=relative`` (checkpoints are chosen on it): the scenario means'
+    gains over the base law's, each scaled as in :func:`relative_fitness`, averaged over scenarios."""
+    return float(np.mean([(means[k] - base[k]) / (abs(base[k]) + RELATIVE_FLOOR) for k in base]))
+
+
 # ------------------------------------------------------------------------------------------------
 # the training loop
 # ------------------------------------------------------------------------------------------------
-def train_es(cfg: DictConfig, d: Path, ckpt: tuple[Path, int] | None, progress: bool = True) -> dict:
-    """Run the ES of ``cfg`` in run folder ``d`` (created by the caller, its logs restored from ``ckpt`` when
-    resuming); returns train_info fields."""
-    from fipwc_cli.builders import action_function, policy_from_model, scenario_from_cfg
-    from fipwc_cli.train.evaluation import append_evaluation, score, write_baselines
-    from fipwc_cli.train.signals import stop_on_signals
-    from fipwc_cli.train.vecenv import TRAIN_STREAM_BASE
+class ESTraining:
+    """One session of ES training in run folder ``d``: the steps of :func:`train_es`."""
 
-    s = es_settings(cfg)
-    a = cfg.agent
-    sc = scenario_from_cfg(cfg)
-    names = feats.check(list(a.features))
-    shapes = layer_shapes(feats.dim(names), [int(h) for h in a.actor_layers])
-    u_map = action_function(cfg, sc)
-    scs = [variant(sc, n) for n in a.scenarios]
-    stream = TRAIN_STREAM_BASE + int(cfg.seed)
-    R = int(s["runs"])
-    keep = int(cfg.train.keep_checkpoints)
-    opt = make_optimizer(s, init_theta(shapes, np.random.default_rng([int(cfg.seed), 7])), int(cfg.seed))
-    gen0, best, best_gen = 0, -np.inf, None
-    if ckpt is not None:
-        path, gen0 = ckpt
+    def __init__(self, cfg: DictConfig, d: Path) -> None:
+        from fipwc_cli.builders import action_function, scenario_from_cfg
+        from fipwc_cli.train.vecenv import TRAIN_STREAM_BASE
+
+        self.cfg, self.d = cfg, d
+        self.s = s = es_settings(cfg)
+        a = cfg.agent
+        self.sc = scenario_from_cfg(cfg)
+        self.names = feats.check(list(a.features))
+        self.shapes = layer_shapes(feats.dim(self.names), [int(h) for h in a.actor_layers])
+        self.u_map = action_function(cfg, self.sc)
+        self.scs = [variant(self.sc, n) for n in a.scenarios]
+        self.stream = TRAIN_STREAM_BASE + int(cfg.seed)
+        self.R, self.gens = int(s["runs"]), int(s["generations"])
+        self.keep = int(cfg.train.keep_checkpoints)
+        self.relative = s["fitness"] == "relative"
+        self.opt = make_optimizer(s, init_theta(self.shapes, np.random.default_rng([int(cfg.seed), 7])),
+                                  int(cfg.seed))
+        self.gen0, self.best, self.best_gen = 0, -np.inf, None
+        self.episodes = 0  # candidate episodes of the whole run, up to the last generation done
+        self.wall_before = 0.0  # the earlier sessions' wall time, up to the checkpoint resumed from
+        self.t0 = time.perf_counter()
+
+    def resume(self, ckpt: tuple[Path, int]) -> None:
+        """Continue from checkpoint ``ckpt``: the optimizer, numpy's global state, the best so far, the totals."""
+        path, _ = ckpt
         with (path / STATE).open("rb") as fh:
             st = pickle.load(fh)
-        opt, gen0 = st["optimizer"], int(st["generation"])
+        self.opt, self.gen0 = st["optimizer"], int(st["generation"])
         np.random.set_state(st["numpy_global"])  # noqa: NPY002 - cma samples from numpy's global generator
         meta = checkpoints.read_state(path)
-        best = -np.inf if meta.get("best") is None else float(meta["best"])
-        best_gen = meta.get("best_step")
+        self.best = -np.inf if meta.get("best") is None else float(meta["best"])
+        self.best_gen = meta.get("best_step")
+        # A checkpoint written before the totals were recorded: its generations at this run's settings, and
+        # the wall time of the last session that finished.
+        prev = json.loads(info.read_text()) if (info := self.d / "train_info.json").is_file() else {}
+        self.episodes = int(meta.get("episodes", self.gen0 * self.opt.popsize * self.R * len(self.scs)))
+        self.wall_before = float(meta.get("wall_seconds", prev.get("wall_seconds") or 0.0))
         if (path / "model.zip").is_file():
-            checkpoints.publish(path / "model.zip", d / "model.zip")
-        logs.info(f"Resuming {d.name} from generation {gen0}.")
-    if gen0 == 0:
-        write_baselines(cfg, sc, d)
-    steps = sc.sim.steps
-    relative = s["fitness"] == "relative"
-    if relative:  # the base law's validation means, per scenario: checkpoints are chosen on the same measure
-        base_val = score(u_map.base, cfg, sc)[2]
+            checkpoints.publish(path / "model.zip", self.d / "model.zip")
+        logs.info(f"Resuming {self.d.name} from generation {self.gen0}.")
 
-    def value(row) -> float:
+    def prepare(self) -> None:
+        """A new run's baselines; the base law's validation means, per scenario, for ``fitness=relative``
+        (checkpoints are chosen on the same measure as the search)."""
+        from fipwc_cli.train.evaluation import score, write_baselines
+
+        if self.gen0 == 0:
+            write_baselines(self.cfg, self.sc, self.d)
+        if self.relative:
+            self.base_val = score(self.u_map.base, self.cfg, self.sc)[2]
+
+    def value(self, row) -> float:
         """The validation measure a checkpoint is chosen on: the pooled mean, or the relative gain."""
-        if not relative:
-            return float(row[0].mean())
-        return float(np.mean([(row[2][k] - base_val[k]) / (abs(base_val[k]) + RELATIVE_FLOOR) for k in base_val]))
+        return relative_gain(row[2], self.base_val) if self.relative else float(row[0].mean())
 
-    def checkpoint(gen: int, th: np.ndarray | None) -> float | None:
+    def fitness(self, g: int, cands: np.ndarray) -> np.ndarray:
+        """Generation ``g``'s fitness of candidates ``cands``, on runs ``g·R … (g+1)·R − 1`` of every scenario."""
+        R, shapes, u_map = self.R, self.shapes, self.u_map
+        runs = np.arange(g * R, (g + 1) * R, dtype=np.int64)
+
+        def make(rows):  # the population evaluator hands over per-row weights: candidate c on rows c·R … c·R + R − 1
+            return PopulationMLP(rows[::R], shapes, self.cfg.agent.activation, self.names, u_map, self.sc.sim.steps, R)
+
+        rewards = evaluate_population(make, cands, self.scs, self.stream, runs)
+        if not self.relative:
+            return pooled_fitness(rewards)
+        base = np.stack([rollout(u_map.base, sc, self.stream, runs).reward for sc in self.scs])
+        return relative_fitness(rewards, base)
+
+    def generation(self, g: int) -> np.ndarray:
+        """One update: ask, score, tell; a row of ``es_log.csv``. Returns the candidates' fitness."""
+        cands = self.opt.ask()
+        fit = self.fitness(g, cands)
+        self.opt.tell(fit)
+        self.episodes += self.opt.popsize * self.R * len(self.scs)
+        with (self.d / "es_log.csv").open("a") as f:
+            if f.tell() == 0:
+                f.write("generation,fit_mean,fit_best,seconds\n")
+            f.write(f"{g + 1},{fit.mean():.4f},{fit.max():.4f},{time.perf_counter() - self.t0:.1f}\n")
+        return fit
+
+    def checkpoint(self, gen: int, th: np.ndarray | None) -> float | None:
         """Checkpoint ``gen``; with ``th``, validate it first: its row, model and (if best) best model go into the
         checkpoint with the optimizer state, then into the run folder. Returns the validation mean."""
-        nonlocal best, best_gen
+        from fipwc_cli.builders import policy_from_model
+        from fipwc_cli.train.evaluation import append_evaluation, score
+
         model = row = None
         improved = False
         if th is not None:
-            model = to_sb3(th, cfg, sc, shapes)
-            row = score(policy_from_model(model, sc), cfg, sc)
-            improved = value(row) > best
+            model = to_sb3(th, self.cfg, self.sc, self.shapes)
+            row = score(policy_from_model(model, self.sc), self.cfg, self.sc)
+            improved = self.value(row) > self.best
 
         def write_state(tmp: Path) -> None:
             with (tmp / STATE).open("wb") as fh:
                 state = np.random.get_state()  # noqa: NPY002 - cma's sampler state, for --resume
-                pickle.dump({"optimizer": opt, "generation": gen, "numpy_global": state}, fh)
+                pickle.dump({"optimizer": self.opt, "generation": gen, "numpy_global": state}, fh)
             if model is not None:
                 model.save(tmp / "model.zip")
 
@@ -344,58 +323,60 @@ def train_es(cfg: DictConfig, d: Path, ckpt: tuple[Path, int] | None, progress: 
 
         mean = None if row is None else float(row[0].mean())
         if improved:
-            best, best_gen = value(row), gen
-        path = checkpoints.save(d, gen, write_state, {"best": None if best == -np.inf else best,
-                                                      "best_step": best_gen}, keep, amend)
+            self.best, self.best_gen = self.value(row), gen
+        meta = {"best": None if self.best == -np.inf else self.best, "best_step": self.best_gen,
+                "episodes": self.episodes, "wall_seconds": round(self.wall(), 2)}
+        path = checkpoints.save(self.d, gen, write_state, meta, self.keep, amend)
         for name in ("model.zip", "run/best_model.zip", "run/evaluations.csv"):
             if (path / name).is_file() and (name == "model.zip" or improved or name.endswith(".csv")):
-                checkpoints.publish(path / name, d / Path(name).name)
+                checkpoints.publish(path / name, self.d / Path(name).name)
         return mean
 
-    t0 = time.perf_counter()
-    gens = int(s["generations"])
-    from fipwc_cli.progress import progress_bar
+    def after_generation(self, gen: int, fit: np.ndarray, flag) -> None:
+        """Every ``eval_every`` generations and at the end a validated checkpoint; on a signal a plain one."""
+        if gen % int(self.s["eval_every"]) == 0 or gen == self.gens:
+            val = self.checkpoint(gen, self.opt.theta)
+            kind = "relative gain over the base" if self.relative else "validation mean"
+            logs.info(f"generation {gen}/{self.gens}: training fitness {fit.mean():.4g}, validation mean "
+                      f"{val:.1f} (best {kind} {self.best:.4g})")
+        elif flag:
+            self.checkpoint(gen, None)
 
-    with progress_bar(f"ES {d.name}: generations", gens - gen0, enabled=progress) as advance, \
-            stop_on_signals("the current generation") as flag:
-        for g in range(gen0, gens):
-            cands = opt.ask()
-            runs = np.arange(g * R, (g + 1) * R, dtype=np.int64)
-            # The population evaluator hands over per-row weights: candidate c on rows c·R … c·R + R − 1.
-            def make(rows):
-                return PopulationMLP(rows[::R], shapes, a.activation, names, u_map, steps, R)
+    def loop(self, progress: bool) -> None:
+        """Generations ``gen0 … generations − 1``; SIGINT/SIGTERM stop after the current one (a checkpoint)."""
+        from fipwc_cli.progress import progress_bar
+        from fipwc_cli.train.signals import stop_on_signals
 
-            rewards = evaluate_population(make, cands, scs, stream, runs)
-            fit = np.zeros(len(cands))
-            for s_ in range(len(scs)):
-                if relative:
-                    # The paired gain over the base law on the same runs, scaled by the base's cost in that
-                    # scenario: a scenario where the base is nearly perfect counts as much as one where it is not.
-                    base_r = rollout(u_map.base, scs[s_], stream, runs).reward
-                    fit += (rewards[:, s_] - base_r).mean(axis=1) / (abs(base_r.mean()) + RELATIVE_FLOOR) / len(scs)
-                else:
-                    fit += rewards[:, s_].mean(axis=1) / len(scs)
-            opt.tell(fit)
-            with (d / "es_log.csv").open("a") as f:
-                if f.tell() == 0:
-                    f.write("generation,fit_mean,fit_best,seconds\n")
-                f.write(f"{g + 1},{fit.mean():.4f},{fit.max():.4f},{time.perf_counter() - t0:.1f}\n")
-            if (g + 1) % int(s["eval_every"]) == 0 or g + 1 == gens:
-                val = checkpoint(g + 1, opt.theta)
-                kind = "relative gain over the base" if relative else "validation mean"
-                logs.info(f"generation {g + 1}/{gens}: training fitness {fit.mean():.4g}, validation mean "
-                          f"{val:.1f} (best {kind} {best:.4g})")
-            elif flag:
-                checkpoint(g + 1, None)
-            advance(1)
-            if flag and g + 1 < gens:
-                raise Interrupted(f"training stopped by {flag.name} after generation {g + 1} of {gens}; checkpoint "
-                                  f"saved in {d / 'checkpoints'}; to continue, rerun the same command with --resume")
-    theta = opt.theta
-    write_text(d / "theta.json", json.dumps({"shapes": shapes, "theta": theta.tolist()}))
-    # Totals over the whole run: a resumed run adds to what the earlier sessions recorded.
-    prev = json.loads((d / "train_info.json").read_text()) if ckpt and (d / "train_info.json").exists() else {}
-    ran = max(0, gens - gen0)
-    return {"generations": max(gens, gen0), "resumed_from": gen0,
-            "wall_seconds": round(float(prev.get("wall_seconds") or 0.0) + time.perf_counter() - t0, 2),
-            "episodes": int(prev.get("episodes") or 0) + opt.popsize * R * len(scs) * ran, "method": s["method"]}
+        self.t0 = time.perf_counter()
+        with progress_bar(f"ES {self.d.name}: generations", self.gens - self.gen0, enabled=progress) as advance, \
+                stop_on_signals("the current generation") as flag:
+            for g in range(self.gen0, self.gens):
+                fit = self.generation(g)
+                self.after_generation(g + 1, fit, flag)
+                advance(1)
+                if flag and g + 1 < self.gens:
+                    raise Interrupted(f"training stopped by {flag.name} after generation {g + 1} of {self.gens}; "
+                                      f"checkpoint saved in {self.d / 'checkpoints'}; to continue, rerun the same "
+                                      f"command with --resume")
+
+    def wall(self) -> float:
+        """The run's wall time so far: the earlier sessions' and this one's generations."""
+        return self.wall_before + time.perf_counter() - self.t0
+
+    def finish(self) -> dict:
+        """Write ``theta.json``; the train_info fields, totals over the whole run (all its sessions)."""
+        write_text(self.d / "theta.json", json.dumps({"shapes": self.shapes, "theta": self.opt.theta.tolist()}))
+        return {"generations": max(self.gens, self.gen0), "resumed_from": self.gen0,
+                "wall_seconds": round(self.wall(), 2), "episodes": self.episodes, "method": self.s["method"]}
+
+
+def train_es(cfg: DictConfig, d: Path, ckpt: tuple[Path, int] | None, progress: bool = True) -> dict:
+    """Run the ES of ``cfg`` in run folder ``d`` (created by the caller, its logs restored from ``ckpt`` when
+    resuming); returns train_info fields: ``episodes`` counts the candidates' training episodes of the whole run
+    (2·pairs · runs · scenarios a generation; not the base law's paired runs nor the validation runs)."""
+    run = ESTraining(cfg, d)
+    if ckpt is not None:
+        run.resume(ckpt)
+    run.prepare()
+    run.loop(progress)
+    return run.finish()
