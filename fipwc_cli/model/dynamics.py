@@ -122,6 +122,12 @@ def m_phi_of(p: PlantParams) -> float:
     return p.m_b + p.m_t if p.tip_phi_gravity else p.m_b
 
 
+def plant_constants(p: PlantParams, dt: float) -> np.ndarray:
+    """The plant's fixed constants as the numba kernels take them: ``[m_t, m_b, m_c, L, g, m_φ, dt]`` (7,) float64
+    [kg, kg, kg, m, m/s², kg, s]; ``m_φ`` is :func:`m_phi_of`'s gravity mass of the φ link."""
+    return np.array([p.m_t, p.m_b, p.m_c, p.L, p.g, m_phi_of(p), dt], dtype=np.float64)
+
+
 def mass_entries(x: np.ndarray, p: PlantParams) -> tuple[np.ndarray, ...]:
     """The six distinct entries of M(q) for states x (N, 6), each of shape (N,)."""
     x = np.atleast_2d(x)

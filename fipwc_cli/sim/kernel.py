@@ -163,14 +163,14 @@ class Chunk:
     """
 
     def __init__(self, sc, p, oxi: np.ndarray) -> None:
-        from fipwc_cli.model.dynamics import m_phi_of
+        from fipwc_cli.model.dynamics import plant_constants
         from fipwc_cli.model.integrators import per_run
 
         n = oxi.shape[0]
         self.n = n
         self.oxi = np.ascontiguousarray(oxi, dtype=np.float64)
         self.params = tuple(per_run(getattr(p, nm), n).copy() for nm in ("k1", "k2", "b1", "b2", "b3"))
-        self.pc = np.array([p.m_t, p.m_b, p.m_c, p.L, p.g, m_phi_of(p), sc.sim.dt], dtype=np.float64)
+        self.pc = plant_constants(p, sc.sim.dt)
         coef = np.ascontiguousarray(np.stack(sc.disturbance.coefficients(sc.sim.dt)), dtype=np.float64)
         self.ou = np.broadcast_to(coef, (n, 4, 3)).copy()
         self.yinit = np.ascontiguousarray(sc.disturbance.initial(1)[0])
