@@ -13,11 +13,12 @@ import pytest
 import scipy.linalg as sl
 import yaml
 
-from fipwc_cli.controllers.adaptive import discrete_model
 from fipwc_cli.controllers.base import Controller
-from fipwc_cli.controllers.mpc import DEFAULTS, MPCConf, MPCController, MPCHybridConf, build_mpc
+from fipwc_cli.controllers.mpc import DEFAULTS, MPCConf, MPCHybridConf, build_mpc
+from fipwc_cli.controllers.mpc_runtime import MPCController
 from fipwc_cli.controllers.nonlinear import NAMES, NonlinearLaw
 from fipwc_cli.controllers.nonlinear import shipped_params as shipped_nonlinear_params
+from fipwc_cli.controllers.riccati import discrete_model
 from fipwc_cli.disturbances import OUDisturbance, Uncertainty, draw_runs
 from fipwc_cli.errors import ControllerError
 from fipwc_cli.model.dynamics import m_phi_of
@@ -211,7 +212,7 @@ def test_presets_give_every_key_and_build():
     ({"horizon": 0}, r"horizon must be an integer ≥ 1.*got 0"),
     ({"replan": 60, "horizon": 50}, r"replan \(60 steps\) must not exceed controller.horizon \(50 steps\)"),
     ({"horizon": 12, "hold": 5}, r"multiple of controller.hold"),
-    ({"plant": "estimated"}, r"unknown plant input controller.plant='estimated'"),
+    ({"plant": "estimated"}, r"controller.plant must be one of \['nominal', 'adaptive', 'true'\], got 'estimated'"),
     ({"plant": "true"}, r"oracle.*label must say so"),
     ({"solver_options": {"no_such_option": 1}}, r"solver_options rejected by sqpmethod: .*no_such_option"),
     ({"solver": "ipopt", "solver_options": {"ipopt.no_such_option": 1}}, r"rejected by ipopt"),
@@ -221,8 +222,8 @@ def test_presets_give_every_key_and_build():
     ({"adaptive": {"iterations": 2}}, r"only with controller.plant=adaptive"),
     ({"plant": "adaptive", "adaptive": {"iterations": 0}}, r"controller.adaptive: .*iterations"),
     ({"gain": 3}, r"unknown key\(s\) \['gain'\]"),
-    ({"max_solve_time": 0}, r"max_solve_time must be a positive"),
-    ({"drift_handover": -0.1}, r"drift_handover must be a positive speed"),
+    ({"max_solve_time": 0}, r"max_solve_time must be positive, got 0; e.g. controller.max_solve_time="),
+    ({"drift_handover": -0.1}, r"drift_handover must be positive, got -0.1; e.g. "),
 ])
 def test_bad_config_raises_one_line_naming_the_value(change, match):
     with pytest.raises(ControllerError, match=match) as e:
