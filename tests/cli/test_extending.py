@@ -1,6 +1,7 @@
-"""Issue 20: a new controller and a new agent through the documented path alone (README "Development"):
-one module, one registry entry, one YAML. The module and the YAML are written to a temporary folder, the
-registry entry is made as the line in the registry would make it, and the real CLI runs in a subprocess."""
+"""A new controller and a new agent through the documented path alone (README "Development"): one module, one
+registry entry (its import and its line), one YAML. The module and the YAML are written to a temporary folder;
+the registry is the real ``fipwc_cli/controllers/registry.py`` source with exactly those two lines edited (the
+test checks the diff), loaded in place of the installed one; the real CLI runs in a subprocess."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ import pandas as pd
 from tests.conftest import REPO
 
 TOY_MODULE = '''
-"""A toy law: brake the cart, u = -gain * zdot [N]."""
+"""A toy law with memory: brake the cart, u = -gain * zdot [N], for the first `hold` steps of each run."""
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,30 +28,62 @@ class CartBrakeConf:
     name: str = "cart_brake"
     label: str | None = None
     gain: float = 1.0  # N*s/m
+    hold: int = 1000  # steps
 
 
 class CartBrake(Controller):
-    def __init__(self, gain):
-        self.gain = float(gain)
+    def __init__(self, gain, hold):
+        self.gain, self.hold = float(gain), int(hold)
         self.name = "cart_brake"
+        self.reset(1)
+
+    def reset(self, n):
+        self.k = 0
 
     def __call__(self, x):
-        return -self.gain * np.asarray(x)[:, 1]
+        self.k += 1
+        return -self.gain * np.asarray(x)[:, 1] * (self.k <= self.hold)
 
 
 def build(conf, sc):
-    return CartBrake(conf.get("gain", 1.0))
+    return CartBrake(conf.get("gain", 1.0), conf.get("hold", 1000))
 '''
+
+IMPORT_LINE = "from fipwc_cli.controllers import adaptive, linear, mpc, nonlinear, policy"
+ENTRY_ANCHOR = '    ControllerKind("policy", '
+# The two lines a developer writes in registry.py: the import, and the entry (memory=True: it keeps state per run).
+NEW_IMPORT = "from fipwc_cli.controllers import adaptive, linear, mpc, nonlinear, policy, toy_law"
+NEW_ENTRY = ('    ControllerKind("cart_brake", toy_law.CartBrakeConf, toy_law.build, title="Cart brake", memory=True),')
+
+
+def patched_registry() -> str:
+    src = (REPO / "fipwc_cli" / "controllers" / "registry.py").read_text()
+    assert src.count(IMPORT_LINE + "\n") == 1 and src.count(ENTRY_ANCHOR) == 1, "registry.py changed shape"
+    out = src.replace(IMPORT_LINE + "\n", NEW_IMPORT + "\n").replace(ENTRY_ANCHOR, NEW_ENTRY + "\n" + ENTRY_ANCHOR)
+    import difflib
+
+    diff = [ln for ln in difflib.unified_diff(src.splitlines(), out.splitlines(), lineterm="", n=0)
+            if ln[:1] in "+-" and not ln.startswith(("+++", "---"))]
+    assert diff == ["-" + IMPORT_LINE, "+" + NEW_IMPORT, "+" + NEW_ENTRY], diff
+    return out
 
 LAUNCHER = '''
 import sys
-sys.path.insert(0, {tmp!r})
-import toy_law
-from fipwc_cli.algorithms import ALGORITHMS, Algorithm
-from fipwc_cli.controllers.registry import CONTROLLERS, ControllerKind
+import types
 
-# the registry entries, as one line each in fipwc_cli/controllers/registry.py and fipwc_cli/algorithms.py
-CONTROLLERS["cart_brake"] = ControllerKind("cart_brake", toy_law.CartBrakeConf, toy_law.build, title="Cart brake")
+import fipwc_cli.controllers
+
+# the module lives in the temporary folder, as if it were fipwc_cli/controllers/toy_law.py
+fipwc_cli.controllers.__path__.append({tmp!r})
+name = "fipwc_cli.controllers.registry"
+registry = types.ModuleType(name)
+registry.__file__ = {registry_file!r}
+sys.modules[name] = registry
+exec(compile(open({patched!r}).read(), registry.__file__, "exec"), registry.__dict__)
+
+from fipwc_cli.algorithms import ALGORITHMS, Algorithm
+
+# the algorithm's entry, as its one line in fipwc_cli/algorithms.py
 ALGORITHMS["td3_slow"] = Algorithm("td3_slow", "TD3", actor="td3", policy_module="stable_baselines3.td3.policies",
                                    defaults={{"policy_delay": 4}})
 from fipwc_cli.cli import main
@@ -78,7 +111,10 @@ def _setup(tmp_path):
         name: slow_td3
         algo: td3_slow
     """))
-    (tmp_path / "launch.py").write_text(LAUNCHER.format(tmp=str(tmp_path)))
+    (tmp_path / "registry_patched.py").write_text(patched_registry())
+    (tmp_path / "launch.py").write_text(LAUNCHER.format(
+        tmp=str(tmp_path), patched=str(tmp_path / "registry_patched.py"),
+        registry_file=str(REPO / "fipwc_cli" / "controllers" / "registry.py")))
 
     def run(*args):
         env = {"FIPWC_CONF_DIR": str(conf), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
@@ -96,6 +132,9 @@ def test_a_toy_controller_runs_in_mc_and_is_a_classical_row_of_compare(tmp_path)
     assert len(pd.read_parquet(study / "results.parquet")) == 6
     bad = run("mc", "--controller", "brake_hard", "controller.gian=2", "--runs", "2", "--no-progress")
     assert bad.returncode == 2 and "gian" in bad.stderr  # its schema is registered: a typo fails at composition
+    # Its memory flag is read: an SB3 residual on a law with per-run memory is refused in one line.
+    bad = run("train", "agent=ddpg", "agent.residual.base=brake_hard", "--no-progress")
+    assert bad.returncode == 2 and "keeps per-run memory" in bad.stderr, bad.stderr
     r = run("compare", "--runs", "6", "--controllers", "brake_hard,pd", "--no-progress", "sim.duration=0.3",
             "mc.bootstrap=10", "compare.figures=false", "threads=1")
     assert r.returncode == 0, r.stderr
