@@ -1,5 +1,5 @@
 """controller=adaptive: the Riccati solver, the design model, the identification filter, per-run state,
-chunk-size independence, the handover, the config and its errors (fipwc_cli/controllers/adaptive.py)."""
+chunk-size independence, the handover, the config and its errors (fipwc_cli/controllers/adaptive.py, ekf.py, riccati.py)."""
 
 from __future__ import annotations
 
@@ -12,18 +12,11 @@ import pytest
 import scipy.linalg as sl
 import yaml
 
-from fipwc_cli.controllers.adaptive import (
-    DEFAULTS,
-    AdaptiveConf,
-    AdaptiveController,
-    build_adaptive,
-    dare_sda,
-    design_gains,
-    discrete_model,
-    folded_normal_moments,
-)
+from fipwc_cli.controllers.adaptive import AdaptiveConf, AdaptiveController, build_adaptive, folded_normal_moments
+from fipwc_cli.controllers.ekf import FilterParams, predict
 from fipwc_cli.controllers.nonlinear import NAMES, NonlinearLaw
 from fipwc_cli.controllers.nonlinear import shipped_params as shipped_nonlinear_params
+from fipwc_cli.controllers.riccati import DesignParams, dare_sda, design_gains, discrete_model
 from fipwc_cli.disturbances import OUDisturbance, Uncertainty, draw_runs
 from fipwc_cli.errors import ControllerError
 from fipwc_cli.model.dynamics import m_phi_of
@@ -91,7 +84,7 @@ def test_design_gain_matches_scipy_dare_on_plants(th):
     from fipwc_cli.controllers.linear import lqr_gain
 
     Ad, Bd = discrete_model(np.array(th), PC)
-    K, its = design_gains(np.array([th]), PC, np.zeros(3), QW, 0.1, False, 1e-12, 80)
+    K, its = design_gains(np.array([th]), DesignParams(PC, np.zeros(3), QW, 0.1, False, 1e-12, 80))
     Ps = sl.solve_discrete_are(Ad, Bd[:, None], np.diag(QW), np.array([[0.1]]))
     Ks = (Bd @ Ps @ Ad) / (0.1 + Bd @ Ps @ Bd)
     assert its[0] > 0
@@ -114,7 +107,7 @@ def test_feedforward_design_matches_scipy_on_the_augmented_model():
     Q = np.diag(np.r_[QW, np.zeros(3)])
     Ps = sl.solve_discrete_are(A, B[:, None], Q, np.array([[0.1]]))
     Ks = (B @ Ps @ A) / (0.1 + B @ Ps @ B)
-    K, its = design_gains(th[None], PC, a, QW, 0.1, True, 1e-12, 80)
+    K, its = design_gains(th[None], DesignParams(PC, a, QW, 0.1, True, 1e-12, 80))
     assert its[0] > 0
     np.testing.assert_allclose(K[0], Ks, rtol=1e-6, atol=1e-8)
 
@@ -135,6 +128,30 @@ def test_prior_is_the_folded_normals_moments():
 
 
 # ------------------------------------------------------------------ the filter identifies the plant
+def test_one_predict_step_matches_an_independent_computation():
+    """The filter's prediction (ekf._predict, the code the kernel runs) against numpy: s̄ = [η, on·(a ŷ + c)],
+    P̄ = F P Fᵀ + Q_p with F = diag(1₅, on·a) and Q_p = diag(walk²·1₅, on·s²). The OU noise enters as the
+    variance s², not the std s (here s ≈ 1e-3 to 1e-2, so s in place of s² is 100 to 1000 times too large)."""
+    rng = np.random.default_rng(7)
+    ou = np.stack(OUDisturbance().coefficients(0.01))  # rows a, c, s, on
+    ou[3] = [1.0, 1.0, 0.0]  # one channel off: its prediction is 0 with no variance
+    ou[1] = [1e-4, -2e-4, 3e-4]
+    assert np.all(ou[2] > 1e-4) and np.all(ou[2] < 0.1)
+    walk = 0.03
+    fp = FilterParams(np.ones(5), np.ones(5), np.full(5, -1e9), np.ascontiguousarray(ou), walk**2, np.ones(6), 1e-4,
+                      1, PC)
+    L = rng.normal(size=(8, 8))
+    P = L @ L.T / 8 + np.eye(8)
+    eta, yhat = rng.normal(size=5), rng.normal(scale=0.01, size=3)
+    s, Pp = predict(eta, yhat, P, fp)
+    a, c, sig, on = ou
+    f = np.r_[np.ones(5), on * a]
+    np.testing.assert_allclose(s, np.r_[eta, on * (a * yhat + c)], rtol=1e-15, atol=0)
+    expected = np.diag(f) @ P @ np.diag(f) + np.diag(np.r_[np.full(5, walk**2), on * sig**2])
+    np.testing.assert_allclose(Pp, expected, rtol=1e-13, atol=0)
+    assert Pp[7, 7] == 0.0 and np.all(Pp[7] == 0.0)
+
+
 def test_filter_error_shrinks_and_its_bands_cover_the_truth():
     """On known plants (12 drawn runs) the estimates converge to the truth within 1 s and the filter's
     ±3σ band covers the truth: a wrong measurement model (sign, timing of the OU sample, applied force)
@@ -259,11 +276,15 @@ def test_bit_identical_across_chunk_sizes(name):
 
 
 # ------------------------------------------------------------------ config
-def test_yaml_gives_every_default_and_builds():
+def test_yaml_values_are_the_schema_defaults_and_build():
+    """conf/controller/adaptive.yaml and AdaptiveConf are the two copies of the defaults (the builder takes the
+    dataclass's for missing keys): the same keys, and every yaml value but name/label equals the field default."""
     conf = yaml.safe_load((REPO / "conf" / "controller" / "adaptive.yaml").read_text())
-    conf.pop("defaults", None)  # a registry schema entry, if the config group has one
-    assert conf == DEFAULTS
-    assert dataclasses.asdict(AdaptiveConf()) == DEFAULTS
+    conf.pop("defaults", None)  # the registry schema entry of the config group
+    defaults = dataclasses.asdict(AdaptiveConf())
+    assert set(conf) == set(defaults)
+    for key in set(conf) - {"name", "label"}:
+        assert conf[key] == defaults[key], f"conf/controller/adaptive.yaml {key}: {conf[key]!r} != {defaults[key]!r}"
     ctrl = build_adaptive(conf, scenario())
     assert isinstance(ctrl, AdaptiveController) and ctrl.name == "adaptive"
     assert build_adaptive({"name": "adaptive", "label": "ad2"}, scenario()).name == "ad2"
@@ -274,7 +295,7 @@ def test_yaml_gives_every_default_and_builds():
     ({"schedule": [5, 5]}, r"strictly increasing.*\[5, 5\]"),
     ({"schedule": [0, 5]}, r"≥ 1.*\[0, 5\]"),
     ({"schedule": []}, r"non-empty"),
-    ({"handover_angle": 0.0}, r"handover_angle must be a positive angle.*0\.0"),
+    ({"handover_angle": 0.0}, r"handover_angle must be positive, got 0\.0; e\.g\."),
     ({"handover_angle": -0.5}, r"handover_angle.*-0\.5"),
     ({"prior_spread": 0.0}, r"prior_spread must be positive.*0\.0"),
     ({"prior_spread": -0.2}, r"prior_spread.*-0\.2"),
@@ -282,9 +303,9 @@ def test_yaml_gives_every_default_and_builds():
     ({"meas_std": [1e-9] * 5}, r"meas_std must be 6 positive"),
     ({"before_design": "lqr"}, r"before_design.*'lqr'"),
     ({"drift_handover": -1.0}, r"drift_handover must be positive.*-1\.0"),
-    ({"R": 0}, r"controller.R must be a positive number, got 0"),
+    ({"R": 0}, r"controller.R must be positive, got 0; e\.g\."),
     ({"Q": [1, 2]}, r"controller.Q must be 6"),
-    ({"iterations": 0}, r"iterations must be a positive integer.*0"),
+    ({"iterations": 0}, r"iterations must be an integer ≥ 1.*got 0; e\.g\."),
     ({"handover_params": {"sin_phi": 1.0}}, r"handover_params must give exactly"),
 ])
 def test_bad_config_raises_one_line_naming_the_value(change, match):
