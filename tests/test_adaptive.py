@@ -1,5 +1,6 @@
 """controller=adaptive: the Riccati solver, the design model, the identification filter, per-run state,
-chunk-size independence, the handover, the config and its errors (fipwc_cli/controllers/adaptive.py, ekf.py, riccati.py)."""
+chunk-size independence, the handover, the config and its errors (fipwc_cli/controllers/adaptive.py, ekf.py,
+riccati.py)."""
 
 from __future__ import annotations
 
