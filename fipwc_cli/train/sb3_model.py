@@ -1,7 +1,10 @@
 """From the ``agent`` and ``train`` config to a stable-baselines3 model: the algorithm (from
-:data:`fipwc_cli.algorithms.ALGORITHMS`), its exploration noise, its networks and policy inputs."""
+:data:`fipwc_cli.algorithms.ALGORITHMS`), its exploration noise, its networks and policy inputs; and its logger
+(:func:`make_logger`: progress.csv, continued by a resumed run, and TensorBoard)."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 from omegaconf import DictConfig
 
@@ -104,3 +107,31 @@ def init_final_layer(model, v: float, seed: int) -> None:
     target = getattr(model, "actor_target", None)
     if target is not None:
         target.load_state_dict(actor.state_dict())
+
+
+def _appending_csv(filename: str):
+    """SB3's CSV log (``progress.csv``), continued rather than truncated by a resumed run."""
+    import os
+
+    from stable_baselines3.common.logger import CSVOutputFormat
+
+    class _AppendingCSV(CSVOutputFormat):
+        def __init__(self, filename: str) -> None:  # SB3's own __init__ truncates: not called
+            existed = os.path.isfile(filename) and os.path.getsize(filename) > 0
+            self.file = open(filename, "r+" if existed else "w+")  # closed by SB3's close()
+            self.separator, self.quotechar = ",", '"'
+            # SB3 rewrites the file from the top when a new key appears, so it must know the earlier keys.
+            self.keys = [k for k in self.file.readline().rstrip("\n").split(",") if k] if existed else []
+            self.file.seek(0, os.SEEK_END)
+
+    return _AppendingCSV(filename)
+
+
+def make_logger(d: Path, tensorboard: bool):
+    """The SB3 logger of a run: progress.csv (appended to on --resume) and TensorBoard events."""
+    from stable_baselines3.common.logger import Logger, make_output_format
+
+    formats = [_appending_csv(str(d / "progress.csv"))]
+    if tensorboard:
+        formats.append(make_output_format("tensorboard", str(d)))
+    return Logger(folder=str(d), output_formats=formats)
