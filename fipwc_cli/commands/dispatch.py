@@ -40,6 +40,7 @@ def _command(name: str) -> Command:
 def check(name: str, cfg: DictConfig) -> None:
     """The checks every command shares (the scenario builds; ``out_dir`` is writable), then its own."""
     from fipwc_cli.builders import scenario_from_cfg
+    from fipwc_cli.limits import check_limits
 
     threads = cfg.get("threads")
     if threads is not None and not (isinstance(threads, int) and not isinstance(threads, bool) and threads >= 0):
@@ -47,6 +48,7 @@ def check(name: str, cfg: DictConfig) -> None:
 
         raise ConfigError(f"threads must be null (auto), 0 (auto) or a positive integer, got {threads!r}; "
                           f"pass e.g. threads=1")
+    check_limits(cfg)  # seeds, run indices and array sizes, before anything is built
     scenario_from_cfg(cfg)
     check_writable(str(cfg.out_dir), "out_dir")  # Hydra's run folder goes under it (conf/config.yaml)
     _command(name).module.check(cfg)

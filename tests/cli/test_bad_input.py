@@ -100,6 +100,17 @@ CASES = [
                                         "`fipwc mc` first"),
     (["compare", "--controllers", "pd,bogus"], "unknown controller preset 'bogus' (controller=bogus); choose one of "),
     (["compare", "--runs", "-5"], "runs must be a positive integer, got -5; pass e.g. --runs 1000"),
+    # big numbers: checked before any work (the seed and the run index are int64 in the results; a study's rows
+    # and a chunk's arrays must fit in memory), never a traceback after the simulation
+    (["mc", "--runs", "99999999999999999999"], "run a larger study as several studies with different --seed"),
+    (["mc", "--seed", "18446744073709551615", "--runs", "3"], "seed must be an integer in [0, 9,223,372,036,8"),
+    (["mc", "seed=99999999999999999999", "--runs", "3"], "seed must be an integer in [0, 9,223,372,036,854,"),
+    (["compare", "--seed", "99999999999999999999", "--runs", "3"], "seed must be an integer in [0, "),
+    (["simulate", "--run", "99999999999999999999"], "simulate.run must be an integer in [0, 9,223,372,036,8"),
+    (["simulate", "--run", "18446744073709551615"], "got 18446744073709551615; pass e.g. --run 0"),
+    (["mc", "--chunk-size", "999999999999"], "mc.chunk_size must be an integer in [1, "),
+    (["mc", "sim.duration=1e12", "--runs", "2"], "steps per episode, more than"),
+    (["train", "--seed", "99999999999999999999"], "seed must be an integer in [0, "),
 ]
 
 
