@@ -342,3 +342,27 @@ def test_reward_log_is_checked():
                       "agent.aids.action_penalty=0"], "reward_log needs the batched env")):
         with pytest.raises(ConfigError, match=why):
             check_train_config(compose(["agent=ddpg_fast", *bad]))
+
+
+@pytest.mark.parametrize("bad, why", [
+    (["agent.algo=ppo"], "unknown agent algorithm 'ppo'"),
+    (["agent.noise.kind=pink"], "agent.noise.kind must be one of"),
+    (["agent.gamma=1.5"], r"agent.gamma must be in \(0, 1\]"),
+    (["agent.critic_layers=[]"], "agent.critic_layers must be a non-empty list"),
+    (["agent.noise.sigma=-1"], "agent.noise.sigma must be a non-negative number"),
+    (["agent.features=[state]", "agent.aids.obs_scale=[1,1,1,1,1,1]"], "obs_scale applies to raw observations"),
+    (["agent.scenarios=[paper,paper]"], "agent.scenarios must list each of"),
+    (["agent.residual.scale=0"], "agent.residual.scale must be a positive number"),
+    (["train.eval_runs=0"], "train.eval_runs must be a positive integer"),
+    (["+agent.extra.bogus=1"], r"agent.extra has key\(s\) \['bogus'\] that DDPG does not accept"),
+    (["agent=es", "+agent.es.bogus=1"], r"unknown key\(s\) \['bogus'\] in agent.es"),
+    # several topics wrong at once: the first topic's message (the choices before the train node)
+    (["agent.activation=sigmoid", "train.n_envs=0"], "agent.activation must be one of"),
+])
+def test_train_config_checks_each_topic(bad, why):
+    from fipwc_cli.errors import ConfigError
+    from fipwc_cli.train.checks import check_train_config
+
+    with pytest.raises(ConfigError, match=why):
+        check_train_config(compose(["agent=ddpg", *bad]))
+    check_train_config(compose(["agent=ddpg"]))

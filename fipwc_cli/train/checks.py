@@ -17,8 +17,22 @@ DEVICES = ("cpu", "cuda", "auto")
 
 
 def check_train_config(cfg: DictConfig) -> None:
-    """Validate the agent and train nodes (one-line :class:`ConfigError` naming the key)."""
-    a, t = cfg.agent, cfg.train
+    """Validate the agent and train nodes (one-line :class:`ConfigError` naming the key), topic by topic, in
+    this order: the choices, the learner's numbers, the networks and exploration noise, the policy inputs, the
+    scenarios and training aids, the residual's base law, the train node, the algorithm's own options."""
+    a = cfg.agent
+    _check_choices(a)
+    _check_learner(a)
+    _check_networks_and_noise(a)
+    _check_inputs(a)
+    _check_scenarios_and_aids(cfg)
+    if a.residual.base is not None:
+        _check_residual(cfg)
+    _check_train_node(cfg)
+    _check_algorithm_options(cfg)
+
+
+def _check_choices(a: DictConfig) -> None:
     if a.algo not in ALGORITHMS:
         raise ConfigError(f"unknown agent algorithm {a.algo!r}; choose agent.algo from {sorted(ALGORITHMS)} "
                           f"(presets: agent=ddpg, ddpg_paper, td3, sac or es)")
@@ -26,6 +40,10 @@ def check_train_config(cfg: DictConfig) -> None:
         raise ConfigError(f"agent.activation must be one of {list(ACTIVATIONS)}, got {a.activation!r}")
     if a.noise.kind not in NOISES:
         raise ConfigError(f"agent.noise.kind must be one of {list(NOISES)}, got {a.noise.kind!r}")
+
+
+def _check_learner(a: DictConfig) -> None:
+    """The SB3 learner's counts, rates and discount."""
     for key in ("total_timesteps", "batch_size", "buffer_size", "train_freq", "gradient_steps"):
         if int(a[key]) <= 0:
             raise ConfigError(f"agent.{key} must be a positive integer, got {a[key]}")
@@ -41,6 +59,9 @@ def check_train_config(cfg: DictConfig) -> None:
         raise ConfigError(f"agent.actor_warmup must be >= 0 transitions, got {a.actor_warmup}")
     if not (0 < float(a.gamma) <= 1):
         raise ConfigError(f"agent.gamma must be in (0, 1], got {a.gamma}")
+
+
+def _check_networks_and_noise(a: DictConfig) -> None:
     for key in ("actor_layers", "critic_layers"):
         if a.algo == "es" and key == "actor_layers" and len(a[key]) == 0:
             continue  # ES may search a linear policy (no hidden layer)
@@ -50,6 +71,10 @@ def check_train_config(cfg: DictConfig) -> None:
         v = float(a.noise[key])
         if not (math.isfinite(v) and v >= 0):
             raise ConfigError(f"agent.noise.{key} must be a non-negative number, got {a.noise[key]}")
+
+
+def _check_inputs(a: DictConfig) -> None:
+    """The policy inputs: the feature groups, or raw observations with their scaling and action repeat."""
     if a.aids.obs_scale is not None:
         sc = list(a.aids.obs_scale)
         if len(sc) != 6 or not all(math.isfinite(float(v)) and float(v) > 0 for v in sc):
@@ -65,6 +90,11 @@ def check_train_config(cfg: DictConfig) -> None:
     if names != ("raw",) and a.aids.obs_scale is not None:
         raise ConfigError("agent.aids.obs_scale applies to raw observations only; the feature groups in "
                           "agent.features are already scaled: set agent.aids.obs_scale=null")
+
+
+def _check_scenarios_and_aids(cfg: DictConfig) -> None:
+    """The training scenarios, and the aids that need the batched env (or the single Gymnasium env)."""
+    a = cfg.agent
     scen = list(a.scenarios)
     if not scen or len(set(scen)) != len(scen) or any(x not in VARIANTS for x in scen):
         raise ConfigError(f"agent.scenarios must list each of {list(VARIANTS)} at most once (at least one), "
@@ -85,23 +115,31 @@ def check_train_config(cfg: DictConfig) -> None:
     if uses_batched_env(cfg) and a.aids.terminate_angle_deg is not None:
         raise ConfigError("agent.aids.terminate_angle_deg needs the single Gymnasium env (train.n_envs=1, "
                           "agent.features=[raw], no residual); set it to null")
-    if a.residual.base is not None:
-        rs = float(a.residual.scale)
-        if not (math.isfinite(rs) and rs > 0):
-            raise ConfigError(f"agent.residual.scale must be a positive number of newtons, got {a.residual.scale}")
-        from fipwc_cli.config import controller_preset
 
-        base = controller_preset(str(a.residual.base), cfg.get("out_dir"))
-        from fipwc_cli.controllers.registry import kind_of
 
-        if kind_of(base.get("name")).memory and a.algo != "es":
-            # The batched training env restarts its rows one by one; a base law with per-run memory is reset
-            # only with a whole chunk of runs, as ES's rollouts and every evaluation do.
-            raise ConfigError(f"agent.residual.base={a.residual.base!r} keeps per-run memory; train a residual on "
-                              f"it with agent=es (or agent=es_memory), not {a.algo!r}")
-        if base.get("name") == "policy":
-            raise ConfigError(f"agent.residual.base must be a classical law (pd, lqr, nonlinear, zero), "
-                              f"got {a.residual.base!r}")
+def _check_residual(cfg: DictConfig) -> None:
+    """``agent.residual``: its scale, and a base law a residual can be trained on by this algorithm."""
+    a = cfg.agent
+    rs = float(a.residual.scale)
+    if not (math.isfinite(rs) and rs > 0):
+        raise ConfigError(f"agent.residual.scale must be a positive number of newtons, got {a.residual.scale}")
+    from fipwc_cli.config import controller_preset
+
+    base = controller_preset(str(a.residual.base), cfg.get("out_dir"))
+    from fipwc_cli.controllers.registry import kind_of
+
+    if kind_of(base.get("name")).memory and a.algo != "es":
+        # The batched training env restarts its rows one by one; a base law with per-run memory is reset
+        # only with a whole chunk of runs, as ES's rollouts and every evaluation do.
+        raise ConfigError(f"agent.residual.base={a.residual.base!r} keeps per-run memory; train a residual on "
+                          f"it with agent=es (or agent=es_memory), not {a.algo!r}")
+    if base.get("name") == "policy":
+        raise ConfigError(f"agent.residual.base must be a classical law (pd, lqr, nonlinear, zero), "
+                          f"got {a.residual.base!r}")
+
+
+def _check_train_node(cfg: DictConfig) -> None:
+    t = cfg.train
     if t.device not in DEVICES:
         raise ConfigError(f"train.device must be one of {list(DEVICES)}, got {t.device!r}")
     for key in ("n_envs", "eval_freq", "eval_runs", "checkpoint_freq"):
@@ -109,6 +147,11 @@ def check_train_config(cfg: DictConfig) -> None:
             raise ConfigError(f"train.{key} must be a positive integer, got {t[key]}")
     if int(cfg.seed) < 0:
         raise ConfigError(f"seed must be a non-negative integer, got {cfg.seed}")
+
+
+def _check_algorithm_options(cfg: DictConfig) -> None:
+    """``agent.es`` for agent=es; ``agent.extra``, the keyword arguments the SB3 algorithm accepts, otherwise."""
+    a = cfg.agent
     if a.algo == "es":
         from fipwc_cli.train.es import es_settings
 
