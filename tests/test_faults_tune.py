@@ -55,6 +55,35 @@ def test_s4_a_killed_baseline_is_failed_requeued_and_scored_before_a_preset(tmp_
     assert "Preset written" in out and ("beats the baseline" in out or "The best trial is the baseline" in out)
 
 
+def test_a_baseline_killed_before_its_first_heartbeat_is_failed_requeued_and_scored(tmp_path, monkeypatch,
+                                                                                     tune):  # noqa: F811
+    """A process killed between the trial's start and its first beat leaves a RUNNING trial with no heartbeat row,
+    which Optuna's stale check skips: every rerun said "the baseline is re-queued first" and never did."""
+    from fipwc_cli.tune import objective
+
+    class Killed(BaseException):
+        pass
+
+    def dying(self, trial):
+        raise Killed  # before any heartbeat: Optuna starts its heartbeat thread only inside optimize's trial
+
+    monkeypatch.setattr(storage, "GRACE_S", 1)
+    with monkeypatch.context() as mp:
+        mp.setattr(optuna.storages.RDBStorage, "record_heartbeat", lambda self, trial_id: None)
+        mp.setattr(objective.ControllerObjective, "__call__", dying)
+        with pytest.raises(Killed):
+            tune("pd", "--trials", "2", *FAST, f"tune.preset_dir={tmp_path}/conf")
+    (t0,) = _study(tmp_path).trials
+    assert t0.state == optuna.trial.TrialState.RUNNING and t0.user_attrs.get("baseline")
+    time.sleep(1.5)
+    code, out, err = tune("pd", "--trials", "2", *FAST, f"tune.preset_dir={tmp_path}/conf")
+    assert code == 0, err
+    ts = _study(tmp_path).trials
+    assert ts[0].state == optuna.trial.TrialState.FAIL
+    retried = [t for t in ts if t.user_attrs.get("baseline") and t.state == optuna.trial.TrialState.COMPLETE]
+    assert len(retried) == 1 and "Preset written" in out, out
+
+
 def test_no_preset_is_written_before_the_baseline_is_scored(tmp_path, monkeypatch, tune):  # noqa: F811
     monkeypatch.setattr(storage, "GRACE_S", 3600)  # the killed trial is not stale yet: it may still be running
     _kill_the_baseline_mid_trial(tmp_path, monkeypatch, tune)

@@ -31,22 +31,25 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from fipwc_cli.errors import ConfigError
+from fipwc_cli.results.identity import without_presentation
 from fipwc_cli.tune import CONTROLLER_TARGETS
 from fipwc_cli.tune.results import BASELINE, is_baseline
 from fipwc_cli.tune.space import Param, current, load_space
 
 
 def identity(cfg: DictConfig, params: list[Param]) -> dict:
-    """What a study's values depend on: trials with a different identity are not comparable."""
+    """What a study's values depend on: trials with a different identity are not comparable. A preset's name
+    is not part of it (:func:`~fipwc_cli.results.identity.without_presentation`, as for a Monte Carlo study)."""
     keys = ["plant", "disturbance", "uncertainty", "sim"]
     if cfg.tune.target not in CONTROLLER_TARGETS:
         keys += ["agent", "seed"]
     c = OmegaConf.to_container(cfg, resolve=True)
     t = c["tune"]
-    return {"target": t["target"], "objective": t["objective"], "tuning_seed": t["seed"], "runs": t["runs"],
-            "scenarios": t["scenarios"], "space": t["space"], **{k: c[k] for k in keys},
-            **({"train": {k: c["train"][k] for k in ("eval_runs", "eval_seed", "eval_freq", "n_envs")}}
-               if cfg.tune.target not in CONTROLLER_TARGETS else {})}
+    ident = {"target": t["target"], "objective": t["objective"], "tuning_seed": t["seed"], "runs": t["runs"],
+             "scenarios": t["scenarios"], "space": t["space"], **{k: c[k] for k in keys},
+             **({"train": {k: c["train"][k] for k in ("eval_runs", "eval_seed", "eval_freq", "n_envs")}}
+                if cfg.tune.target not in CONTROLLER_TARGETS else {})}
+    return without_presentation(ident)
 
 
 def load_or_create(cfg: DictConfig, storage, params: list[Param]):
@@ -63,7 +66,7 @@ def load_or_create(cfg: DictConfig, storage, params: list[Param]):
     old = study.user_attrs.get("identity")
     if old is None:
         study.set_user_attr("identity", ident)
-    elif old != ident:
+    elif (old := without_presentation(old)) != ident:  # a study made before the names were dropped keeps going
         diff = sorted(k for k in set(old) | set(ident) if old.get(k) != ident.get(k))
         from fipwc_cli.tune.storage import shown, storage_url
 
@@ -294,7 +297,7 @@ def run_tune(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
 
     from fipwc_cli.tune.check import check_tune_config
     from fipwc_cli.tune.results import report
-    from fipwc_cli.tune.storage import open_storage, shown, storage_url
+    from fipwc_cli.tune.storage import fail_stale_trials, open_storage, shown, storage_url
 
     check_tune_config(cfg)
     t = cfg.tune
@@ -302,13 +305,7 @@ def run_tune(cfg: DictConfig, hydra_dir: Path | None = None) -> Path:
     url = storage_url(cfg)
     study_dir = Path(str(t.out_dir)) / str(t.name)
     study = load_or_create(cfg, open_storage(url), params)
-    import warnings
-
-    import optuna
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-        optuna.storages.fail_stale_trials(study)  # trials of killed processes (silent past the grace period)
+    fail_stale_trials(study)  # trials of killed processes (silent past the grace period, or never heard from)
     n0 = len(study.trials)
     if t.enqueue_current and t.sampler != "nelder_mead" and int(t.worker) == 0:
         done = queue_baseline(study, current(cfg, params))

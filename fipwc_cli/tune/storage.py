@@ -13,6 +13,7 @@ prefer libpq's ``~/.pgpass`` or ``PGPASSWORD`` to a password in the URL.
 
 from __future__ import annotations
 
+import datetime
 import os
 import time
 from pathlib import Path
@@ -157,3 +158,46 @@ def open_storage(url: str):
                 raise
             time.sleep(0.2 * (attempt + 1))
     raise AssertionError("unreachable")
+
+
+def fail_stale_trials(study) -> list[int]:
+    """Fail the trials of killed processes and re-queue them (:data:`MAX_RETRY` times), as Optuna's
+    ``fail_stale_trials`` does, and also the RUNNING trials that never sent a heartbeat: Optuna records the first
+    beat as the trial starts, so a trial with none whose start is more than :data:`GRACE_S` old was killed in
+    between (Optuna's own check skips it, and a study whose baseline died so would never finish). Returns the
+    numbers of the trials failed here (the silent ones).
+    """
+    import copy
+    import warnings
+
+    import optuna
+    from optuna.storages._rdb import models
+    from optuna.storages._rdb.storage import _create_scoped_session
+    from sqlalchemy import orm
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        optuna.storages.fail_stale_trials(study)
+    st = study._storage
+    rdb = getattr(st, "_backend", st)  # a study's storage is Optuna's cache around the RDB storage
+    if not isinstance(rdb, optuna.storages.RDBStorage) or rdb.get_heartbeat_interval() is None:
+        return []
+    now = datetime.datetime.now()  # datetime_start is written by Optuna with datetime.now() in the trial's process
+    with _create_scoped_session(rdb.scoped_session) as session:
+        running = (session.query(models.TrialModel).options(orm.selectinload(models.TrialModel.heartbeats))
+                   .filter(models.TrialModel.state == optuna.trial.TrialState.RUNNING)
+                   .filter(models.TrialModel.study_id == study._study_id).all())
+        silent = [t.trial_id for t in running if not t.heartbeats and t.datetime_start is not None
+                  and (now - t.datetime_start).total_seconds() > GRACE_S]
+    failed = []
+    for tid in silent:
+        try:
+            if st.set_trial_state_values(tid, state=optuna.trial.TrialState.FAIL):
+                failed.append(tid)
+        except optuna.exceptions.UpdateFinishedTrialError:  # another process failed it first
+            pass
+    retry = rdb.get_heartbeat_stale_trial_callback()
+    for tid in failed:
+        if retry is not None:
+            retry(study, copy.deepcopy(st.get_trial(tid)))
+    return [st.get_trial(tid).number for tid in failed]
