@@ -276,6 +276,23 @@ def test_bit_identical_across_chunk_sizes(name):
                                           err_msg=f"{field}, chunks of {size}")
 
 
+def test_thread_pool_kernel_gives_the_serial_bits(monkeypatch):
+    """The parallel kernel (chosen by threads.use_thread_pool for large chunks) gives the serial one's bits:
+    forced on a small chunk, every result and the filter's final state are identical."""
+    import fipwc_cli.controllers.adaptive as adaptive
+
+    sc = scenario(0.3, "paper")
+    runs = np.arange(9)
+    out = {}
+    for pool in (False, True):
+        monkeypatch.setattr(adaptive, "use_thread_pool", lambda n, per_step=False, pool=pool: pool)
+        ctrl = build_adaptive({"name": "adaptive", "schedule": [5, 10, 20]}, sc)
+        res = rollout(ctrl, sc, 3, runs)
+        out[pool] = (res.reward, res.rms_force, ctrl.eta.copy(), ctrl.P.copy(), ctrl.K.copy(), ctrl.yhat.copy())
+    for a, b in zip(out[False], out[True], strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
 # ------------------------------------------------------------------ config
 def test_yaml_values_are_the_schema_defaults_and_build():
     """conf/controller/adaptive.yaml and AdaptiveConf are the two copies of the defaults (the builder takes the

@@ -83,10 +83,9 @@ BEFORE = ("nonlinear", "nominal_lqr")
 
 # --------------------------------------------------------------------------- the per-step kernel
 class LawParams(NamedTuple):
-    """Every constant of the per-step kernel, as one numba argument."""
+    """The law's own constants, as one numba argument (the kernel also takes a FilterParams and a DesignParams:
+    flat tuples, since numba's parallel loops cannot take a tuple nested in a tuple)."""
 
-    filt: FilterParams
-    design: DesignParams
     ang: float  # handover angle [rad]
     drift: float  # drift handover threshold on |ŷ_ż| [m/s]; ≤ 0: never
     fmax: float  # force limit [N] (inf without one)
@@ -103,16 +102,16 @@ class LawState(NamedTuple):
 
 
 @register_jitable
-def _run_step(i, x, unl, k, do_design, fs, ls, lp):
+def _run_step(i, x, unl, k, do_design, fs, ls, fp, dp, lp):
     """Run i's force at step k (module docstring): filter, redesign if scheduled, the law or the handover."""
     if k > 0:
-        filter_step(i, x, fs, lp.filt)
+        filter_step(i, x, fs, fp)
     if do_design:
         th = np.empty(NP)
         for j in range(NP):
-            th[j] = lp.filt.mean[j] + lp.filt.sd[j] * fs.eta[i, j]
+            th[j] = fp.mean[j] + fp.sd[j] * fs.eta[i, j]
         Kn = np.empty(NA)
-        if design_one(th, lp.design, Kn) >= 0:
+        if design_one(th, dp, Kn) >= 0:
             for j in range(NA):
                 ls.K[i, j] = Kn[j]
             ls.designed[i] = True
@@ -136,15 +135,15 @@ def _run_step(i, x, unl, k, do_design, fs, ls, lp):
 
 
 @njit(cache=True)
-def _step_serial(x, unl, k, do_design, fs, ls, lp, u):
+def _step_serial(x, unl, k, do_design, fs, ls, fp, dp, lp, u):
     for i in range(x.shape[0]):  # pragma: no cover - jit
-        u[i] = _run_step(i, x, unl, k, do_design, fs, ls, lp)
+        u[i] = _run_step(i, x, unl, k, do_design, fs, ls, fp, dp, lp)
 
 
 @njit(cache=True, parallel=True)
-def _step_parallel(x, unl, k, do_design, fs, ls, lp, u):
+def _step_parallel(x, unl, k, do_design, fs, ls, fp, dp, lp, u):
     for i in prange(x.shape[0]):  # pragma: no cover - jit; runs are independent: same bits as serial
-        u[i] = _run_step(i, x, unl, k, do_design, fs, ls, lp)
+        u[i] = _run_step(i, x, unl, k, do_design, fs, ls, fp, dp, lp)
 
 
 # --------------------------------------------------------------------------- the controller
@@ -167,8 +166,9 @@ class AdaptiveController(Controller):
         self.handover_angle = float(handover_angle)
         self.feedforward = bool(design.ff)
         self.F_max = None if F_max is None else float(F_max)
-        self.params = LawParams(filt, design, self.handover_angle, -1.0 if drift is None else float(drift),
-                                math.inf if F_max is None else float(F_max), F_max is not None)
+        self.filter_params, self.design_params = filt, design
+        self.law_params = LawParams(self.handover_angle, -1.0 if drift is None else float(drift),
+                                    math.inf if F_max is None else float(F_max), F_max is not None)
         self.nonlinear = nonlinear
         self.ou_initial = np.ascontiguousarray(ou_initial, dtype=np.float64)
         K0, its = design_gains(filt.mean[None, :], design)
@@ -183,12 +183,12 @@ class AdaptiveController(Controller):
     @property
     def mean(self) -> np.ndarray:
         """Prior mean m (5,) of (k1, k2, b1, b2, b3) [SI]."""
-        return self.params.filt.mean
+        return self.filter_params.mean
 
     @property
     def sd(self) -> np.ndarray:
         """Prior standard deviation σ (5,) [SI]: θ = m + σ η."""
-        return self.params.filt.sd
+        return self.filter_params.sd
 
     def reset(self, n: int) -> None:
         """Fresh per-run state for a chunk of n runs: prior estimates, the OU initial values, no gain yet."""
@@ -216,7 +216,8 @@ class AdaptiveController(Controller):
         u = np.empty(self.n)
         kern = _step_parallel if use_thread_pool(self.n, per_step=True) else _step_serial
         kern(x, unl, self.k, self.k in self.schedule, FilterState(self.xprev, self.Fprev, self.eta, self.yhat, self.P),
-             LawState(self.K, self.designed, self.latched, self.fails), self.params, u)
+             LawState(self.K, self.designed, self.latched, self.fails), self.filter_params, self.design_params,
+             self.law_params, u)
         self.k += 1
         if self.history is not None:
             est = self.estimates()
