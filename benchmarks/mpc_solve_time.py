@@ -1,10 +1,11 @@
 """Time per solve of controller=mpc / mpc_hybrid (mean, median, 95th percentile and worst), and time per step.
 
 Runs --runs runs of held-out seed 1000 (never the evaluation seed 0) of the given scenario through the engine
-(fipwc_cli.sim.batch.rollout) under each preset, with the presets' own settings plus any overrides, and prints the
-wall time of every solve (CasADi's solver call, as the controller records it), the share of failed solves and the
-controller's time per engine step (solves and everything else). The build (CasADi's graph and the solver's
-set-up) is timed separately. Use one thread for figures comparable with the log (NUMBA_NUM_THREADS=1 ...).
+(fipwc_cli.sim.batch.rollout, which hands an oracle its drawn plants) under each preset, with the presets' own
+settings plus any overrides, and prints the wall time of every solve (CasADi's solver call, as the controller
+records it), the share of failed solves and the controller's time per engine step (solves and everything else). The
+build (CasADi's graph and the solver's set-up) is timed separately. Use one thread for figures comparable with the
+log (NUMBA_NUM_THREADS=1 ...).
 
     python benchmarks/mpc_solve_time.py [--runs 5] [--scenario paper|no_zdot] [--controllers mpc,mpc_hybrid]
                                         [controller.horizon=30 ...]
@@ -65,15 +66,10 @@ def main() -> None:
         t = time.perf_counter()
         ctrl = controller_from_cfg(cfg, sc)
         build = time.perf_counter() - t
-        times, fails, steps = [], 0, []
+        times, fails = [], 0
         wrapped = _Timed(ctrl)
         t = time.perf_counter()
         for i in runs:  # one run per chunk: the per-solve times of each run are kept
-            if getattr(ctrl, "plant", None) == "true":
-                from fipwc_cli.disturbances import draw_runs
-
-                pxi, _ = draw_runs(1000, np.array([i]), 1)
-                ctrl.bind_plant(sc.uncertainty.apply(sc.plant, pxi))
             rollout(wrapped, sc, 1000, np.array([i]))
             st = ctrl.run_stats()
             fails += int(st["solver_failures"].sum())

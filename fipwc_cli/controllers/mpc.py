@@ -13,7 +13,7 @@ key; a plain dict given to :func:`build_mpc` takes the schema's defaults for the
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -22,7 +22,7 @@ from fipwc_cli.controllers.mpc_problem import NX, NY, MPCProblem, casadi, dare_n
 from fipwc_cli.controllers.mpc_runtime import MPCController
 from fipwc_cli.controllers.nonlinear import handover_law
 from fipwc_cli.errors import ControllerError
-from fipwc_cli.model.dynamics import m_phi_of
+from fipwc_cli.model.dynamics import plant_constants
 from fipwc_cli.model.params import UNCERTAIN
 from fipwc_cli.validators import choice, integer, number
 
@@ -31,30 +31,6 @@ MODELS = ("nonlinear", "linear")
 FORECASTS = ("mean", "hold", "none")
 TERMINALS = ("none", "lqr", "rest")
 BASES = ("none", "nonlinear")
-
-DEFAULTS: dict[str, Any] = {
-    "name": "mpc",
-    "label": None,
-    "plant": "nominal",
-    "model": "nonlinear",
-    "horizon": 50,
-    "hold": 5,
-    "replan": 5,
-    "forecast": "mean",
-    "terminal": "none",
-    "angle_limit": None,
-    "angle_weight": 100.0,
-    "base": "none",
-    "delta_max": None,
-    "warm_start": True,
-    "solver": "sqpmethod",
-    "solver_options": {},
-    "max_solve_time": None,
-    "drift_handover": None,
-    "handover_params": None,
-    "adaptive": {},
-}
-KEYS = frozenset(DEFAULTS)
 
 SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {
     "sqpmethod": {"qpsol": "qrqp", "max_iter": 25, "print_time": False, "print_header": False,
@@ -70,14 +46,14 @@ SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {
 
 @dataclass
 class MPCConf:
-    """The ``controller=mpc`` node's keys and types (values checked by :func:`build_mpc`; defaults as
-    :data:`DEFAULTS` and ``conf/controller/mpc.yaml``)."""
+    """The ``controller=mpc`` node's keys, types and defaults (values checked by :func:`build_mpc`). The defaults
+    equal ``conf/controller/mpc.yaml``'s values (tests/test_mpc.py checks it)."""
 
     name: str = "mpc"
     label: str | None = None
     plant: str = "nominal"  # nominal | adaptive | true (an oracle)
     model: str = "nonlinear"  # nonlinear (the RK4 step) | linear (its Jacobian at 0)
-    horizon: int = 50  # steps of dt
+    horizon: int = 30  # steps of dt
     hold: int = 5  # steps each planned force is held (divides horizon)
     replan: int = 5  # steps between solves (≤ horizon)
     forecast: str = "mean"  # OU samples ahead: mean | hold | none
@@ -88,45 +64,53 @@ class MPCConf:
     delta_max: float | None = None  # N; bound on that correction (base: nonlinear); null: none
     warm_start: bool = True
     solver: str = "sqpmethod"  # sqpmethod | ipopt (any CasADi nlpsol plugin)
-    solver_options: dict[str, Any] = field(default_factory=dict)
+    solver_options: dict[str, Any] = field(default_factory=lambda: {"max_iter": 10})  # over SOLVER_DEFAULTS
     max_solve_time: float | None = None  # s; slower solves are handed over (null: no limit)
-    drift_handover: float | None = None  # m/s; once the inferred |y_ż| exceeds it, the law for the rest of the run
+    drift_handover: float | None = 0.05  # m/s; once the inferred |y_ż| exceeds it, the law for the rest of the run
     handover_params: dict[str, float] | None = None  # null: conf/controller/nonlinear.yaml
     adaptive: dict[str, Any] = field(default_factory=dict)  # options of the adaptive filter (plant: adaptive)
 
 
 @dataclass
 class MPCHybridConf(MPCConf):
-    """``controller=mpc_hybrid``: the same keys, with ``base: nonlinear`` by default."""
+    """``controller=mpc_hybrid``: the same keys, with ``base: nonlinear``, ``delta_max: 5`` and no drift hand-over
+    by default (``conf/controller/mpc_hybrid.yaml``'s values)."""
 
     name: str = "mpc_hybrid"
     base: str = "nonlinear"
+    delta_max: float | None = 5.0
+    drift_handover: float | None = None
 
 
-KEYS = frozenset(DEFAULTS)
+SCHEMAS = {"mpc": MPCConf, "mpc_hybrid": MPCHybridConf}
+KEYS = frozenset(f.name for f in fields(MPCConf))
 
-_EXAMPLES = {"angle_limit": 3.0, "drift_handover": 0.05, "delta_max": 5.0, "max_solve_time": 0.05}
-"""Examples for the error messages of keys whose default is null."""
+_EXAMPLES = {"angle_limit": 3.0, "max_solve_time": 0.05}
+"""Examples for the error messages of the keys that are null by default in both schemas."""
 
 
 def _example(key: str):
-    """A good value of ``key`` for an error message: its default, or (null by default) :data:`_EXAMPLES`'."""
-    v = DEFAULTS[key]
-    return _EXAMPLES[key] if v is None else v
+    """A good value of scalar ``key`` for an error message: its schema default (mpc's, else mpc_hybrid's), or for
+    a key that is null in both, :data:`_EXAMPLES`'."""
+    for schema in (MPCConf, MPCHybridConf):
+        if getattr(schema, key) is not None:
+            return getattr(schema, key)
+    return _EXAMPLES[key]
 
 
 # --------------------------------------------------------------------------- the builder
 def _settings(conf: dict[str, Any]) -> dict[str, Any]:
-    """The node's keys over the defaults (``base: nonlinear`` for ``mpc_hybrid``); unknown names and keys raise."""
+    """The node's keys over its schema's defaults (:class:`MPCConf`, :class:`MPCHybridConf`); unknown names and keys
+    raise."""
     conf = dict(conf)
     kind = conf.get("name", "mpc")
-    if kind not in ("mpc", "mpc_hybrid"):
+    if kind not in SCHEMAS:
         raise ControllerError(f"build_mpc needs controller.name 'mpc' or 'mpc_hybrid', got {kind!r}")
     extra = set(conf) - KEYS
     if extra:
         raise ControllerError(f"unknown key(s) {sorted(extra)} for controller {kind!r}; "
                               f"allowed: {sorted(KEYS - {'name'})}")
-    return {**DEFAULTS, **({"base": "nonlinear"} if kind == "mpc_hybrid" else {}), **conf}
+    return {**asdict(SCHEMAS[kind]()), **conf}
 
 
 def _steps(c: dict[str, Any]) -> tuple[int, int, int]:
@@ -214,15 +198,14 @@ def _one_line(e: Exception) -> str:
 
 def _problem(sc, solver: str, options: dict[str, Any], nominal: np.ndarray, **kw) -> MPCProblem:
     """The NLP for scenario ``sc``, tried once at x = 0, so options the library rejects fail now, in one line."""
-    p = sc.plant
-    pc = (float(p.m_t), float(p.m_b), float(p.m_c), float(p.L), float(p.g), float(m_phi_of(p)))
+    *pc, dt = (float(v) for v in plant_constants(sc.plant, float(sc.sim.dt)))
     weights, fw = np.asarray(sc.reward.weights, dtype=float), float(sc.reward.force_weight)
     a, cc, _, on = sc.disturbance.coefficients(sc.sim.dt)
     S = None
     if kw["terminal"] == "lqr":
-        S = dare_nominal(step_function(casadi(), pc, float(sc.sim.dt), "nonlinear"), nominal, weights, fw)[0]
+        S = dare_nominal(step_function(casadi(), pc, dt, "nonlinear"), nominal, weights, fw)[0]
     try:
-        problem = MPCProblem(pc=pc, dt=float(sc.sim.dt), weights=weights, fw=fw, ou=(a, cc, on), F_max=sc.sim.F_max,
+        problem = MPCProblem(pc=pc, dt=dt, weights=weights, fw=fw, ou=(a, cc, on), F_max=sc.sim.F_max,
                              S=S, solver=solver, options=options, **kw)
         p0 = np.r_[np.zeros(NX), nominal, np.zeros(NY), 0.0]
         ok, _, _, _, status, _ = problem.solve(p0, np.asarray(problem.guess(p0)).ravel(), None, None)
@@ -236,7 +219,8 @@ def _problem(sc, solver: str, options: dict[str, Any], nominal: np.ndarray, **kw
 def build_mpc(conf: dict[str, Any], sc) -> MPCController:
     """Build the MPC from the plain dict of the ``controller`` node and a :class:`~fipwc_cli.sim.scenario.Scenario`.
 
-    Missing keys take :data:`DEFAULTS` (``base`` defaults to ``nonlinear`` for ``name: mpc_hybrid``); bad values
+    Missing keys take the schema's defaults (:class:`MPCConf`, or :class:`MPCHybridConf` for ``name: mpc_hybrid``,
+    which are the presets' values); bad values
     raise :class:`ControllerError` with a one-line message naming the value and the fix. The solver is built and
     tried once at x = 0 here, so options the library rejects fail now, with its message.
     """
