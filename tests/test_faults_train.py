@@ -18,7 +18,7 @@ from fipwc_cli.errors import ConfigError, Interrupted, UserError
 from fipwc_cli.train import checkpoints, es
 from fipwc_cli.train.run import check_run_folder, load_info, run_dir, train
 from fipwc_cli.validate import compose
-from tests.conftest import REPO
+from tests.conftest import REPO, scaled
 
 TINY = ["agent.total_timesteps=320", "agent.learning_starts=100", "agent.actor_layers=[8]",
         "agent.critic_layers=[8]", "agent.batch_size=32", "train.eval_freq=160", "train.eval_runs=4",
@@ -72,6 +72,64 @@ def test_a_kill_while_a_checkpoint_is_written_leaves_the_last_complete_one(tmp_p
     steps = pd.read_csv(d / "progress.csv")["time/total_timesteps"]
     assert steps.is_monotonic_increasing and steps.is_unique
     assert not list((d / "checkpoints").glob(".*"))
+
+
+DIE_IN_CHECKPOINT = """
+import os, sys
+from stable_baselines3 import DDPG
+from fipwc_cli.train.run import train
+from fipwc_cli.validate import compose
+
+real, calls = DDPG.save_replay_buffer, []
+
+def dying(self, path):  # the second checkpoint: its model written, its buffer half-way, then the process is gone
+    calls.append(path)
+    if len(calls) == 2:
+        with open(path, "wb") as f:
+            f.write(b"\\x80\\x04half a pickle")
+            f.flush()
+        os._exit(9)  # no exception, no cleanup: as a kill
+    return real(self, path)
+
+DDPG.save_replay_buffer = dying
+train(compose(sys.argv[1:]))
+"""
+
+
+def test_a_process_killed_inside_a_checkpoints_temporary_folder_resumes_consistently(tmp_path):
+    """A real process end (os._exit, no cleanup) while the checkpoint's temporary folder is written leaves that
+    hidden folder behind and the last complete checkpoint under its name; --resume drops the folder, puts the
+    checkpoint's logs back and completes a run whose logs, checkpoints, best model and totals agree."""
+    short = ["agent.total_timesteps=240", "train.checkpoint_freq=80", "train.eval_freq=80"]
+    args = [*TINY, f"train.out_dir={tmp_path}", *short]
+    p = subprocess.run([sys.executable, "-c", DIE_IN_CHECKPOINT, *args], cwd=REPO, capture_output=True, text=True,
+                       timeout=scaled(300))
+    assert p.returncode == 9, p.stderr[-2000:]
+    d = run_dir(cfg(tmp_path))
+    half = list((d / "checkpoints").glob(".ckpt_160.tmp-*"))
+    assert len(half) == 1 and (half[0] / "model.zip").is_file()
+    assert (half[0] / "replay_buffer.pkl").read_bytes().endswith(b"half a pickle")
+    assert _ckpts(d) == [80] and not (d / "train_info.json").exists()
+    assert pd.read_csv(d / "evaluations.csv")["timesteps"].tolist() == [80, 160]  # evaluated 160 before dying
+    wall_80 = checkpoints.read_state(d / "checkpoints" / "ckpt_80")["wall_seconds"]
+    train(cfg(tmp_path, "train.resume=true", *short))
+    assert not list((d / "checkpoints").glob(".*")) and _ckpts(d) == [160, 240]
+    ev = pd.read_csv(d / "evaluations.csv")
+    assert ev["timesteps"].tolist() == [80, 160, 240]  # the dead session's 160 row was dropped, then redone
+    steps = pd.read_csv(d / "progress.csv")["time/total_timesteps"]
+    assert steps.is_monotonic_increasing and steps.is_unique and steps.max() == 240
+    info = load_info(d)
+    assert info["resumed_from"] == 80 and info["total_timesteps"] == 240
+    # the whole run's wall time: the sessions up to the checkpoint resumed from, and the resumed one
+    assert info["wall_seconds"] == pytest.approx(wall_80 + info["wall_seconds_this_session"], abs=0.02)
+    assert _members(d / "model.zip") == _members(d / "checkpoints" / "ckpt_240" / "model.zip")
+    state = checkpoints.read_state(d / "checkpoints" / "ckpt_240")
+    assert state["best"] == pytest.approx(ev["mean"].max(), abs=1e-6)
+    assert state["best_step"] == int(ev["timesteps"][ev["mean"].idxmax()])
+    from stable_baselines3 import DDPG
+
+    DDPG.load(d / "checkpoints" / "ckpt_240" / "model.zip").load_replay_buffer(
+        d / "checkpoints" / "ckpt_240" / "replay_buffer.pkl")  # the resumed run's buffer is whole
 
 
 def test_resume_refusals_and_extending_a_finished_run(tmp_path):
