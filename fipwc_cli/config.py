@@ -235,8 +235,10 @@ def register_configs() -> None:
 
 
 def check_mc(cfg: DictConfig) -> None:
+    from fipwc_cli.results.identity import valid_runs
+
     m = cfg.mc
-    if m.runs <= 0:
+    if not valid_runs(m.runs):
         raise ConfigError(f"runs must be a positive integer, got {m.runs}; pass e.g. --runs 1000")
     if m.chunk_size <= 0:
         raise ConfigError(f"mc.chunk_size must be a positive integer, got {m.chunk_size}")

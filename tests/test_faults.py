@@ -19,10 +19,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from fipwc_cli import montecarlo
 from fipwc_cli.errors import StudyError, UserError
 from fipwc_cli.montecarlo import run_study, spec_from_cfg
-from fipwc_cli.results import atomic, lock, manifest, store
+from fipwc_cli.results import atomic, lock, manifest, resume, store
 from fipwc_cli.results.catalog import find_study, list_studies, load_identities
 from fipwc_cli.validate import compose
 from tests.conftest import REPO
@@ -47,7 +46,7 @@ def reference(tmp_path_factory):
 
 def _kill_after_parts(monkeypatch, n: int, between_part_and_manifest: bool = False):
     """Make the n-th part written 'kill' the run: after its manifest entry, or between its rename and it."""
-    real = montecarlo._write_part
+    real = resume.write_part
     count = {"n": 0}
 
     def write(d, c, runs, df, spec):
@@ -64,7 +63,7 @@ def _kill_after_parts(monkeypatch, n: int, between_part_and_manifest: bool = Fal
         if count["n"] >= n:
             raise Killed
 
-    monkeypatch.setattr(montecarlo, "_write_part", write)
+    monkeypatch.setattr(resume, "write_part", write)
     monkeypatch.setattr(manifest, "save", save)
 
 
@@ -234,8 +233,8 @@ def test_completion_checks_every_run_once(tmp_path, monkeypatch):
     """A part whose rows are not its run range (a forged manifest entry) stops the study with one line."""
     d = _killed_study(tmp_path, monkeypatch, 2)
     df = store.read_part(store.part_path(d, 0))
-    store.write_table(store.part_path(d, 1), df, montecarlo._part_meta(spec_from_cfg(cfg_for(tmp_path)),
-                                                                      df["run"].to_numpy()))
+    store.write_table(store.part_path(d, 1), df,
+                      resume.part_meta(spec_from_cfg(cfg_for(tmp_path)), df["run"].to_numpy()))
     m = manifest.load(d)
     m["parts"]["part-00001.parquet.part"] = manifest.entry(store.part_path(d, 1), 5, first=5, stop=10)
     manifest.save(d, m)

@@ -8,8 +8,9 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from fipwc_cli.logs import info
-from fipwc_cli.montecarlo import run_study
+from fipwc_cli.montecarlo import prepare, run_study
 from fipwc_cli.results import store
+from fipwc_cli.results.atomic import write_pointer
 
 
 def mc(cfg: DictConfig, hydra_dir: Path | None) -> Path:
@@ -22,7 +23,7 @@ def mc(cfg: DictConfig, hydra_dir: Path | None) -> Path:
     d = run_study(cfg, resume_hint="rerun the same command with --resume")
     if hydra_dir is not None:
         # A pointer from the Hydra job folder to its study, so `compare --from` can gather a multirun.
-        store.atomic_write(hydra_dir / "study_dir.txt", lambda p: p.write_text(str(d.resolve()) + "\n"))
+        write_pointer(hydra_dir / "study_dir.txt", d)
     print_summary(d)
     info(f"Study written to {d}")
     return d
@@ -54,14 +55,14 @@ def print_summary(d: Path) -> None:
 
 
 def check(cfg: DictConfig) -> None:
-    """Runs, chunking, workers and seed are valid, the studies folder can be written, the controller builds."""
-    from fipwc_cli.builders import controller_from_cfg
+    """Runs, chunking, workers and seed are valid, the studies folder can be written, the controller builds (and
+    is kept for this process's run of the same config: it is built once, :func:`fipwc_cli.montecarlo.prepare`)."""
     from fipwc_cli.config import check_mc
     from fipwc_cli.paths import check_writable
 
     check_mc(cfg)
     check_writable(str(cfg.mc.studies_dir), "mc.studies_dir")
-    controller_from_cfg(cfg)
+    prepare(cfg)
 
 
 run = mc

@@ -92,3 +92,9 @@ def sha256_file(path: Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+def write_pointer(path: Path, target: Path) -> None:
+    """A pointer file (``study_dir.txt``, ``model_dir.txt`` in a Hydra job folder): ``target``'s absolute path
+    on one line, written atomically; :func:`fipwc_cli.results.catalog.studies_in` follows the study pointers."""
+    write_text(path, str(Path(target).resolve()) + "\n")

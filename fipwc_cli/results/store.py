@@ -38,6 +38,7 @@ import pyarrow.parquet as pq
 from fipwc_cli.errors import StudyError
 from fipwc_cli.results import manifest
 from fipwc_cli.results.atomic import atomic_write, write_json, write_text  # noqa: F401 - the store's writers
+from fipwc_cli.results.identity import valid_runs
 from fipwc_cli.results.schema import SCHEMA
 
 RESULTS = "results.parquet"
@@ -144,7 +145,7 @@ def planned_runs(study_dir: Path) -> int:
     """The runs the study's identity asks for; :class:`StudyError` naming ``_identity.json`` if unreadable."""
     ident = read_json(study_dir / IDENTITY, "study identity")
     runs = ident.get("runs")
-    if not isinstance(runs, int) or isinstance(runs, bool) or runs <= 0:
+    if not valid_runs(runs):
         raise StudyError(f"{study_dir / IDENTITY} has no valid 'runs' (got {runs!r}); rerun the study")
     return runs
 
