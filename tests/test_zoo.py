@@ -169,3 +169,40 @@ def test_fipwc_evaluate_on_a_zoo_run_says_it_normalises_and_refuses_what_it_cann
         (line,) = [ln for ln in r.stderr.splitlines() if ln.strip()]
         assert why in line
         assert not (cli.cwd / "bad" / "studies").exists() or not any((cli.cwd / "bad" / "studies").iterdir())
+
+
+def test_the_frozen_statistics_clip_as_vecnormalize_does(zoo_run):
+    """Observations far outside the statistics are clipped at ±clip_obs, bit for bit as VecNormalize does."""
+    from fipwc_cli.controllers import zoo
+
+    run, _, venv = zoo_run
+    venv.training = False
+    norm = zoo.load_stats(run / "fipwc-FIPWC-v0" / "vecnormalize.pkl", (6,))
+    obs = np.random.default_rng(0).normal(size=(50, 6)) * np.array([1, 10, 1e3, 1e4, 1e5, 1e6])
+    got, want = norm(obs), venv.normalize_obs(obs).astype(np.float32)
+    np.testing.assert_array_equal(got, want)
+    assert np.isin(np.abs(got), np.float32(venv.clip_obs)).any()  # the clip was reached, so it was tested
+    assert np.abs(got).max() <= venv.clip_obs
+
+
+def test_float32_actions_equal_model_predict_bit_for_bit(tmp_path):
+    """The float32 mode's actions are ``model.predict``'s, bit for bit, SB3's rescaling from [−1, 1] to the action
+    space included (``low + ½(a + 1)(high − low)``, which is not the identity in float32). An untrained TD3 acts
+    on both sides of 0 (the trained fixture's actions sit near −1, where the rescale happens to be exact)."""
+    from stable_baselines3 import TD3
+
+    TD3("MlpPolicy", gym.make("fipwc/FIPWC-v0"), seed=0, policy_kwargs={"net_arch": [32, 32]}).save(tmp_path / "m.zip")
+    model = TD3.load(tmp_path / "m.zip")
+    sc = gym.make("fipwc/FIPWC-v0").unwrapped.scenario
+    ctrl = load_policy_controller(str(tmp_path / "m.zip"), sc.sim, sc.reward, precision="float32")
+    x = np.random.default_rng(1).normal(size=(300, 6)) * np.array([0.5, 0.5, 0.3, 1.0, 0.3, 1.0])
+    inputs = ctrl.inputs(np.r_[x, 10 * x])
+    want = np.array([model.predict(o, deterministic=True)[0][0] for o in inputs], dtype=np.float64)
+    np.testing.assert_array_equal(ctrl.actions(inputs), np.clip(want, -1.0, 1.0))
+    # The rescale matters in float32: somewhere the raw actor output differs from predict's in the last bits
+    # (a positive a: a + 1 rounds), so dropping the rescale fails the comparison above.
+    import torch
+
+    with torch.inference_mode():
+        raw = np.array([ctrl.actor(torch.from_numpy(o[None]))[0, 0].item() for o in inputs])
+    assert (raw > 0).any() and (raw < 0).any() and (np.float32(raw) != np.float32(want)).any()
