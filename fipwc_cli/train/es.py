@@ -27,7 +27,8 @@ on the validation seed with the batch engine; the best is ``best_model.zip``.
 Each evaluation is one checkpoint (:mod:`fipwc_cli.train.checkpoints`, ``ckpt_<generation>``): the optimizer
 state, the mean θ's model, and the run's logs with the new validation row and, if it is the best, the new best
 model, written as one atomic folder and then copied into the run folder. The best is chosen on the full-precision
-mean kept in the checkpoint, not the CSV's 6 decimals. SIGINT/SIGTERM stop after the current generation with a
+validation measure kept in the checkpoint (the mean, or with ``fitness=relative`` the relative gain over the base,
+:func:`relative_gain`), not the CSV's 6 decimals. SIGINT/SIGTERM stop after the current generation with a
 checkpoint (:mod:`fipwc_cli.train.signals`). A checkpoint also records the run's totals so far (episodes,
 wall time), so a resumed run's ``train_info.json`` counts the whole run, whether its earlier session finished,
 stopped on a signal or was killed.
