@@ -45,10 +45,22 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
         write(tmp)
         fsync_path(tmp)
         os.replace(tmp, path)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        raise named(e, path) from e
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
     fsync_path(path.parent)
+
+
+def named(e: OSError, path: Path) -> OSError:
+    """``e`` with the file it was writing: a write that fails on a full disk (a file object's ``write``, pyarrow)
+    carries no file name, and the one-line error should say which file could not be written."""
+    if e.filename is not None:
+        return e
+    return type(e)(e.errno, e.strerror or str(e), str(path)) if e.errno is not None else OSError(
+        None, str(e) or type(e).__name__, str(path))
 
 
 def atomic_dir(path: Path, write: Callable[[Path], None]) -> None:

@@ -2,6 +2,7 @@
 exit code 2 (the README's promise for bad input), and no new files."""
 
 import os
+import re
 import textwrap
 from pathlib import Path
 
@@ -205,8 +206,11 @@ def test_full_traceback_with_hydra_full_error(workdir):
     assert r.returncode != 0 and "Traceback" in r.stderr  # a raw traceback: Python's exit code 1, not 2
 
 
-def test_disk_full_while_writing_is_one_line_and_leaves_no_partial_file(tmp_path):
-    """A real CLI run whose Parquet writes fail with ENOSPC (injected through sitecustomize)."""
+@pytest.mark.parametrize("named", [True, False], ids=["error-names-the-file", "error-names-none"])
+def test_disk_full_while_writing_is_one_line_and_leaves_no_partial_file(tmp_path, named):
+    """A real CLI run whose Parquet writes fail with ENOSPC (injected through sitecustomize). A real full disk
+    often raises from a write that names no file (a file object's write, pyarrow's stream): the message still
+    names the file that could not be written."""
     inject = tmp_path / "inject"
     inject.mkdir()
     (inject / "sitecustomize.py").write_text(textwrap.dedent("""
@@ -214,15 +218,16 @@ def test_disk_full_while_writing_is_one_line_and_leaves_no_partial_file(tmp_path
         def full(table, where, *a, **k):
             with open(where, "wb") as f:
                 f.write(b"PAR1 half")
-            raise OSError(errno.ENOSPC, "No space left on device", str(where))
+            raise OSError(errno.ENOSPC, "No space left on device", *([str(where)] if NAMED else []))
         pq.write_table = full
-    """))
+    """).replace("NAMED", str(named)))
     env = {"PYTHONPATH": f"{inject}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
     r = run_cli(["mc", "--runs", "4", "sim.duration=0.1", "--no-progress"], tmp_path, env=env)
     err = r.stderr.strip()
     assert r.returncode == 2, err
     assert "No space left on device" in err and len(err.splitlines()) == 1 and "Traceback" not in err
     assert "free some space" in err
+    assert re.search(r"could not write \S*/studies/pd-paper-\w+/_parts/\S*part-00000\.parquet\S*: No space left", err), err
     parts = list((tmp_path / "outputs" / "studies").rglob("*.parquet*"))
     assert parts == []  # the half-written temporary was removed; nothing reads as complete
 
