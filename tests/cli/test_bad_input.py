@@ -227,7 +227,8 @@ def test_disk_full_while_writing_is_one_line_and_leaves_no_partial_file(tmp_path
     assert r.returncode == 2, err
     assert "No space left on device" in err and len(err.splitlines()) == 1 and "Traceback" not in err
     assert "free some space" in err
-    assert re.search(r"could not write \S*/studies/pd-paper-\w+/_parts/\S*part-00000\.parquet\S*: No space left", err), err
+    part = r"could not write \S*/studies/pd-paper-\w+/_parts/\S*part-00000\.parquet\S*: No space left"
+    assert re.search(part, err), err
     parts = list((tmp_path / "outputs" / "studies").rglob("*.parquet*"))
     assert parts == []  # the half-written temporary was removed; nothing reads as complete
 
