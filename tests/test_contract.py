@@ -47,6 +47,7 @@ def test_every_preset_builds_a_controller_that_honours_the_contract(preset):
     x = np.zeros((2, 6))
     x[1, 2] = 0.05
     ctrl.bind_plant(sc.uncertainty.apply(sc.plant, np.zeros((2, 5))))
+    ctrl.bind_disturbance(np.zeros((2, sc.sim.steps, 3)))
     ctrl.reset(2)
     u = np.asarray(ctrl(x))
     assert u.shape == (2,) and np.all(np.isfinite(u))

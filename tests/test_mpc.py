@@ -66,6 +66,9 @@ class Recorder(Controller):
     def bind_plant(self, p):
         self.ctrl.bind_plant(p)
 
+    def bind_disturbance(self, xi):
+        self.ctrl.bind_disturbance(xi)
+
     def reset(self, n):
         self.ctrl.reset(n)
 

@@ -81,6 +81,9 @@ class ResidualMap(Hooks):
     def bind_plant(self, p) -> None:
         self.base.bind_plant(p)
 
+    def bind_disturbance(self, xi: np.ndarray) -> None:
+        self.base.bind_disturbance(xi)
+
     def reset(self, n: int) -> None:
         self.base.reset(n)
 

@@ -12,7 +12,9 @@ ES and ``compare`` call the hooks unconditionally, never through ``hasattr``. A 
 calls, in order:
 
 1. ``bind_plant(p)`` once, with the chunk's drawn plant (a :class:`~fipwc_cli.model.params.PlantParams` with (N,)
-   arrays of k1, k2, b1, b2, b3). Only an oracle (``plant: true``) may look at it.
+   arrays of k1, k2, b1, b2, b3), then ``bind_disturbance(xi)`` with the chunk's OU standard normals
+   (N, steps, 3), from which ``sc.disturbance.paths(xi, dt)`` gives every sample the engine will add. Only an
+   oracle may look at either (``plant: true``; the clairvoyant bound, which knows the whole disturbance path).
 2. ``kernel_gains``: a gain array K (6,) or (N, 6) [N per state unit] means ``u = −K x`` and the chunk runs in the
    fused kernel; nothing else is then called. ``None`` (the default): the steps below.
 3. ``reset(n)`` before the first step: fresh per-run state for n runs (a law with memory).
@@ -47,6 +49,10 @@ class Hooks:
 
     def bind_plant(self, p) -> None:
         """Receive the chunk's drawn plant before it starts; only an oracle uses it."""
+
+    def bind_disturbance(self, xi: np.ndarray) -> None:
+        """Receive the chunk's OU standard normals (N, steps, 3) before it starts; only a clairvoyant oracle uses
+        them (the future of every run's disturbance)."""
 
     def reset(self, n: int) -> None:
         """Fresh per-run state for a chunk of ``n`` runs, before its first step."""

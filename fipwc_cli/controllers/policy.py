@@ -249,6 +249,9 @@ class PolicyController(Controller):
     def bind_plant(self, p) -> None:
         self._u.bind_plant(p)
 
+    def bind_disturbance(self, xi: np.ndarray) -> None:
+        self._u.bind_disturbance(xi)
+
     def reset(self, n: int) -> None:
         self.history.reset(n)
         self._u.reset(n)

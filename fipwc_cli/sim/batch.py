@@ -56,9 +56,10 @@ def rollout(controller: Controller, sc: Scenario, seed: int, runs: np.ndarray, r
     reuses one draw for every candidate).
 
     The hooks of the controller contract (:mod:`fipwc_cli.controllers.base`) are called in its order:
-    ``bind_plant(p)`` with the chunk's drawn plants; a linear law (``kernel_gains`` not None: zero, PD, LQR) runs
-    the whole chunk in the fused kernel (:meth:`fipwc_cli.sim.kernel.Chunk.run_linear`; ``fused=False`` forces the
-    step-by-step path, the benchmark's baseline, with the same bits, tested); any other controller is
+    ``bind_plant(p)`` with the chunk's drawn plants, ``bind_disturbance(xi)`` with its OU normals; a linear law
+    (``kernel_gains`` not None: zero, PD, LQR) runs the whole chunk in the fused kernel
+    (:meth:`fipwc_cli.sim.kernel.Chunk.run_linear`; ``fused=False`` forces the step-by-step path, the
+    benchmark's baseline, with the same bits, tested); any other controller is
     ``reset(n)`` and then called once per step with the states (N, 6); ``run_stats()`` gives the per-run
     ``solver_failures``.
     """
@@ -69,6 +70,7 @@ def rollout(controller: Controller, sc: Scenario, seed: int, runs: np.ndarray, r
     pxi, oxi = draw_runs(seed, runs, steps) if draws is None else draws
     p = sc.uncertainty.apply(sc.plant, pxi)
     controller.bind_plant(p)  # an oracle (controller=mpc_oracle) is given the chunk's drawn plants
+    controller.bind_disturbance(oxi)  # and a clairvoyant one the chunk's OU normals (its future disturbances)
     ch = Chunk(sc, p, oxi)
     K = controller.kernel_gains
     if K is not None and not record and fused is not False:

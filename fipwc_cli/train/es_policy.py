@@ -64,6 +64,9 @@ class PopulationMLP(Controller):
     def bind_plant(self, p) -> None:
         self.u_map.bind_plant(p)
 
+    def bind_disturbance(self, xi: np.ndarray) -> None:
+        self.u_map.bind_disturbance(xi)
+
     def reset(self, n: int) -> None:
         self.history.reset(n)
         self.u_map.reset(n)
