@@ -111,3 +111,24 @@ def test_no_hook_is_looked_up_by_name_outside_the_contract():
 def test_the_probe_finds_a_hook_lookup():
     # The scan above must be able to fail.
     assert list(_hook_probes(ast.parse("if hasattr(c, 'reset'):\n    c.reset(2)\n"))) == [(1, "reset")]
+
+
+def test_a_residual_forwards_the_oracle_plant_the_disturbance_and_the_counts_to_its_base():
+    """Through a policy's action map to its base law: an MPC oracle under a residual sees the chunk's drawn plant
+    and reports its solver counts (a map that dropped a hook would leave the oracle blind or the counts at 0)."""
+    cfg = compose(["controller=mpc_oracle"])
+    sc = scenario_from_cfg(cfg)
+    law = controller_from_cfg(cfg, sc)
+    res = ResidualMap(law, 5.0)
+    p = sc.uncertainty.apply(sc.plant, np.random.default_rng(0).normal(size=(2, 5)))
+    res.bind_plant(p)
+    np.testing.assert_array_equal(law.bound_theta[:, 0], p.k1)
+    seen = []
+    law.bind_disturbance = seen.append  # the base's hook, observed
+    res.bind_disturbance(np.ones((2, 3, 3)))
+    assert len(seen) == 1 and seen[0].shape == (2, 3, 3)
+    res.reset(2)
+    res(np.zeros((2, 6)), np.zeros(2))
+    assert res.run_stats().keys() == law.run_stats().keys() and res.run_stats()["solves"].sum() == 2
+    adaptive = controller_from_cfg(compose(["controller=adaptive"]), sc)
+    assert set(ResidualMap(adaptive, 5.0).estimates()) == {"k1", "k2", "b1", "b2", "b3"}
