@@ -44,7 +44,9 @@ def main() -> None:
     cfg = compose(["controller=nonlinear"])
     sc = variant(scenario_from_cfg(cfg), a.scenario)
     nl = controller_from_cfg(cfg, sc)
-    ad = build_adaptive(yaml.safe_load((conf_dir() / "controller" / "adaptive.yaml").read_text()), sc)
+    conf = yaml.safe_load((conf_dir() / "controller" / "adaptive.yaml").read_text())
+    conf.pop("defaults", None)  # the config group's schema entry (Hydra drops it when it composes)
+    ad = build_adaptive(conf, sc)
     runs = np.arange(a.runs)
     warm = runs[: min(a.chunk, 50)]
     rollout(ad, sc, 0, warm)  # compile

@@ -33,6 +33,10 @@ gain K_f = P̄ Hᵀ (H P̄ Hᵀ + R_m)⁻¹, sᵢ₊₁ = s̄ + K_f ν, each η�
 (θⱼ ≥ ``min_estimate`` · nominalⱼ: a folded normal is ≥ 0). Finally P = P̄ − K_f H P̄ (symmetrised) with the last
 iterate's H. A run whose state is frozen (diverged) or non-finite is not updated, nor is one whose update is
 not finite.
+
+numba's ``cache=True`` keys a cached kernel on its own file only: the kernels of
+:mod:`fipwc_cli.controllers.adaptive` compile this module's code into theirs, so after editing it clear their
+cache (``fipwc_cli/controllers/__pycache__/adaptive.*.nbi``/``.nbc``) or touch ``adaptive.py``.
 """
 
 from __future__ import annotations
@@ -75,7 +79,9 @@ class FilterState(NamedTuple):
     P: np.ndarray  # (N, 8, 8): covariance of s
 
 
-@register_jitable
+# The steps of filter_step are inlined into it (numba IR): it then compiles as the one function it was before
+# the split, its buffers local to it; as separate calls the adaptive kernel was about 8% slower.
+@register_jitable(inline="always")
 def _updatable(i, x, xprev):
     """Whether run i's new state x[i] is finite and moved (a diverged run is frozen: its state repeats)."""
     frozen = True
@@ -87,7 +93,7 @@ def _updatable(i, x, xprev):
     return not frozen
 
 
-@register_jitable
+@register_jitable(inline="always")
 def _predict(eta_i, yhat_i, P_i, fp, s, Pp):
     """Prediction of one run (module docstring): s̄ into s (8,), P̄ into Pp (8, 8)."""
     ou = fp.ou
@@ -118,7 +124,7 @@ def predict(eta, yhat, P, fp):  # pragma: no cover - jit
     return s, Pp
 
 
-@register_jitable
+@register_jitable(inline="always")
 def _linearise(x_i, xo, F, s, sbar, fp, th, H, nu):
     """At iterate s: H's η-columns (forward differences) and the innovation ν = x⁺ − h(s) + H (s − s̄)."""
     for j in range(NP):
@@ -142,7 +148,7 @@ def _linearise(x_i, xo, F, s, sbar, fp, th, H, nu):
         nu[r] += acc
 
 
-@register_jitable
+@register_jitable(inline="always")
 def _gain(Pp, H, rm2, PHt, S, X):
     """PHt = P̄ Hᵀ (8, 6), S = H P̄ Hᵀ + R_m (6, 6), X = S⁻¹ H P̄ (6, 8) = K_fᵀ. False if S is singular."""
     for a in range(NS):
@@ -169,7 +175,7 @@ def _gain(Pp, H, rm2, PHt, S, X):
     return solve(S, X, NX, NS)
 
 
-@register_jitable
+@register_jitable(inline="always")
 def _posterior(Pp, PHt, X):
     """In place P̄ ← P̄ − K_f H P̄, the two triangles averaged (exactly symmetric)."""
     for a in range(NS):
@@ -185,7 +191,7 @@ def _posterior(Pp, PHt, X):
             Pp[b, a] = v
 
 
-@register_jitable
+@register_jitable(inline="always")
 def _commit(i, s, Pp, fs, lo_eta):
     """Store run i's update in fs, unless it is not finite or a variance is negative."""
     for a in range(NS):

@@ -24,6 +24,10 @@ stopped when max |H⁺ − H| ≤ tol · max |H⁺|; then K = (R + BᵀPB)⁻¹ 
 
 Every routine works on one run's small matrices in a fixed summation order (tested against scipy), so the
 per-run loops of :mod:`fipwc_cli.controllers.adaptive_kernel` give the same bits in any chunk size.
+
+numba's ``cache=True`` keys a cached kernel on its own file only: the kernels of
+:mod:`fipwc_cli.controllers.adaptive` compile this module's code into theirs, so after editing it clear their
+cache (``fipwc_cli/controllers/__pycache__/adaptive.*.nbi``/``.nbc``) or touch ``adaptive.py``.
 """
 
 from __future__ import annotations

@@ -2,6 +2,10 @@
 
 Each routine works on the leading block of preallocated arrays, in a fixed summation order (no BLAS, no
 reductions whose order depends on the chunk size), so a run's result has the same bits whatever the batch.
+
+numba's ``cache=True`` keys a cached kernel on its own file only: the kernels of
+:mod:`fipwc_cli.controllers.adaptive` compile this module's code into theirs, so after editing it clear their
+cache (``fipwc_cli/controllers/__pycache__/adaptive.*.nbi``/``.nbc``) or touch ``adaptive.py``.
 """
 
 from __future__ import annotations
