@@ -45,7 +45,7 @@ from fipwc_cli.controllers.ekf import NP, NS, FilterParams, FilterState, filter_
 from fipwc_cli.controllers.nonlinear import NonlinearLaw, handover_law
 from fipwc_cli.controllers.riccati import NA, NX, NY, DesignParams, design_gains, design_one
 from fipwc_cli.errors import ControllerError
-from fipwc_cli.model.dynamics import m_phi_of
+from fipwc_cli.model.dynamics import plant_constants
 from fipwc_cli.model.params import UNCERTAIN
 from fipwc_cli.threads import use_thread_pool
 from fipwc_cli.transition import saturate, saturate_scalar
@@ -345,7 +345,7 @@ def build_adaptive(conf: dict[str, Any], sc) -> AdaptiveController:
     nominal, mean, sd, lo_eta = _prior(c["prior_spread"], c["min_estimate"], sc)
     law = handover_law(c["handover_params"])
     p = sc.plant
-    pc = _f64([p.m_t, p.m_b, p.m_c, p.L, p.g, m_phi_of(p), sc.sim.dt])
+    pc = plant_constants(p, sc.sim.dt)
     ou = _f64(np.stack(sc.disturbance.coefficients(sc.sim.dt)))
     filt = FilterParams(_f64(mean), _f64(sd), _f64(lo_eta), ou, c["param_walk"] ** 2,
                         _f64(np.asarray(c["meas_std"], dtype=np.float64) ** 2), c["fd_step"], c["iterations"], pc)
