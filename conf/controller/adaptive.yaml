@@ -1,4 +1,4 @@
-# Adaptive control (fipwc_cli/controllers/adaptive.py; equations in its module docstring): per run, an
+# Adaptive control (fipwc_cli/controllers/adaptive.py; equations in its docstring and in ekf.py, riccati.py): per run, an
 # iterated EKF identifies k1, k2, b1, b2, b3 and the three OU samples from one-step residuals of the
 # simulator's own RK4 step; a certainty-equivalence discrete LQR is redesigned on the estimate at the
 # scheduled steps; the nonlinear law (conf/controller/nonlinear.yaml) takes over at large angles and,

@@ -1,4 +1,4 @@
-# Nonlinear MPC on CasADi (fipwc_cli/controllers/mpc.py; the problem is in its module docstring): the project's
+# Nonlinear MPC on CasADi (fipwc_cli/controllers/mpc.py; the problem is in mpc_problem.py's docstring): the project's
 # own RK4 step on CasADi symbols as the prediction model, the OU samples added after each predicted step as the
 # engine does, multiple shooting, the paper's reward as the stage cost, |F| ≤ sim.F_max as a bound (none with
 # sim.F_max=null). Failed or slow solves hand the steps up to the next re-plan to the nonlinear law
