@@ -133,9 +133,12 @@ def _summary_problem(d: Path, m: dict, resamples: int) -> str | None:
         if why:
             return why
     try:
-        had = store.read_json(d / store.SUMMARY_JSON).get("bootstrap_resamples")
+        summ = store.read_json(d / store.SUMMARY_JSON)
     except StudyError as e:
         return str(e)
+    if summ.get("study") != d.name:  # its checksum matched a forged manifest
+        return f"it is the summary of study {summ.get('study')}"
+    had = summ.get("bootstrap_resamples")
     return None if had == resamples else f"it was made with mc.bootstrap={had or 'an unrecorded count'}"
 
 

@@ -189,11 +189,16 @@ def test_compare_from_refuses_short_string_typed_or_unverifiable_studies(tmp_pat
     assert len(load_results(src, False)[0]) == RUNS
     df = store.read_results(rep)
     # 10 rows of a 20-run study, with a manifest made to match (what a bug or a hand edit would leave)
-    store.write_table(rep / store.RESULTS, df.head(10))
+    store.write_table(rep / store.RESULTS, df.head(10), {manifest.META_STUDY: rep.name.encode()})
     m = manifest.load(rep)
     m["results"] = manifest.entry(rep / store.RESULTS, 10)
     manifest.save(rep, m)
     with pytest.raises(StudyError, match=r"holds 10 rows but its study has runs=20"):
+        load_results(src, False)
+    store.write_table(rep / store.RESULTS, df.head(10))  # no study id in its metadata
+    m["results"] = manifest.entry(rep / store.RESULTS, 10)
+    manifest.save(rep, m)
+    with pytest.raises(StudyError, match=r"results\.parquet records no study id in its Parquet metadata"):
         load_results(src, False)
     # string-typed columns
     t = pa.Table.from_pandas(df.astype({"reward": str}), preserve_index=False)

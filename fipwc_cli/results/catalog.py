@@ -59,7 +59,7 @@ class StoredStudy:
     runs: int | None  # the study's planned runs (from its identity)
     mean: float | None  # mean reward (complete studies only)
     date: datetime  # when it was last written
-    problem: str | None = None  # why its files cannot be read (a damaged _identity.json or _summary.json)
+    problem: str | None = None  # why its files cannot be read or used (damaged, or another study's)
 
 
 def _stored(d: Path) -> StoredStudy:
@@ -77,6 +77,11 @@ def _stored(d: Path) -> StoredStudy:
                              f"command to rewrite it")
     except StudyError as e:
         summ, mean, problem = {}, None, problem or str(e)
+    if problem is None:
+        try:  # every file is this study's: a results.parquet, manifest or summary copied in is named here
+            problem = store.study_id_problem(d, summary=True)
+        except StudyError as e:
+            problem = str(e)
     runs = ident.get("runs")
     stamp = (d / store.RESULTS) if complete else d
     # The folder name is <controller>-<scenario>-<hash>; the summary names them exactly when there is one.

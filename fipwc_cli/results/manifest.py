@@ -11,7 +11,8 @@ A part is recorded after its file is renamed into place, so a part missing from 
 the two, or a file copied in) is recomputed, never used. Each part also carries the study id and its run range
 in its Parquet metadata (:data:`META_STUDY`, :data:`META_FIRST`, :data:`META_STOP`). Every reader of a study
 (reuse, ``--resume``, ``compare --from``, ``fipwc studies show``) checks the SHA-256 of what it reads against
-the manifest.
+the manifest, and that the manifest, the files' metadata and ``_identity.json`` are all of the study the folder
+names (:func:`fipwc_cli.results.store.study_id_problem`): checksums alone pass a manifest copied in with its files.
 """
 
 from __future__ import annotations

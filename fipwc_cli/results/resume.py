@@ -4,7 +4,8 @@ One process writes a study at a time (its lock, :mod:`fipwc_cli.results.lock`). 
 (:mod:`fipwc_cli.results.manifest`) records each part's run range, row count and SHA-256 as it is written; a
 resume uses only the parts it lists whose checksums match (any other is recomputed, saying so), continues with
 the chunk size the study was started with, and the study is complete only when runs 0..N-1 appear exactly
-once. A stored study is reused only if results.parquet matches the manifest (:func:`stored_state`).
+once. A stored study is reused only if results.parquet matches the manifest and every file of the folder is
+the study's own (:func:`stored_state`, :func:`fipwc_cli.results.store.study_id_problem`); else it is rebuilt.
 """
 
 from __future__ import annotations
@@ -68,6 +69,11 @@ def stored_state(d: Path, ident: dict) -> tuple[dict | None, str | None]:
         return None, why
     if m["results"]["rows"] != ident["runs"] or m["runs"] != ident["runs"]:
         return None, f"its manifest records {m['results']['rows']} rows, not runs={ident['runs']}"
+    # The checksums only say that results.parquet is the manifest's: both may have been copied in from another
+    # study. Every file must be of the study the folder names (identity, manifest, results and parts).
+    why = store.study_id_problem(d, m, parts=True)
+    if why:
+        return None, why
     return m, None
 
 
@@ -105,9 +111,14 @@ def start_manifest(d: Path, spec: StudySpec, chunk: int, resume: bool) -> dict:
     return old
 
 
+def _foreign(path: Path, spec: StudySpec) -> str | None:
+    got = store.written_by(path)
+    return None if got == spec.study.encode() else f"{path.name} was written by another study ({got!r})"
+
+
 def verified_parts(d: Path, spec: StudySpec, m: dict) -> set[int]:
-    """The chunks whose parts the manifest lists with the expected run range and a matching SHA-256; every
-    other listed part is dropped from ``m`` and recomputed, saying why."""
+    """The chunks whose parts the manifest lists with the expected run range and a matching SHA-256, written by
+    this study (their Parquet metadata); every other listed part is dropped from ``m`` and recomputed, saying why."""
     chunk = m["chunk_size"]
     good, dropped = set(), []
     expected = {store.part_path(d, c).name: c for c in range(n_chunks(spec.runs, chunk))}
@@ -117,7 +128,7 @@ def verified_parts(d: Path, spec: StudySpec, m: dict) -> set[int]:
         if runs is None or (e["first"], e["stop"], e["rows"]) != (int(runs[0]), int(runs[-1]) + 1, len(runs)):
             why = f"{name} is not a part of this study's chunking"
         else:
-            why = manifest.mismatch(store.part_path(d, c), e["sha256"])
+            why = manifest.mismatch(store.part_path(d, c), e["sha256"]) or _foreign(store.part_path(d, c), spec)
         if why:
             del m["parts"][name]
             dropped.append(why)

@@ -38,7 +38,7 @@ import pyarrow.parquet as pq
 from fipwc_cli.errors import StudyError
 from fipwc_cli.results import manifest
 from fipwc_cli.results.atomic import atomic_write, write_json, write_text  # noqa: F401 - the store's writers
-from fipwc_cli.results.identity import valid_runs
+from fipwc_cli.results.identity import hash_of_study, identity_hash, valid_runs
 from fipwc_cli.results.schema import SCHEMA
 
 RESULTS = "results.parquet"
@@ -162,9 +162,51 @@ def check_rows(df: pd.DataFrame, path: Path, study: str, first: int, stop: int) 
                          f"and rerun the study")
 
 
+def written_by(path: Path) -> bytes | None:
+    """The study id in a part's or results file's Parquet metadata (None if it has none or cannot be read)."""
+    try:
+        return (pq.read_schema(path).metadata or {}).get(manifest.META_STUDY)
+    except Exception:
+        return None
+
+
+def study_id_problem(study_dir: Path, m: dict | None = None, *, parts: bool = False,
+                     summary: bool = False) -> str | None:
+    """Why the files of ``study_dir`` are not all of the study its folder names (None when they agree): the
+    folder's name ends with the hash of ``_identity.json``, and the manifest's ``study``, the study id in
+    results.parquet's Parquet metadata (with ``parts``, in each part's the manifest lists; with ``summary``,
+    ``_summary.json``'s ``study``) are the folder's name. A file copied in from another study fails here, named.
+    ``m`` is the study's manifest when the caller has loaded it; a missing file is not checked here."""
+    d = Path(study_dir)
+    sid = d.name
+    if (d / IDENTITY).is_file():
+        h = identity_hash(read_json(d / IDENTITY, "study identity"))
+        if h != hash_of_study(sid):
+            return (f"{d / IDENTITY} is not the identity of study {sid} (its hash is {h}: copied from another "
+                    f"study, or edited)")
+    m = manifest.load(d) if m is None else m
+    if m is None:
+        return None
+    if m["study"] != sid:
+        return f"{d / manifest.MANIFEST} belongs to study {m['study']}, not {sid} (copied from another study?)"
+    files = [d / RESULTS, *((d / PARTS / name for name in sorted(m["parts"])) if parts else ())]
+    for f in files:
+        if f.is_file() and (got := written_by(f)) != sid.encode():
+            if got is None:
+                return f"{f} records no study id in its Parquet metadata (not written by fipwc's study {sid})"
+            return (f"{f} was written by another study ({got.decode(errors='replace')}), not {sid} (copied from "
+                    f"another study?)")
+    if summary and (d / SUMMARY_JSON).is_file():
+        got = read_json(d / SUMMARY_JSON, "study summary").get("study")
+        if got != sid:
+            return f"{d / SUMMARY_JSON} is the summary of study {got}, not {sid} (copied from another study?)"
+    return None
+
+
 def read_results(study_dir: Path) -> pd.DataFrame:
     """All runs of a finished study, sorted by run, once verified: results.parquet's SHA-256 matches the
-    manifest, it holds runs 0..N-1 exactly once (N from ``_identity.json``), all of this study."""
+    manifest, its files are all of the study the folder names (:func:`study_id_problem`), it holds runs 0..N-1
+    exactly once (N from ``_identity.json``), all of this study."""
     study_dir = Path(study_dir)
     f = study_dir / RESULTS
     if not f.exists():
@@ -178,6 +220,10 @@ def read_results(study_dir: Path) -> pd.DataFrame:
     if why:
         raise StudyError(f"{f}: {why}; it is not used: rerun the study's `fipwc mc` command (with --resume "
                          f"it is rebuilt from its verified parts)")
+    why = study_id_problem(study_dir, m)
+    if why:
+        raise StudyError(f"{why}; the study is not used: rerun its `fipwc mc` command (it is rebuilt, recomputing "
+                         f"what is not its own)")
     runs = planned_runs(study_dir)
     df = t.to_pandas()
     if len(df) != runs:

@@ -97,12 +97,15 @@ def test_compare_refuses_mixed_configs_and_corrupt_parts(report, tmp_path, cli):
     import shutil
 
     _, out = report
+    from fipwc_cli.montecarlo import run_study
+    from fipwc_cli.validate import compose
+
     mixed = tmp_path / "mixed"
     shutil.copytree(out / "studies", mixed / "studies")
-    one = next((mixed / "studies").iterdir())
-    ident = json.loads((one / "_identity.json").read_text())
-    ident["sim"]["F_max"] = 5.0
-    (one / "_identity.json").write_text(json.dumps(ident))
+    # A real study with another force limit (an edited _identity.json is refused: it is not the folder's study).
+    one = run_study(compose([f"mc.studies_dir={mixed / 'studies'}", "mc.runs=12", "controller=lqr", "sim.F_max=5",
+                             "sim.duration=0.3", "mc.bootstrap=100", "mc.progress=false"]))
+    assert json.loads((one / "_identity.json").read_text())["sim"]["F_max"] == 5.0
     r = cli("compare", "--from", str(mixed))
     assert r.returncode != 0 and "differ in ['sim']" in r.stderr and "allow_mixed" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
