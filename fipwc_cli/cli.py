@@ -322,6 +322,27 @@ def studies_show(ctx: typer.Context,
         fail(str(e))
 
 
+def option_without_value(argv: list[str]) -> str | None:
+    """A value-taking option followed by another option of the same command (``--controller --out DIR``: the
+    value was forgotten, and click would take ``--out`` as the controller and ``DIR`` as an override)."""
+    from itertools import pairwise
+
+    cmd = typer.main.get_command(app)
+    for name in (a for a in argv if not a.startswith("-")):
+        if name in (getattr(cmd, "commands", None) or {}):
+            cmd = cmd.commands[name]
+        else:
+            break
+    options = [p for p in cmd.params if p.param_type_name == "option"]  # typer's click, whichever it vendors
+    takes = {o for p in options if not p.is_flag for o in p.opts}
+    known = {o for p in options for o in (*p.opts, *p.secondary_opts)}
+    for a, b in pairwise(argv):
+        if a in takes and b.split("=", 1)[0] in known:
+            return (f"{a} needs a value, got the option {b}; pass e.g. {a} VALUE {b} ... "
+                    f"(see `fipwc {cmd.name} --help`)")
+    return None
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console-script entry point: click's usage errors become one line and exit code 2."""
     from typer.exceptions import Abort, Exit, TyperException
@@ -337,6 +358,10 @@ def main(argv: list[str] | None = None) -> None:
         except PackageNotFoundError:  # a source tree that was never installed
             typer.echo("fipwc (not installed)")
         return
+    missing = option_without_value(argv)
+    if missing:
+        typer.echo(f"Error: {missing}", err=True)
+        sys.exit(2)
     try:
         rv = app(args=argv, prog_name="fipwc", standalone_mode=False)
         # Without standalone mode an Exit(code) inside a command comes back as the return value.

@@ -202,7 +202,9 @@ def _explain(e: Exception, overrides: list[str], compose_fn) -> str | None:
     text = str(e)
     if isinstance(e, MissingConfigException) and e.options and "/" in (e.missing_cfg_file or ""):
         group, name = e.missing_cfg_file.rsplit("/", 1)
-        return f"unknown {group} preset {name!r} ({group}={name}); choose one of {', '.join(e.options)}"
+        # The ConfigStore's schemas (<name>_schema) sit in the group too, but are not presets to choose.
+        options = [o for o in e.options if not o.endswith("_schema")]
+        return f"unknown {group} preset {name!r} ({group}={name}); choose one of {', '.join(options)}"
     if not isinstance(e, ConfigCompositionException):
         return None
     if text.startswith("Could not override '"):
@@ -230,6 +232,9 @@ def _explain(e: Exception, overrides: list[str], compose_fn) -> str | None:
             example = str(example).lower()
         elif OmegaConf.is_list(example):
             example = "[" + ",".join(str(v) for v in example) + "]"
+        elif OmegaConf.is_dict(example):  # the node is a mapping, whatever the value's type said
+            expected = "a mapping {key:value,...}"
+            example = "{" + ",".join(f"{k}:{v}" for k, v in example.items()) + "}"
         eg = f"; pass e.g. {key}={example}" if example is not None else f"; pass {expected}"
         return f"{key} must be {expected}, got {value!r}{eg}"
     return None

@@ -31,7 +31,7 @@ def hydra_task(cfg: DictConfig) -> object:
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import OmegaConf
 
-    from fipwc_cli.errors import FipwcError
+    from fipwc_cli.errors import FipwcError, Interrupted
     from fipwc_cli.threads import configure_threads
 
     hc = HydraConfig.get()
@@ -40,11 +40,14 @@ def hydra_task(cfg: DictConfig) -> object:
     configure_threads(cfg, launcher if hc.mode.name == "MULTIRUN" else None)
     try:
         return run_command(cfg, command)
+    except Interrupted as e:  # a stop asked for (SIGINT, SIGTERM): what was done is kept; not an error
+        print(f"Stopped: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
     except FipwcError as e:
         print(f"Error: {e}", file=sys.stderr)
         raise SystemExit(2) from None
     except KeyboardInterrupt:
-        print("Error: interrupted; finished chunks and checkpoints are kept, rerun with --resume", file=sys.stderr)
+        print("Stopped: interrupted; finished chunks and checkpoints are kept, rerun with --resume", file=sys.stderr)
         raise SystemExit(130) from None
     except OSError as e:
         import os

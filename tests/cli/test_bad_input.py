@@ -112,6 +112,11 @@ CASES = [
     (["mc", "--chunk-size", "999999999999"], "mc.chunk_size must be an integer in [1, "),
     (["mc", "sim.duration=1e12", "--runs", "2"], "steps per episode, more than"),
     (["train", "--seed", "99999999999999999999"], "seed must be an integer in [0, "),
+    # a forgotten option value names the option, not the next word
+    (["mc", "--controller", "--out", "DIR"], "--controller needs a value, got the option --out; pass e.g. "),
+    # a mapping's message says mapping, with an example that is itself a valid override
+    (["mc", "controller=pd", "controller.gains=[1,2]"], "controller.gains must be a mapping {key:value,...}, got "
+                                                       "'[1,2]'; pass e.g. controller.gains={kp_phi:"),
 ]
 
 
@@ -265,3 +270,8 @@ def test_help_lists_come_from_the_registry_and_conf():
     assert " | ".join(presets("controller")) in flat("mc")
     assert " | ".join(presets("agent")) in flat("train")
     assert ", ".join(compare_rows()) in flat("compare") and compare_rows()[:3] == ["pd", "ddpg", "best"]
+
+
+def test_an_unknown_preset_lists_presets_not_internal_schemas(workdir, monkeypatch, capsys):
+    code, _, err = in_process_runner(monkeypatch, capsys)(["mc", "--controller", "bogus"], workdir)
+    assert code == 2 and "choose one of adaptive, best, ddpg" in err and "_schema" not in err, err

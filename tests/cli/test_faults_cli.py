@@ -114,6 +114,7 @@ def test_es_ctrl_c_saves_a_checkpoint_and_never_crashes(tmp_path):
         _, err = p.communicate(timeout=scaled(120))
         assert p.returncode == 2, (p.returncode, err)
         assert "training stopped by SIGINT after generation" in err and "Traceback" not in err, err
+        assert err.strip().splitlines()[-1].startswith("Stopped: ") and "Error:" not in err, err  # not an error
         assert list((log.parent / "checkpoints").glob("ckpt_*"))
 
 
