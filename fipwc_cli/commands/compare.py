@@ -146,7 +146,7 @@ def compute(cfg: DictConfig, out: Path, base: list[str]) -> None:
         scfg.mc.progress = cfg.mc.progress
         scfg.mc.reuse_any_label = False  # each row keeps its own label (a seed may be the shipped policy)
         spec = spec_from_cfg(scfg)
-        d = run_study(scfg)  # reuses a complete study of the same identity, and says so
+        d = run_study(scfg, spec=spec)  # reuses a complete study of the same identity, and says so
         dest = out / "studies" / spec.study
         # With mc.studies_dir=<report>/studies (one folder per experiment) the study is already in place.
         if dest.resolve() != d.resolve():

@@ -36,7 +36,8 @@ from omegaconf import DictConfig, OmegaConf
 from fipwc_cli import logs
 from fipwc_cli.errors import ConfigError, Interrupted
 from fipwc_cli.results import lock
-from fipwc_cli.results.store import atomic_write, write_json, write_text
+from fipwc_cli.results.atomic import write_pointer
+from fipwc_cli.results.store import write_json, write_text
 from fipwc_cli.train import checkpoints
 from fipwc_cli.train.algos import trainer_class
 from fipwc_cli.train.checks import check_train_config, resolve_device
@@ -290,7 +291,7 @@ def _publish(d: Path, hydra_dir: Path | None, **curve) -> Path:
     learning_curve(d, d / "learning_curve.png", **curve)
     logs.info(f"Model written to {d / 'model.zip'} (best evaluation: {d / 'best_model.zip'})")
     if hydra_dir is not None:
-        atomic_write(hydra_dir / "model_dir.txt", lambda p: p.write_text(str(d.resolve()) + "\n"))
+        write_pointer(hydra_dir / "model_dir.txt", d)
     return d
 
 
