@@ -8,7 +8,7 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from fipwc_cli.logs import info
-from fipwc_cli.montecarlo import prepare, run_study
+from fipwc_cli.montecarlo import prepare, run_study, spec_from_cfg
 from fipwc_cli.results import store
 from fipwc_cli.results.atomic import write_pointer
 
@@ -20,13 +20,25 @@ def mc(cfg: DictConfig, hydra_dir: Path | None) -> Path:
     note = normalization_note(cfg.controller)
     if note:  # the policy sees normalised observations, not the env's: say so before the run
         info(note)
-    d = run_study(cfg, resume_hint="rerun the same command with --resume")
+    spec = spec_from_cfg(cfg)
+    before = _results_stamp(spec.directory)
+    d = run_study(cfg, resume_hint="rerun the same command with --resume", spec=spec)
     if hydra_dir is not None:
         # A pointer from the Hydra job folder to its study, so `compare --from` can gather a multirun.
         write_pointer(hydra_dir / "study_dir.txt", d)
     print_summary(d)
-    info(f"Study written to {d}")
+    # A reused study was not written: say so rather than claim a write (its own line said "Reusing ...").
+    info(f"Study written to {d}" if _results_stamp(d) != before else f"Study folder (stored, not rewritten): {d}")
     return d
+
+
+def _results_stamp(d: Path) -> tuple[int, int] | None:
+    """``results.parquet``'s (inode, mtime) in folder ``d``, None without one: a rewrite changes it."""
+    try:
+        st = (d / "results.parquet").stat()
+    except OSError:
+        return None
+    return st.st_ino, st.st_mtime_ns
 
 
 def summary_line(s: dict) -> str:

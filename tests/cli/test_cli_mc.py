@@ -102,3 +102,12 @@ def test_mc_off_a_terminal_logs_progress_summary_and_paths_under_out(cli, capsys
     main(["studies", "show", study.name[:10], "--studies-dir", str(cli.cwd / "res" / "studies")])
     shown = capsys.readouterr().out
     assert "pd / paper  (6 runs, seed 0)" in shown and str(study) in shown
+
+
+def test_a_reused_study_does_not_claim_a_write(in_process):
+    args = ["mc", "--runs", "3", "sim.duration=0.1", "--no-progress", "threads=1"]
+    code, out, err = in_process(*args)
+    assert code == 0 and "Study written to outputs/studies/pd-paper-" in out, err
+    code, out, err = in_process(*args)
+    assert code == 0 and "Reusing the stored study" in out and "Study written to" not in out, out
+    assert "Study folder (stored, not rewritten): outputs/studies/pd-paper-" in out
