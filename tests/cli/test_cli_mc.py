@@ -68,11 +68,11 @@ def test_simulate_writes_trajectory_and_figures(cli):
         assert (out / f).stat().st_size > 0, f
     traj = pd.read_parquet(out / "trajectory.parquet")
     assert len(traj) == 51 and traj["t"].iloc[-1] == pytest.approx(0.5)
-    # Issue 12, point 10: the episode reward is printed (the sum of the per-step column) ...
+    # The episode reward is printed (the sum of the per-step column) ...
     assert f"Episode reward {traj['reward'].sum():,.4f} (pd, paper, seed 0 run 2, 50 steps" in r.stdout
-    # ... and every column is in the README's trajectory schema, with its unit (rates in rad/s, not deg/s)
-    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
-    table = readme.split("### Trajectory schema", 1)[1].split("###", 1)[0]
+    # ... and every column is in the documented trajectory schema, with its unit (rates in rad/s, not deg/s)
+    page = (Path(__file__).resolve().parents[2] / "docs" / "results.md").read_text()
+    table = page.split("\n## Trajectory schema", 1)[1].split("\n#", 1)[0]
     rows = {c.strip(): line.split("|")[3].strip() for line in table.splitlines() if line.startswith("| ")
             for c in line.split("|")[1].split(",")}
     assert set(traj.columns) == set(rows) - {"column"}
@@ -80,7 +80,7 @@ def test_simulate_writes_trajectory_and_figures(cli):
 
 
 def test_mc_off_a_terminal_logs_progress_summary_and_paths_under_out(cli, capsys):
-    """Issue 12, points 5, 7 and 8: `--out DIR` holds every output; off a terminal the progress comes as
+    """`--out DIR` holds every output; off a terminal the progress comes as
     lines (about every 10%), and they, the summary and the study's path reach Hydra's mc.log; `fipwc studies`
     lists the study and `fipwc studies show` prints its summary."""
     from fipwc_cli.cli import main
