@@ -143,17 +143,22 @@ class FIPWCEnv(gym.Env):
         return {n: float(getattr(self.params, n)) for n in UNCERTAIN}
 
     def step(self, action):
-        if self._ch is None:
-            raise RuntimeError("call reset() before step()")
         a = float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
         if not math.isfinite(a):
             raise ValueError(f"action must be finite, got {a!r}")
+        return self.step_force(action_to_force(np.array([a]), self.sim.action_scale)[0])
+
+    def step_force(self, force: float):
+        """One step with the requested cart force ``force`` [N] itself (saturated at ``F_max`` as ever) instead of
+        a normalised action: what a policy with its own action map (a residual on a law) commands."""
+        if self._ch is None:
+            raise RuntimeError("call reset() before step()")
         ch = self._ch
         ch.oxi[0, 0] = self._rng.standard_normal((1, 3))[0]
         ch.x[:] = self._x  # the env's state is its own (tests and users may set it)
         ch.alive[0] = True
         nsat = int(ch.nsat[0])
-        ch.advance(action_to_force(np.array([a]), self.sim.action_scale), 0)
+        ch.advance(np.array([float(force)]), 0)
         self._x = ch.x_next.copy()
         r, terminated = float(ch.r[0]), not bool(ch.alive[0])
         self._t += 1

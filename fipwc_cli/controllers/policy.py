@@ -245,6 +245,11 @@ class PolicyController(Controller):
             return o if self.obs_norm is None else self.obs_norm(o)
         return self.history.inputs(x)
 
+    @property
+    def action_map(self):
+        """``u(x (N, 6), a (N,)) → (N,)`` [N]: the map from the policy's action to the requested force."""
+        return self._u
+
     # The contract's hooks reach the action map: a residual's base law (its memory, plant and counts).
     def bind_plant(self, p) -> None:
         self._u.bind_plant(p)

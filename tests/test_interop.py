@@ -1,0 +1,68 @@
+"""The field's loops on fipwc: SB3's model.predict through fipwc_cli.interop.PolicyInputs reproduces `fipwc
+evaluate` run for run, and the env id works from a fresh interpreter with the package prefix."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import fipwc_cli  # noqa: F401
+from fipwc_cli.interop import PolicyInputs, model_file
+
+RUNS, SEED = 20, 0
+
+
+def _sb3_returns(spec: str, overrides: dict | None = None, runs: int = RUNS) -> np.ndarray:
+    from stable_baselines3 import DDPG
+
+    path = model_file(spec)
+    model = DDPG.load(path, device="cpu")
+    env = PolicyInputs(gym.make("fipwc/FIPWC-v0", **(overrides or {})), path)
+    out = []
+    for i in range(runs):
+        obs, _ = env.reset(seed=SEED, options={"run": i})
+        total, done = 0.0, False
+        while not done:
+            a, _ = model.predict(obs, deterministic=True)
+            obs, r, term, trunc, _ = env.step(a)
+            total, done = total + r, term or trunc
+        out.append(total)
+    return np.array(out)
+
+
+def _fipwc_returns(spec: str, precision: str, overrides: list[str] = (), runs: int = RUNS) -> np.ndarray:
+    from fipwc_cli.builders import controller_from_cfg, scenario_from_cfg
+    from fipwc_cli.sim.batch import rollout
+    from fipwc_cli.validate import compose
+
+    cfg = compose(["controller=policy", f"controller.path={spec}", f"controller.precision={precision}", *overrides])
+    sc = scenario_from_cfg(cfg)
+    return rollout(controller_from_cfg(cfg, sc), sc, SEED, np.arange(runs)).reward
+
+
+@pytest.mark.parametrize(("spec", "runs"), [("shipped:ddpg", RUNS), ("shipped:best", 3)])
+def test_model_predict_through_the_wrapper_reproduces_fipwc_evaluate_run_for_run(spec, runs):
+    """The shipped DDPG (18 inputs, its action map) on 20 runs, the shipped residual on the nonlinear law on 3."""
+    got = _sb3_returns(spec, runs=runs)
+    np.testing.assert_allclose(got, _fipwc_returns(spec, "float32", runs=runs), rtol=1e-9)
+    # fipwc's default float64 actor rounds otherwise; the closed loop amplifies it (up to 0.16% on a run here)
+    np.testing.assert_allclose(got, _fipwc_returns(spec, "float64", runs=runs), rtol=5e-3)
+
+
+def test_the_wrapper_takes_the_envs_scenario():
+    got = _sb3_returns("shipped:ddpg", {"disturbance": "no_zdot"}, runs=3)
+    want = _fipwc_returns("shipped:ddpg", "float32", ["disturbance=no_zdot"], runs=3)
+    np.testing.assert_allclose(got, want, rtol=1e-9)
+
+
+def test_the_env_id_with_the_package_prefix_needs_no_prior_import():
+    """Gymnasium 1.x has no plugin entry points (its registry loads none), so the plain id needs `import fipwc_cli`
+    first; `fipwc_cli:fipwc/FIPWC-v0` imports the package itself."""
+    code = ("import gymnasium as gym; e = gym.make('fipwc_cli:fipwc/FIPWC-v0'); o, _ = e.reset(seed=0); "
+            "print(o.shape)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and r.stdout.strip() == "(6,)", r.stderr
