@@ -87,9 +87,9 @@ class FIPWCEnv(gym.Env):
 
     ## Version History
     * v0: initial version; ``F_max=None`` (no limit, ``F = a · 20 N`` unclipped) added without a
-      version bump, since bounded behaviour is unchanged. Steps through the engine's chunk kernel since
-      issue 20 (same numbers, bit for bit); config-group names and dicts accepted as arguments, and
-      ``make_vec`` added, without a bump.
+      version bump, since bounded behaviour is unchanged. Steps through the engine's chunk kernel (the
+      one decision step of every engine; same numbers as before, bit for bit); config-group names and
+      dicts accepted as arguments, and ``make_vec`` added, without a bump.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100}  # per instance: 1 / sim.dt (100 at 0.01 s)

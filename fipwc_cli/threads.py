@@ -45,7 +45,7 @@ def configure_threads(cfg: DictConfig, launcher: dict | None = None) -> int:
 
         threadpool_limits(n)
         # BLAS only ever sees small per-step products here (policy MLPs, ES populations): a second
-        # thread made a 1024·64·64 product several times slower with the other core busy (README "Benchmarks").
+        # thread made a 1024·64·64 product several times slower with the other core busy (docs/benchmarks.md).
         threadpool_limits(1, user_api="blas")
     except ImportError:
         pass

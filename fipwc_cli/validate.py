@@ -37,7 +37,7 @@ def check_launcher(overrides: list[str]) -> None:
             found = False
         if not found:
             raise ConfigError(f"hydra/launcher={name} needs Hydra's {mod.replace('_', '-')} plugin, which is not "
-                              f"installed: pip install -e \".[{extra}]\" (README, \"Running on a cluster\")")
+                              f"installed: pip install -e \".[{extra}]\" (docs/cluster.md)")
 
 
 def check_hydra_dirs(overrides: list[str], multirun: bool) -> None:

@@ -1,4 +1,4 @@
-"""``fipwc simulate``: one episode to a trajectory Parquet (columns and units in the README) plus the
+"""``fipwc simulate``: one episode to a trajectory Parquet (columns and units in docs/results.md) plus the
 paper-style figures; prints the episode reward."""
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ def simulate(cfg: DictConfig, out: Path) -> Path:
                                    f"steps: {res.steps[0]} of {sc.sim.steps} (dt = {sc.sim.dt:g} s), diverged: "
                                    f"{bool(res.diverged[0])}\n\n"
                                    + "".join(f"- [{t}]({f})\n" for t, f in figs)
-                                   + "\nThe trajectory (units: README \"Trajectory schema\"): "
+                                   + "\nThe trajectory (units: docs/results.md, \"Trajectory schema\"): "
                                      "[trajectory.parquet](trajectory.parquet)\n")
     info(f"Episode reward {res.reward[0]:,.4f} ({ctrl.name}, {cfg.disturbance.name}, seed {seed} run {run}, "
          f"{res.steps[0]} steps{', diverged' if res.diverged[0] else ''}; {params})")

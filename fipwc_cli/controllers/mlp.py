@@ -7,7 +7,7 @@ For a stable-baselines3 actor (:func:`from_sb3_actor`) the weights are the model
 float64, so the actions match ``model.predict`` to better than 1e-6 (torch rounds each product to float32;
 up to 7e-7 measured on the shipped DDPG actor), not bit for bit. The batch engine calls this instead of torch
 for actors up to :data:`MAX_WIDTH` units wide: on one thread it keeps its speed when the other core is busy,
-where torch's thread pool does not (benchmarks/policy_mc_throughput.py and the README's "Benchmarks" measure
+where torch's thread pool does not (benchmarks/policy_mc_throughput.py and docs/benchmarks.md measure
 both).
 
 A row's action must not depend on how many rows share its call (a study's numbers must not depend on
@@ -93,7 +93,7 @@ def from_sb3_actor(actor, deterministic_sac: bool) -> MLP | None:
 def from_sb3_state_dict(state: dict, activation, sac: bool) -> MLP | None:
     """The MLP of a policy's state dict (``policy.pth`` of a saved model, or a live actor's), without building
     the SB3 model: ``fipwc evaluate`` and ``mc`` then skip the model's construction, whose optimizers cost
-    seconds (README "Benchmarks"). ``activation`` is the policy's ``activation_fn`` class (SB3's default: ReLU).
+    seconds (docs/benchmarks.md). ``activation`` is the policy's ``activation_fn`` class (SB3's default: ReLU).
     None when the actor is not a plain MLP (then the caller loads the whole model)."""
     import torch
 

@@ -3,7 +3,7 @@
 This is the independent reference the numeric code in
 :mod:`fipwc_cli.model.dynamics` is tested against. It starts from the
 Lagrangian and Rayleigh dissipation function of the paper with the typos
-DESIGN.md lists fixed, and applies
+docs/architecture.md lists fixed, and applies
 
     d/dt (∂𝓛/∂q̇ᵢ) − ∂𝓛/∂qᵢ + ∂R/∂q̇ᵢ = Qᵢ,   q = [z, φ, θ],  Q = [F, 0, 0].
 

@@ -10,7 +10,7 @@ when the pendulum leans towards +z. ``F`` is the horizontal force on the cart
 [N], positive towards +z.
 
 Generalised coordinates ``q = [z, φ, θ]``. From the Lagrangian (paper eq. 1,
-typos fixed, see DESIGN.md) and the Rayleigh function (eq. 2), Euler-Lagrange
+typos fixed, see docs/architecture.md) and the Rayleigh function (eq. 2), Euler-Lagrange
 gives ``M(q) q̈ = Q(q, q̇, F)`` with
 
 .. math::

@@ -51,7 +51,7 @@ class PlantParams:
         b3: cart friction damping [N·s/m].
         g: gravitational acceleration [m/s²].
         tip_phi_gravity: if True, add the tip's ``m_t g l (1 - cos φ)`` potential
-            term that the paper's Lagrangian omits (DESIGN.md); default False
+            term that the paper's Lagrangian omits (docs/architecture.md); default False
             (the paper as printed).
     """
 

@@ -7,7 +7,7 @@ of the decision's ``action_repeat`` simulation steps; the floor only when ``rewa
 ``reward_log = c₀`` the decision's cost c = −R is compressed first, ``R ← −c₀ · log(1 + c / c₀)``: the same for
 c ≪ c₀, logarithmic above. Why: a quiet run without d_ż costs about 0.005 per decision and a run with d_ż about
 2.5, so a critic fitted to both cannot resolve the quiet runs' force cost, and the actor keeps a residual force
-there that PD does not spend (README "Training", issue 25).
+there that PD does not spend (docs/training.md, "DDPG in 10 minutes").
 """
 
 from __future__ import annotations

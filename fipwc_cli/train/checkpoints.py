@@ -45,7 +45,7 @@ def latest(d: Path) -> tuple[Path, int] | None:
 
 
 def legacy(d: Path) -> list[Path]:
-    """Checkpoints in the format before issue 23 (``ckpt_<N>_steps.zip`` files), which are not resumed."""
+    """Checkpoints in the format before atomic checkpoint folders (``ckpt_<N>_steps.zip`` files), not resumed."""
     return sorted((d / FOLDER).glob("ckpt_*_steps.zip"))
 
 

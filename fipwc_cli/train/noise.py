@@ -53,7 +53,7 @@ class GaussianActionNoise(ActionNoise):
     ``sigma_min`` and ``anneal_steps`` are given, then ε decays linearly from σ to σ_min over that many calls.
 
     Why anneal: a fixed σ of 3 N per decision keeps the quiet states near upright out of the replay buffer, so
-    the critic never learns that the residual's force there only costs (README "Training", issue 25)."""
+    the critic never learns that the residual's force there only costs (docs/training.md, "DDPG in 10 minutes")."""
 
     def __init__(self, size: int, sigma: float, seed: int | None = None, sigma_min: float | None = None,
                  anneal_steps: int | None = None) -> None:

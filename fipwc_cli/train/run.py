@@ -16,7 +16,7 @@ Training episodes redraw the plant and the disturbances at every reset, as in
 the paper. Evaluation always uses the paper's reward and divergence rule. The SB3 callbacks (evaluation,
 checkpoints, progress) are :mod:`fipwc_cli.train.callbacks`; ``agent=es`` trains in :mod:`fipwc_cli.train.es`.
 
-Faults (README "Robustness"): one process trains a run folder at a time (a second is refused, naming the
+Faults (docs/reliability.md): one process trains a run folder at a time (a second is refused, naming the
 first's pid). A checkpoint is written every ``train.checkpoint_freq`` decisions and at the end of training
 (``train.keep_checkpoints`` are kept). SIGINT and SIGTERM stop the run after the current step with a checkpoint,
 whatever disposition was inherited (``nohup``). ``--resume`` continues from the newest checkpoint, restoring the

@@ -69,7 +69,7 @@ ROW_ORDER = ("no_zdot", "paper")
 PAPER_STARTS = (
     (0.0, 0.0, 0.0, 0.0, 0.0, 0.0),  # zero force
     (-1.013, -0.05049, -0.4204, 0.1046, 0.06849, -0.6124),  # the tuned PD (conf/controller/pd.yaml)
-    (5.0, 0.5, 0.0, 0.0, 0.0, 0.0),  # towards the lean on φ only (issue 11's example)
+    (5.0, 0.5, 0.0, 0.0, 0.0, 0.0),  # towards the lean on φ only (a hand-picked start)
     (5.0, 0.5, 5.0, 0.5, -1.0, -1.0),  # towards the lean on both angles, cart held
     (81.92, 0.63534, 1.4749, 3.3182, -12.002, -3.0417),  # the textbook pole placement (pd_textbook)
 )
