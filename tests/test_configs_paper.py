@@ -1,10 +1,10 @@
-"""The shipped configs are the paper (issue 13, item 2).
+"""The shipped configs are the paper.
 
 The real Hydra config (``conf/``, composed as the CLI composes it) is checked value by value against the
 paper's appendix table "Simulation Parameter Values" and its eq. 12 (reward), as transcribed below from
 ``seed/000_cf5bd6762f4d158a.txt``, and the built dataclasses are checked to carry the values in SI units
-(1 deg/s converted to rad/s). Every interpretation switch of the README's "Choices the paper leaves open"
-table is pinned to its documented default.
+(1 deg/s converted to rad/s). Every interpretation switch of the table "Choices the paper leaves open"
+(docs/concepts/departures.md) is pinned to its documented default.
 """
 
 from __future__ import annotations
@@ -83,7 +83,7 @@ def test_angular_sigma_is_one_degree_per_second_in_rad_per_second(cfg):
 
 def test_sim_and_reward_are_the_paper(cfg):
     assert cfg.sim.dt == APPENDIX["dt"][0]
-    assert cfg.sim.duration == 10.0  # 10 s = 1000 steps (DESIGN.md)
+    assert cfg.sim.duration == 10.0  # 10 s = 1000 steps (docs/architecture.md)
     assert list(cfg.sim.reward.weights) == PAPER_WEIGHTS
     assert cfg.sim.reward.force_weight == PAPER_FORCE_WEIGHT
     assert cfg.sim.reward.bound == PAPER_BOUND
@@ -102,7 +102,8 @@ def test_monte_carlo_size_is_the_papers(cfg):
 
 
 def test_interpretation_switches_are_the_documented_defaults(cfg):
-    """README "Choices the paper leaves open": each default pinned (the config value and the built object)."""
+    """docs/concepts/departures.md, "Choices the paper leaves open": each default pinned (the config value and the
+    built object)."""
     d, u = cfg.disturbance, cfg.uncertainty
     assert d.sigma_is == "diffusion"
     assert d.discretization == "exact"

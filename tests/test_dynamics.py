@@ -203,7 +203,7 @@ def dthdd_dF(x: np.ndarray, p: PlantParams) -> np.ndarray:
 
 @pytest.mark.parametrize("tip", [False, True])
 def test_force_has_no_direct_effect_on_theta_at_upright(tip):
-    """DESIGN.md: the force has no direct effect on θ̈ at x = 0. Holds to round-off."""
+    """docs/architecture.md: the force has no direct effect on θ̈ at x = 0. Holds to round-off."""
     rng = np.random.default_rng(10)
     for p in [PlantParams(tip_phi_gravity=tip)] + [random_plant(rng, tip) for _ in range(5)]:
         d = dthdd_dF(np.zeros(6), p)

@@ -323,6 +323,6 @@ def test_render_geometry_matches_the_lagrangian_kinematics():
 
 
 def test_render_fps_follows_the_time_step():
-    """Issue 24: a video of the env plays in real time (it played at half speed at 50 fps and 100 steps/s)."""
+    """A video of the env plays in real time (it played at half speed at 50 fps and 100 steps/s)."""
     assert make().unwrapped.metadata["render_fps"] == 100
     assert make(sim=SimParams(dt=0.02)).unwrapped.metadata["render_fps"] == 50

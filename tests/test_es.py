@@ -65,7 +65,7 @@ def test_centred_ranks():
 
 @pytest.mark.parametrize("method", ["openai", "cma"])
 def test_ask_and_tell_climb_a_toy_fitness(method):
-    """Issue 25: the search ascends its fitness. On f(θ) = −‖θ − θ*‖² a few generations from θ = 0 move θ
+    """The search ascends its fitness. On f(θ) = −‖θ − θ*‖² a few generations from θ = 0 move θ
     towards θ* (reversing the ES update, or CMA's sign, makes them walk away, and this fails)."""
     target = np.array([0.3, -0.2, 0.1, 0.25])
     s = {"pairs": 8, "sigma": 0.05, "lr": 0.02, "weight_decay": 0.0}

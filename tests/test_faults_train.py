@@ -1,6 +1,7 @@
-"""Fault injection on training (issue 23): kills while a checkpoint is written (in this process, and a real process
-exit inside the checkpoint's temporary folder), resumes without a checkpoint or of a finished run, duplicated logs,
-two trainers, ES's best model against its validation rows (S3), ES's episode count across a resume. Tiny runs."""
+"""Fault injection on training (docs/reliability.md): kills while a checkpoint is written (in this process, and a
+real process exit inside the checkpoint's temporary folder), resumes without a checkpoint or of a finished run,
+duplicated logs, two trainers, ES's best model against its validation rows (S3), ES's episode count across a resume.
+Tiny runs."""
 
 from __future__ import annotations
 

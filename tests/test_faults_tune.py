@@ -1,4 +1,4 @@
-"""Fault injection on `fipwc tune` (issue 23): a trial left RUNNING by a killed process (S4: the baseline), a
+"""Fault injection on `fipwc tune` (docs/reliability.md): a trial left RUNNING by a killed process (S4: the baseline), a
 preset that was never compared with the baseline, two processes of one worker number, an unwritable preset."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The command layer flows one way (issue 12, point 11): cli → validate/tasks → commands → services → model.
+"""The command layer flows one way (docs/architecture.md, "Layers"): cli → validate/tasks → commands → services → model.
 
 Imports are read with ``ast`` (module level and inside functions alike: a lazy import is still a
 dependency), so the test needs no import of the package and runs in well under a second.
@@ -124,7 +124,7 @@ def test_no_import_cycles_between_packages():
 
 
 def test_no_import_cycle_between_any_two_modules():
-    """Issue 20: module by module, across the whole package, imports inside functions included, there is no
+    """Module by module, across the whole package, imports inside functions included, there is no
     cycle (the old ones: controllers ↔ controllers.action ↔ controllers.policy; train.es ↔ train.evaluation ↔
     train.presets)."""
     assert find_cycle(GRAPH) is None, " -> ".join(find_cycle(GRAPH))

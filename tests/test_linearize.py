@@ -47,7 +47,7 @@ def test_A_and_B_equal_finite_differences(p):
 
 
 def test_B_has_no_direct_path_to_theta():
-    """DESIGN.md: F has no direct effect on θ̈ at x = 0 (B[θ̇] is round-off, ~1e-14)."""
+    """docs/architecture.md: F has no direct effect on θ̈ at x = 0 (B[θ̇] is round-off, ~1e-14)."""
     _, B = linearize(PlantParams())
     assert abs(B[5, 0]) < 1e-12 * abs(B[1, 0])
     assert B[1, 0] == pytest.approx(1 / 0.18, rel=1e-12)  # at x = 0 the cart alone takes F: 1/m_c
@@ -60,7 +60,7 @@ def test_linear_matrices_are_the_model_at_zero():
     np.testing.assert_allclose(M0, mass_matrix(np.zeros(6), p)[0], rtol=1e-15)
     np.testing.assert_allclose(K, np.diag([0.0, 8 * 0.16**2 - 0.0215 * 9.81 * 0.16,
                                            2 * 0.32**2 - 0.019 * 9.81 * 0.32]), rtol=1e-14)
-    # DESIGN.md's spring/gravity numbers
+    # docs/architecture.md's spring/gravity numbers
     assert p.k1 * p.L**2 == pytest.approx(0.2048)
     assert p.m_t * p.g * p.L == pytest.approx(0.0596, abs=1e-4)
     assert p.k2 * p.l**2 == pytest.approx(0.2048)
@@ -75,7 +75,7 @@ def test_linear_matrices_are_the_model_at_zero():
 
 
 def test_nominal_eigenvalues_match_design():
-    """DESIGN.md: about −66.14, −0.2185 ± 19.86j, −0.0933 ± 7.697j and 0."""
+    """docs/architecture.md: about −66.14, −0.2185 ± 19.86j, −0.0933 ± 7.697j and 0."""
     ev = np.linalg.eigvals(linearize(PlantParams())[0])
     expected = np.array([-66.14, -0.2185 + 19.86j, -0.2185 - 19.86j, -0.0933 + 7.697j, -0.0933 - 7.697j, 0])
     for e in expected:
@@ -135,7 +135,7 @@ def test_linearize_batched_equals_per_run():
 
 
 def test_share_of_unstable_draws():
-    """DESIGN.md: about 11% of parameter draws are open-loop unstable.
+    """docs/architecture.md: about 11% of parameter draws are open-loop unstable.
 
     The upright is unstable iff k1 < m_t g / L or k2 < m_b g / l (damping is positive), so with
     kᵢ ~ |N(kᵢ, (kᵢ/2)²)| the share is 1 − (1 − P1)(1 − P2) = 10.81%. Measured on 4000 draws of

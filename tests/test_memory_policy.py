@@ -1,4 +1,4 @@
-"""Issue 21: a learned policy with memory (agent=es_memory: ES over a residual on the adaptive law). The base law's
+"""A learned policy with memory (agent=es_memory: ES over a residual on the adaptive law). The base law's
 per-run filter is reset with every chunk of runs, in training's rollouts and in every evaluation, so the model
 file's recorded action map gives the same numbers whatever the chunking."""
 

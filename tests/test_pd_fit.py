@@ -1,4 +1,5 @@
-"""Issue 11's PD presets: the textbook pole placement and the fit to the paper's PD rows (tune.pd_paper_fit)."""
+"""The PD presets for the paper's own setting: the textbook pole placement and the fit to the paper's PD rows
+(tune.pd_paper_fit)."""
 
 import subprocess
 import sys

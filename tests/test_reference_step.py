@@ -1,6 +1,6 @@
-"""An independent reference for one environment step (issue 13, item 1).
+"""An independent reference for one environment step, and for a whole study built from the documented rules.
 
-The documented step rule (DESIGN.md, ``fipwc_cli/transition.py``'s docstring), re-implemented here in plain
+The documented step rule (docs/architecture.md, ``fipwc_cli/transition.py``'s docstring), re-implemented here in plain
 numpy from the symbolic Euler-Lagrange derivation, with nothing taken from the engine:
 
 1. ``x⁻ = RK4(x_k, F_k, dt)``, the force held over the step (a textbook RK4 on ``M(q) q̈ = Q``, solved
@@ -328,7 +328,7 @@ class _Linear(Controller):
 
 def test_rollout_of_the_shipped_config_equals_the_reference_study():
     """End to end: the batch engine as configured by the shipped YAML (plant, disturbance, uncertainty, sim
-    = paper) equals a reference study built only from the paper and DESIGN.md: run i draws from
+    = paper) equals a reference study built only from the paper and docs/architecture.md: run i draws from
     PCG64(SeedSequence([seed, i])) five normals for k1, k2, b1, b2, b3 ~ |N(nominal, (0.5·nominal)²)|, then
     three normals per step for the OU updates (exact, σ the diffusion coefficient, 1 deg/s in rad/s); the
     sample of step k is added after step k; F is clipped at ±20 N."""

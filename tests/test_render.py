@@ -1,4 +1,4 @@
-"""GIF frames (fipwc_cli/frame.py) and the falls-over caption of episode figures (issue 12, point 9)."""
+"""GIF frames (fipwc_cli/frame.py) and the falls-over caption of episode figures."""
 
 import numpy as np
 import pandas as pd

@@ -1,4 +1,4 @@
-"""Issue 25: a learned method's statistics over its training seeds (fipwc_cli/report/seeds.py), against hand
+"""A learned method's statistics over its training seeds (fipwc_cli/report/seeds.py), against hand
 computations on synthetic paired runs."""
 
 import numpy as np

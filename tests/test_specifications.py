@@ -1,4 +1,4 @@
-"""Issue 25, point 3: one specification test per rule that a planted bug broke while only the golden numbers
+"""One specification test per rule that a planted bug broke while only the golden numbers
 noticed. Each states the rule from the paper or the docs and checks it against hand-made numbers, so no
 regeneration of the goldens (`--update`) could hide a change of it."""
 

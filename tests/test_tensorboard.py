@@ -1,5 +1,5 @@
 """TensorBoard's validation curve at the true transition count: one scalar per scenario, the final evaluation
-included (issue 24, point 5), read back with TensorBoard's own EventAccumulator."""
+included, read back with TensorBoard's own EventAccumulator."""
 
 import pandas as pd
 import pytest

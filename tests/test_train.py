@@ -105,7 +105,7 @@ def test_same_seed_same_model(tiny_run, tmp_path):
 
 
 def test_resume_continues_from_the_last_checkpoint(tmp_path, caplog):
-    """Issue 12, point 3: --resume appends to the logs, and its progress counts the run's decisions."""
+    """--resume appends to the logs, and its progress counts the run's decisions."""
     import logging
 
     import pandas as pd

@@ -1,4 +1,4 @@
-"""`fipwc tune` (issue 16): Optuna studies stored in SQLite, continued by a rerun, shared by workers,
+"""`fipwc tune`: Optuna studies stored in SQLite, continued by a rerun, shared by workers,
 pruned on validation reports, stopped cleanly by Ctrl-C; bad input refused before anything is written."""
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """`fipwc tune --out DIR` writes its preset to DIR/conf, never into the package, and every command with the same
---out finds it (issue 24, point 4)."""
+--out finds it."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
-"""`fipwc tune` on a real PostgreSQL server (issue 24, point 6): two `fipwc tune` processes, as on two machines
-(each its own --out, one storage URL), share one study; a URL that does not connect is one line and exit 2.
+"""`fipwc tune` on a real PostgreSQL server: two `fipwc tune` processes, as on two machines (each its own --out,
+one storage URL), share one study; a URL that does not connect is one line and exit 2.
 
 The server is the `pgserver` wheel's own PostgreSQL (the `dev` extra), started in this module's temporary
 folder and stopped at the end; fipwc reaches it through SQLAlchemy's default `postgresql://` driver, psycopg 3.

@@ -1,4 +1,4 @@
-"""Models trained elsewhere (issue 24, points 1 and 2): rl-zoo3's run layout, its frozen VecNormalize statistics,
+"""Models trained elsewhere: rl-zoo3's run layout, its frozen VecNormalize statistics,
 and ``controller.precision=float32``, which reproduces SB3's own ``model.predict`` rollouts run for run.
 
 The zoo run folder is built with SB3 itself, laid out as rl-zoo3 lays it out (rl-zoo3 is not a dependency)."""

@@ -1,5 +1,5 @@
-"""Fault injection through real processes (issue 23): a SIGKILLed parent's workers, SIGTERM and an ignored SIGINT
-in training, option contradictions. Kept small: tiny studies and a few hundred training steps.
+"""Fault injection through real processes (docs/reliability.md): a SIGKILLed parent's workers, SIGTERM and an
+ignored SIGINT in training, option contradictions. Kept small: tiny studies and a few hundred training steps.
 """
 
 from __future__ import annotations

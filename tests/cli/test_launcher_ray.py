@@ -1,4 +1,4 @@
-"""Hydra's Ray launcher (issue 24, point 7): `hydra/launcher=ray_local` gives each job a Ray task of the job's
+"""Hydra's Ray launcher: `hydra/launcher=ray_local` gives each job a Ray task of the job's
 threads, and an `mc` and a `train` multirun on a local Ray instance of 2 CPUs give the basic launcher's results
 bit for bit.
 

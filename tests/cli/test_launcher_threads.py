@@ -1,4 +1,4 @@
-"""submitit jobs get cpus_per_task from the job's threads (issue 24, point 8): no job takes every core."""
+"""submitit jobs get cpus_per_task from the job's threads: no job takes every core."""
 
 import pytest
 import yaml
