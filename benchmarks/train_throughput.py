@@ -13,10 +13,10 @@ transitions per second of the whole ``learn()`` and the ratio against the preset
 * ``ddpg_fast``: the ``agent=ddpg_fast`` preset as shipped (4 x 512, annealed noise, log-compressed training cost).
 
 Each line also gives the minutes one seed takes at that rate for its preset's ``total_timesteps`` (4 M for
-``agent=ddpg``, 1 M for ``agent=ddpg_fast``): the before and after of issue 25's 15-minute DDPG, measured in one run.
+``agent=ddpg``, 1 M for ``agent=ddpg_fast``): the before and after of the faster DDPG recipe, measured in one run.
 
 Throughput only: whether a variant learns as well (validation against PD and the nonlinear law, over seeds) is a
-separate question (README "Training", issue 25), and a faster recipe is only shipped once it does.
+separate question (docs/training.md, "DDPG in 10 minutes"), and a faster recipe is only shipped once it does.
 
     python benchmarks/train_throughput.py [--transitions 12800] [--variants preset,2x1024]
 """

@@ -1,7 +1,7 @@
 # Default DDPG preset (the paper's algorithm), set up to learn on a 2-core CPU in under an hour:
 # `fipwc train agent=ddpg`. It trained the shipped policy fipwc_cli/policies/ddpg/.
 # The paper's own network and learning setup is agent=ddpg_paper. Choices the paper is silent on are
-# marked (paper: silent); each departure from the earlier preset is explained in the README ("Training").
+# marked (paper: silent); each departure from the earlier preset is explained in docs/training.md.
 name: ddpg
 algo: ddpg
 total_timesteps: 4000000      # transitions (decisions summed over all envs) = 20,000 episodes (paper: 100,000 steps)
@@ -25,7 +25,7 @@ gradient_steps: 8             # updates per vector step: 8 per 64 transitions
 tau: 0.005                    # target-network soft update (paper: silent)
 final_layer_init: 3.0e-3      # actor output layer ~ U(±3e-3) (DDPG paper): the first policy is PD itself
 noise:
-  kind: gaussian              # independent per decision: exploration, not a slow bias (see README)
+  kind: gaussian              # independent per decision: exploration, not a slow bias (see docs/training.md)
   sigma: 0.3                  # 0.3 x 10 N = 3 N per decision: the critic must see the action range
   sigma_min: 0.0              # (unused by gaussian noise)
   anneal_fraction: 1.0

@@ -1,5 +1,5 @@
-# DDPG in about 10 minutes per seed on a 2-core CPU (issue 25): `fipwc train agent=ddpg_fast seed=N`.
-# agent=ddpg (the shipped recipe, 4 M transitions, 52 min) with four changes; README "DDPG in 10 minutes" has
+# DDPG in about 10 minutes per seed on a 2-core CPU: `fipwc train agent=ddpg_fast seed=N`.
+# agent=ddpg (the shipped recipe, 4 M transitions, 52 min) with four changes; docs/training.md ("DDPG in 10 minutes") has
 # the diagnosis and the runs that led here. Five seeds took 556-575 s each (docs/seed_runs/).
 defaults:
   - ddpg
@@ -10,7 +10,7 @@ gradient_steps: 4             # 4 x 512 per 64 transitions: the same samples per
 batch_size: 512               #   1.3x the transitions/s (benchmarks/train_throughput.py)
 noise:
   kind: annealed_gaussian     # sigma 0.3 -> 0.03 (3 N -> 0.3 N per decision) over the run; alone it did not fix
-  sigma: 0.3                  #   the quiet runs (README), and its share in this recipe is not isolated
+  sigma: 0.3                  #   the quiet runs (docs/training.md), and its share in this recipe is not isolated
   sigma_min: 0.03
   anneal_fraction: 1.0
 aids:

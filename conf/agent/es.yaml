@@ -1,7 +1,7 @@
 # Evolution strategy (fipwc_cli/train/es.py): direct policy search on the paper's episode reward with the
 # batch MC engine. An MLP residual on the tuned nonlinear law, F = nonlinear(x) + 20 N · a, searched by
 # OpenAI-style ES. `fipwc train agent=es` trains the shipped policy fipwc_cli/policies/best/ (bit for bit;
-# 291 s on one core); the README ("Evolution strategies") lists the other searches that were tried.
+# 291 s on one core); docs/training.md ("Evolution strategies") lists the other searches that were tried.
 name: es
 algo: es
 features: [state, angles, delta, last_action, time]

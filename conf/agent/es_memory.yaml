@@ -1,4 +1,4 @@
-# A learned policy with memory (issue 21): ES over a residual on the adaptive law. The memory is the base law's
+# A learned policy with memory: ES over a residual on the adaptive law. The memory is the base law's
 # online identifier (an iterated EKF over k1, k2, b1, b2, b3 and the OU samples, reset per run); the learned
 # part is a 16-unit tanh network on the same inputs as agent=es, with ±5 N authority. The model file records
 # the adaptive law's whole config (its action map), so evaluate, mc and compare apply exactly what training did.

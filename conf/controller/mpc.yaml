@@ -9,7 +9,7 @@ defaults:
   - _self_
 name: mpc
 label: null               # name in results; null: mpc
-plant: nominal            # prediction model's k1, k2, b1, b2, b3: nominal | adaptive (issue 21's online estimate) | true (an oracle; see mpc_oracle.yaml)
+plant: nominal            # prediction model's k1, k2, b1, b2, b3: nominal | adaptive (the adaptive law's online estimate) | true (an oracle; see mpc_oracle.yaml)
 model: nonlinear          # nonlinear: the RK4 step; linear: its Jacobian at x = 0 (the LQR check)
 horizon: 30               # steps of dt = 0.01 s (0.3 s; the sweep in docs/experiments/mpc_floor.md)
 hold: 5                   # steps each planned force is held (piecewise constant over 0.05 s); divides horizon

@@ -1,4 +1,4 @@
-# The hybrid of issue 22, point 2 (fipwc_cli/controllers/mpc.py, base: nonlinear): the nonlinear law
+# The hybrid MPC (fipwc_cli/controllers/mpc.py, base: nonlinear): the nonlinear law
 # (conf/controller/nonlinear.yaml) is applied at every step and keeps its posture feedback; the MPC plans a
 # correction δ on top of it, F = law(x) + δ, with the law evaluated on every predicted step, to damp the swing and
 # save force. δ = 0 (the law itself) is always feasible. Tuned on seed 1000 only (docs/experiments/mpc_floor.md).

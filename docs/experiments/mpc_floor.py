@@ -1,4 +1,4 @@
-"""Issue 22: what the d_ż floor is made of, and the MPC rows (controller=mpc, mpc_oracle, mpc_hybrid) against the
+"""What the d_ż floor is made of, and the MPC rows (controller=mpc, mpc_oracle, mpc_hybrid) against the
 nonlinear law, paired on the same runs of seed 0 (evaluation) and tuned on seed 1000 only.
 
 Parts (each variant's per-run results are cached under outputs/mpc_floor/, so parts can be run one at a time):
