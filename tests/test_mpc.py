@@ -82,7 +82,7 @@ class Recorder(Controller):
         return u
 
 
-# ------------------------------------------------------------------ the issue's four tests
+# ------------------------------------------------------------ LQR equivalence, force bound, reproducibility, handover
 def test_mpc_equals_lqr_on_the_linearised_plant_without_a_limit():
     """Linear model (the RK4 step's Jacobian at 0), no force limit, no disturbance forecast, the Riccati terminal
     cost: the first move is the LQR's −K x for a short horizon, within the solver's tolerance."""
