@@ -4,7 +4,12 @@ The comparison reports kept under ``docs/results_*/`` are ``fipwc compare`` outp
 "Studies" section links each study's copied ``studies/<id>/`` folder, which the repository leaves out (each holds
 a 10,000-run Parquet file). On those report pages only, a link to a file that is not there is shown as its text,
 and the section says where the studies come from; every other page's links are checked as usual
-(``mkdocs build --strict`` fails on a broken one)."""
+(``mkdocs build --strict`` fails on a broken one).
+
+The docstrings are written with reST roles (``:func:`x```, ``:mod:`x```), which Markdown shows as text. On the API
+reference pages the roles become cross-references (links where the target is documented on the site, plain code
+otherwise), a ``.. math::`` marker is dropped (its block stays, as LaTeX source), and a paragraph's closing ``::``
+(reST's "a literal block follows") reads as one colon."""
 
 from __future__ import annotations
 
@@ -17,6 +22,22 @@ _NOTE = ("\n\n!!! note \"Study folders not in the repository\"\n    The `studies
          "from are left out of the repository (each holds a study's Parquet files). Rerun the report's command "
          "(see [Reproducing the paper](../reproducing.md)) to get them; it reuses stored studies and writes the "
          "same tables.\n")
+
+
+_ROLE = re.compile(r":(?:func|meth|class|mod|data|attr|exc|obj):<code>(~?)([\w.]+)</code>")
+
+
+def _role(m: re.Match) -> str:
+    ident = m.group(2)
+    title = ident.rsplit(".", 1)[-1] if m.group(1) else ident
+    return f'<autoref identifier="{ident}" optional><code>{title}</code></autoref>'
+
+
+def on_page_content(html: str, page, config, files) -> str:
+    if not page.file.src_uri.startswith("reference/api/"):
+        return html
+    html = _ROLE.sub(_role, html).replace("<p>.. math::</p>", "")
+    return html.replace("::</p>", ":</p>")
 
 
 def on_page_markdown(markdown: str, page, config, files) -> str:
