@@ -117,6 +117,19 @@ CASES = [
     # a mapping's message says mapping, with an example that is itself a valid override
     (["mc", "controller=pd", "controller.gains=[1,2]"], "controller.gains must be a mapping {key:value,...}, got "
                                                        "'[1,2]'; pass e.g. controller.gains={kp_phi:"),
+    # controller=clairvoyant: an oracle must be labelled as one; its warm-start laws and IPOPT limits are checked
+    (["mc", "controller=clairvoyant", "controller.label=best"], "controller=clairvoyant is an oracle (it knows each "
+     "run's plant and whole disturbance path), so its label must say so, got controller.label='best'; e.g. "
+     "controller.label='Clairvoyant bound (oracle)'"),
+    (["mc", "controller=clairvoyant", "controller.warm_start=[nonlinear,bogus]"], "controller.warm_start must be a "
+     "non-empty list of distinct laws from ['nonlinear', 'adaptive'], got ['nonlinear', 'bogus']; e.g. "),
+    (["mc", "controller=clairvoyant", "controller.max_iter=0"], "controller.max_iter must be an integer ≥ 1 (IPOPT "
+     "iterations), got 0; e.g. controller.max_iter=1000"),
+    (["mc", "controller=clairvoyant", "controller.tol=0"], "controller.tol must be positive, got 0.0; e.g. "
+     "controller.tol=1e-08"),
+    (["mc", "controller=clairvoyant", "controller.tol=-1e-6"], "controller.tol must be positive, got -1e-06"),
+    (["mc", "controller=clairvoyant", "controller.linear_solver=ma97"], "controller.linear_solver='ma97' does not "
+     "work here (IPOPT: "),
 ]
 
 
