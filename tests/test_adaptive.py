@@ -276,6 +276,7 @@ def test_bit_identical_across_chunk_sizes(name):
                                           err_msg=f"{field}, chunks of {size}")
 
 
+@pytest.mark.slow  # compiling numba's parallel kernel takes 40-90 s, more than the default run can spend on it
 def test_thread_pool_kernel_gives_the_serial_bits(monkeypatch):
     """The parallel kernel (chosen by threads.use_thread_pool for large chunks) gives the serial one's bits:
     forced on a small chunk, every result and the filter's final state are identical."""

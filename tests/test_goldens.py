@@ -4,12 +4,7 @@ import json
 
 import pytest
 
-from tests.golden.goldens import CONTROLLERS, GAIN_PATH, PATH, SCENARIOS, compute, design_gain
-
-
-@pytest.fixture(scope="module")
-def numbers():
-    return compute()
+from tests.golden.goldens import CONTROLLERS, GAIN_PATH, PATH, SCENARIOS, compute_one, design_gain
 
 
 def test_goldens_cover_every_controller_and_scenario():
@@ -18,13 +13,15 @@ def test_goldens_cover_every_controller_and_scenario():
 
 
 @pytest.mark.parametrize("key", [f"{c}/{s}" for c in CONTROLLERS for s in SCENARIOS])
-def test_study_mean_equals_its_golden(numbers, key):
+def test_study_mean_equals_its_golden(key):
+    """One study per case (so a parallel test run shares them out)."""
     stored = json.loads(PATH.read_text())[key]
+    got = compute_one(*key.split("/"))
     if key.split("/")[0] in ("ddpg", "best"):
         # torch's float32 kernels may round differently on another CPU; any real change moves far more.
-        assert numbers[key] == pytest.approx(stored, rel=1e-6), "run `python -m tests.golden.goldens --update`"
+        assert got == pytest.approx(stored, rel=1e-6), "run `python -m tests.golden.goldens --update`"
     else:
-        assert numbers[key] == stored, "a deliberate change? run `python -m tests.golden.goldens --update`"
+        assert got == stored, "a deliberate change? run `python -m tests.golden.goldens --update`"
 
 
 def test_lqr_design_equals_its_golden_gain():

@@ -35,21 +35,21 @@ Zen kernels, so the simulation is pinned bit for bit; :func:`design_gain` pins t
 
 
 def compute() -> dict[str, float]:
+    return {f"{c}/{s}": compute_one(c, s) for c in CONTROLLERS for s in SCENARIOS}
+
+
+def compute_one(c: str, s: str) -> float:
+    """The golden mean of controller preset ``c`` in scenario ``s``."""
     from fipwc_cli.builders import controller_from_cfg, scenario_from_cfg
     from fipwc_cli.sim.batch import rollout
     from fipwc_cli.validate import compose
 
-    out = {}
-    for c in CONTROLLERS:
-        for s in SCENARIOS:
-            cfg = compose([f"controller={c}", f"disturbance={s}", f"seed={SEED}"])
-            sc = scenario_from_cfg(cfg)
-            ctrl = controller_from_cfg(cfg, sc)
-            if c == "lqr":
-                ctrl = type(ctrl)(rounded(ctrl.K), ctrl.name)
-            r = rollout(ctrl, sc, SEED, np.arange(RUNS_OF.get(c, RUNS))).reward
-            out[f"{c}/{s}"] = float(r.mean())
-    return out
+    cfg = compose([f"controller={c}", f"disturbance={s}", f"seed={SEED}"])
+    sc = scenario_from_cfg(cfg)
+    ctrl = controller_from_cfg(cfg, sc)
+    if c == "lqr":
+        ctrl = type(ctrl)(rounded(ctrl.K), ctrl.name)
+    return float(rollout(ctrl, sc, SEED, np.arange(RUNS_OF.get(c, RUNS))).reward.mean())
 
 
 def rounded(K: np.ndarray) -> np.ndarray:
