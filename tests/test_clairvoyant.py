@@ -111,6 +111,21 @@ def test_a_failed_solve_keeps_the_laws_forces_and_is_counted(how):
     assert np.all(st["solver_failures"] == 1) and np.all(np.isnan(st["nlp_reward"]))
 
 
+def test_a_solve_whose_replay_is_worse_than_its_warm_start_is_not_kept(monkeypatch):
+    """A solve IPOPT calls successful is kept only if its replay beats the warm start: here every 'solution' is
+    zero force (and claims a perfect objective); the study keeps the law's forces, and it is no solver failure."""
+    from fipwc_cli.controllers.clairvoyant_ocp import Solve
+
+    cfg = compose(["controller=clairvoyant", *SHORT, "controller.jit=false"])
+    sc = scenario_from_cfg(cfg)
+    ctrl = controller_from_cfg(cfg, sc)
+    monkeypatch.setattr(ctrl.ocp, "solve", lambda p, w0: Solve(True, np.zeros(ctrl.steps), 0.0, "Solve_Succeeded",
+                                                                  0, 3, 0.01))
+    res, st = rollout(ctrl, sc, 0, RUNS), ctrl.run_stats()
+    np.testing.assert_array_equal(res.reward, _law("nonlinear", []))
+    assert np.all(st["solver_failures"] == 0) and np.all(np.isnan(st["nlp_reward"]))
+
+
 def test_a_plan_for_another_scenario_is_detected_and_handed_to_the_law():
     """Built for the paper scenario (its ż gusts in the plan) but run on no_zdot: the states depart from the plan at
     the first step, and the nonlinear law takes over (counted), instead of a stale open-loop plan."""
