@@ -23,11 +23,12 @@ an exception, a non-finite plan) keeps its best warm start's forces and counts o
 replay of the plan (honest by construction; tests/test_clairvoyant.py checks it equals the NLP objective). The
 state of every call is checked against the planned one: a run whose state departs from it (its plan was made for
 another scenario, e.g. a controller built for ``paper`` run on ``no_zdot``, or a caller adds to its force) is handed
-to the nonlinear law for the rest of the chunk and counted (``plan_departures``).
+to the nonlinear law for the rest of its run and counted (``plan_departures``).
 
 Per-run counts (:meth:`~ClairvoyantController.run_stats`): ``solver_failures`` (0/1), ``solver_status`` (IPOPT's
-return code of the kept solve, or of the first failed one: 0 solved, 1 acceptable, −1 iteration limit, …,
-−999 an exception), ``iterations`` and ``solve_time_s`` (all solves of the run), ``nlp_reward`` (the kept solve's
+return code of the solve whose plan was kept, else of the solve from the first warm start: 0 solved, 1 acceptable,
+−1 iteration limit, …, −999 an exception), ``iterations`` and ``solve_time_s`` (all solves of the run; wall
+clock, so not reproducible bit for bit, unlike the forces and the reward), ``nlp_reward`` (the kept solve's
 NLP objective as a reward; NaN when a warm start was kept), ``warm_reward`` (the best warm start's reward) and
 ``plan_departures``.
 """
@@ -189,12 +190,6 @@ def warm_law(name: str, sc) -> Controller:
 
         return build_adaptive({"name": "adaptive"}, sc)
     return handover_law(None)
-
-
-def _plant_rows(p, idx) -> object:
-    """The bound plant ``p`` restricted to the runs ``idx`` (its uncertain parameters per run)."""
-    n = max(int(np.size(getattr(p, nm))) for nm in UNCERTAIN)
-    return p.replace(**{nm: per_run(getattr(p, nm), n)[idx].copy() for nm in UNCERTAIN})
 
 
 def roll(sc, p, oxi: np.ndarray, law: Controller | None = None, forces: np.ndarray | None = None):
