@@ -1,5 +1,5 @@
 """Gymnasium environment ``fipwc/FIPWC-v0``: a view of one row of the engine's chunk
-(:class:`fipwc_cli.sim.kernel.Chunk`), so the env, the training envs and ``fipwc mc`` share one decision step
+(:class:`fipwc_cli.kernel.Chunk`), so the env, the training envs and ``fipwc mc`` share one decision step
 (no second copy of the physics, the saturation, the OU update or the bookkeeping)."""
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ import numpy as np
 from gymnasium import spaces
 
 from fipwc_cli.disturbances import OUDisturbance, Uncertainty, run_rng
+from fipwc_cli.kernel import Chunk
 from fipwc_cli.model.params import UNCERTAIN, PlantParams, SimParams
-from fipwc_cli.sim.kernel import Chunk
 from fipwc_cli.transition import RewardSpec, action_to_force, observe
 
 

@@ -64,7 +64,7 @@ def spare_core() -> bool:
 
     Linux: the number of runnable threads in ``/proc/loadavg`` (this one included) is below the core count.
     Elsewhere: the 1-minute load average is at least one below it. Thread pools whose regions are short gain
-    nothing when their threads must wait for a busy core (see :mod:`fipwc_cli.sim.kernel`).
+    nothing when their threads must wait for a busy core (see :mod:`fipwc_cli.kernel`).
     """
     cores = os.cpu_count() or 1
     try:

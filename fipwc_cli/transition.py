@@ -1,5 +1,5 @@
 """One environment transition: integrate, disturb, score. :func:`step_scalar` is the only copy of the step
-rule; the kernels of :mod:`fipwc_cli.sim.kernel` call it for the Monte Carlo engine, the Gymnasium env and
+rule; the kernels of :mod:`fipwc_cli.kernel` call it for the Monte Carlo engine, the Gymnasium env and
 the training envs alike.
 
 Per step k, with state x_k, applied force F_k [N] and OU sample y_k:
@@ -83,7 +83,7 @@ def step_scalar(x0, x1, x2, x3, x4, x5, F, k1, k2, b1, b2, b3, m_t, m_b, m_c, L,
                 bound, div_r):
     """One run's transition (module docstring, 1-4): returns ``(x_{k+1} as 6 scalars, r_k, diverged)``.
 
-    The only copy of the step rule: the per-step and fused chunk kernels of :mod:`fipwc_cli.sim.kernel`
+    The only copy of the step rule: the per-step and fused chunk kernels of :mod:`fipwc_cli.kernel`
     call it, so the env and every batch path give the same bits.
     """
     s0, s1, s2, s3, s4, s5 = rk4_one(x0, x1, x2, x3, x4, x5, F, k1, k2, b1, b2, b3, m_t, m_b, m_c, L, g, m_phi, dt)

@@ -64,7 +64,7 @@ def test_lqr_built_from_config_uses_reward_weights_by_default():
 def _one_step(u, F_max):
     """The engine's saturation: one kernel step of five runs at rest, requested forces ``u``."""
     from fipwc_cli.disturbances import OUDisturbance, Uncertainty
-    from fipwc_cli.sim.kernel import Chunk
+    from fipwc_cli.kernel import Chunk
     from fipwc_cli.sim.scenario import Scenario
 
     sc = Scenario(P, OUDisturbance(), Uncertainty(), SimParams(F_max=F_max), R)

@@ -13,9 +13,9 @@ import fipwc_cli
 from fipwc_cli.disturbances import OUChannel, OUDisturbance, Uncertainty, draw_runs
 from fipwc_cli.env import FIPWCEnv
 from fipwc_cli.frame import geometry
+from fipwc_cli.kernel import transition
 from fipwc_cli.model.dynamics import mass_matrix
 from fipwc_cli.model.params import UNCERTAIN, PlantParams, SimParams
-from fipwc_cli.sim.kernel import transition
 from fipwc_cli.transition import RewardSpec
 
 ZERO = np.zeros(1, dtype=np.float32)

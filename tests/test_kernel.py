@@ -91,7 +91,7 @@ def test_per_run_gains_equal_one_law_per_run():
 def test_parallel_kernels_equal_serial(monkeypatch):
     if numba.config.NUMBA_NUM_THREADS < 2:
         pytest.skip("numba has one thread here")
-    import fipwc_cli.sim.kernel as kernel
+    import fipwc_cli.kernel as kernel
 
     chosen = []
     import fipwc_cli.threads as threads

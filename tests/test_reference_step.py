@@ -30,10 +30,10 @@ from scipy.integrate import solve_ivp
 
 from fipwc_cli import builders as B
 from fipwc_cli.controllers.base import Controller
+from fipwc_cli.kernel import transition
 from fipwc_cli.model.derivation import derive
 from fipwc_cli.model.params import PlantParams
 from fipwc_cli.sim.batch import rollout
-from fipwc_cli.sim.kernel import transition
 from fipwc_cli.sim.scenario import Scenario
 from fipwc_cli.transition import RewardSpec  # under test only: the reference above never calls it
 from fipwc_cli.validate import compose

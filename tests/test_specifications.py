@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from fipwc_cli.disturbances import OUChannel, OUDisturbance, Uncertainty, draw_runs
+from fipwc_cli.kernel import Chunk, transition
 from fipwc_cli.model.integrators import rk4_step
 from fipwc_cli.model.params import UNCERTAIN, PlantParams, SimParams
-from fipwc_cli.sim.kernel import Chunk, transition
 from fipwc_cli.sim.scenario import Scenario
 from fipwc_cli.transition import RewardSpec
 

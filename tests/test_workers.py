@@ -49,10 +49,10 @@ def _parallel_equals_serial() -> None:
 
     import numba
 
+    from fipwc_cli import kernel
     from fipwc_cli.disturbances import OUDisturbance
+    from fipwc_cli.kernel import transition
     from fipwc_cli.model.params import PlantParams, SimParams
-    from fipwc_cli.sim import kernel
-    from fipwc_cli.sim.kernel import transition
     from fipwc_cli.threads import PARALLEL_MIN_RUNS
     from fipwc_cli.transition import RewardSpec
 

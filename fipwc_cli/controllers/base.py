@@ -2,7 +2,7 @@
 
 A controller maps a batch of full states ``x`` (N, 6) = [z, ż, φ, φ̇, θ, θ̇] in [m, m/s, rad, rad/s, rad, rad/s]
 to requested cart forces ``u`` (N,) [N], positive towards +z. The engine saturates them, in one place for
-every path (:func:`fipwc_cli.transition.saturate_scalar`, in :mod:`fipwc_cli.sim.kernel`):
+every path (:func:`fipwc_cli.transition.saturate_scalar`, in :mod:`fipwc_cli.kernel`):
 ``F = clip(u, −F_max, F_max)``, a step saturated when ``|u| ≥ F_max``; with no limit (``F_max = None``,
 ``sim=unbounded``) ``F = u``.
 

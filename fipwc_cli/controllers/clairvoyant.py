@@ -13,7 +13,7 @@ add after each step (the same coefficients and initial value as the engine's ker
 **Planning** (in :meth:`~ClairvoyantController.reset`, before the chunk's first step). For each law of
 ``warm_start`` (``nonlinear``: the shipped conf/controller/nonlinear.yaml law; ``adaptive``: controller=adaptive
 with its schema's defaults), every run is first rolled out under that causal law on the engine's own kernel
-(:class:`fipwc_cli.sim.kernel.Chunk`: the law's reward in a study, bit for bit), then the whole-episode OCP of
+(:class:`fipwc_cli.kernel.Chunk`: the law's reward in a study, bit for bit), then the whole-episode OCP of
 :mod:`fipwc_cli.controllers.clairvoyant_ocp` is solved from that trajectory. Each solution's forces are replayed on
 the kernel, and per run the candidate with the best REPLAYED reward is kept, the warm starts' own forces among them
 (so the bound is never below its warm start). A run none of whose solves succeeded (IPOPT did not report success,
@@ -196,7 +196,7 @@ def roll(sc, p, oxi: np.ndarray, law: Controller | None = None, forces: np.ndarr
     """Runs on the engine's kernel under a causal ``law`` (reset here) or open loop under ``forces`` (n, S) [N]:
     ``(applied forces (n, S), states after each step (n, S, 6), reward (n,))``, the states as the engine holds
     them (a diverged run frozen)."""
-    from fipwc_cli.sim.kernel import Chunk
+    from fipwc_cli.kernel import Chunk
 
     ch = Chunk(sc, p, oxi)
     n, S = oxi.shape[0], oxi.shape[1]

@@ -1,7 +1,7 @@
 """The batch rollout engine: every run of a chunk advanced together as (N, 6) arrays.
 
 It uses :func:`fipwc_cli.transition.step_scalar` (the same step as the Gymnasium
-env) through the kernels of :mod:`fipwc_cli.sim.kernel`, and per-run random streams
+env) through the kernels of :mod:`fipwc_cli.kernel`, and per-run random streams
 (:func:`fipwc_cli.disturbances.draw_runs`), so run ``i`` gives the same result whatever chunk it is
 in and whichever controller is tested (common random numbers).
 
@@ -58,12 +58,12 @@ def rollout(controller: Controller, sc: Scenario, seed: int, runs: np.ndarray, r
     The hooks of the controller contract (:mod:`fipwc_cli.controllers.base`) are called in its order:
     ``bind_plant(p)`` with the chunk's drawn plants, ``bind_disturbance(xi)`` with its OU normals; a linear law
     (``kernel_gains`` not None: zero, PD, LQR) runs the whole chunk in the fused kernel
-    (:meth:`fipwc_cli.sim.kernel.Chunk.run_linear`; ``fused=False`` forces the step-by-step path, the
+    (:meth:`fipwc_cli.kernel.Chunk.run_linear`; ``fused=False`` forces the step-by-step path, the
     benchmark's baseline, with the same bits, tested); any other controller is
     ``reset(n)`` and then called once per step with the states (N, 6); ``run_stats()`` gives the per-run
     ``solver_failures``.
     """
-    from fipwc_cli.sim.kernel import Chunk
+    from fipwc_cli.kernel import Chunk
 
     runs = np.asarray(runs, dtype=np.int64)
     steps, dt = sc.sim.steps, sc.sim.dt

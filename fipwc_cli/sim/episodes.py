@@ -1,7 +1,7 @@
 r"""Episodes over the engine's chunk: N rows, each running one episode after another.
 
 This is what the Gymnasium env (N = 1), the Gymnasium vector env and SB3's training ``VecEnv`` are views of.
-Each simulation step goes through :meth:`fipwc_cli.sim.kernel.Chunk.advance`, the same kernel as
+Each simulation step goes through :meth:`fipwc_cli.kernel.Chunk.advance`, the same kernel as
 ``fipwc mc``'s per-step path, so every env follows the same decision step:
 
 1. force: ``u = a · action_scale`` [N] for a normalised action ``a`` (or a residual map's ``u``), then
@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from fipwc_cli.disturbances import draw_runs
-from fipwc_cli.sim.kernel import Chunk
+from fipwc_cli.kernel import Chunk
 from fipwc_cli.sim.scenario import Scenario, variant
 
 
