@@ -5,7 +5,7 @@ Its folder is ``<mc.studies_dir>/<controller>-<scenario>-<hash12>``, so re-runni
 same folder: ``--resume`` continues it, and ``compare`` reuses it. Chunk size, worker count and resumption
 never change a number (common random numbers keyed by (seed, run)).
 
-Integrity (README "Robustness"): one process writes a study at a time (a lock, :mod:`fipwc_cli.results.lock`;
+Integrity (docs/reliability.md): one process writes a study at a time (a lock, :mod:`fipwc_cli.results.lock`;
 a second writer waits). What a resume or a reuse may use is decided by :mod:`fipwc_cli.results.resume` from the
 study's ``_manifest.json``; a damaged stored study is rebuilt from its verified parts, saying so. Chunks run in
 this process or in worker processes (:mod:`fipwc_cli.workers`); a first Ctrl-C stops after the running chunks.
@@ -45,7 +45,7 @@ def spec_from_cfg(cfg: DictConfig) -> StudySpec:
     root = Path(cfg.mc.studies_dir)
     if cfg.mc.get("reuse_any_label", True) and not (root / sid).exists() and root.is_dir():
         # The label leads the folder's name but changes no number: the same identity stored under another
-        # label is that study (issue 24), not a second copy. compare turns this off: its rows are its labels.
+        # label is that study, not a second copy. compare turns this off: its rows are its labels.
         same = sorted(d for d in root.glob(f"*{tail}") if (d / manifest.MANIFEST).is_file())
         if same:
             sid, ctrl = same[0].name, same[0].name[:-len(tail)]

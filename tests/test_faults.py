@@ -1,4 +1,4 @@
-"""Fault injection on studies (issue 23): kills at chosen moments, resumes with another chunk size, damaged and
+"""Fault injection on studies: kills at chosen moments, resumes with another chunk size, damaged and
 foreign files, garbage metadata, two writers. Every survivor must equal the uninterrupted study bit for bit;
 every failure must be one line naming the file. Tiny studies (20 runs of 0.2 s) keep the module cheap.
 """

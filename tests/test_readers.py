@@ -1,4 +1,4 @@
-"""A study folder read as a dataset by DuckDB and polars: each run once (issue 24, point 3)."""
+"""A study folder read as a dataset by DuckDB and polars: each run once."""
 
 import os
 

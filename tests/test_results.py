@@ -142,7 +142,7 @@ def test_policy_study_identity_follows_the_model_content(tmp_path):
 
 
 def test_evaluate_shipped_and_mc_preset_are_one_study(tmp_path):
-    """Issue 12, point 6: `fipwc evaluate shipped:ddpg` (controller=policy, no label) and `fipwc mc -c ddpg`
+    """`fipwc evaluate shipped:ddpg` (controller=policy, no label) and `fipwc mc -c ddpg`
     (the preset, labelled ddpg) apply the same file, so they get the same study id and share a folder."""
     ev = spec_from_cfg(cfg_for(tmp_path, "controller=policy", "controller.path='shipped:ddpg'"))
     mc = spec_from_cfg(cfg_for(tmp_path, "controller=ddpg"))
@@ -152,7 +152,7 @@ def test_evaluate_shipped_and_mc_preset_are_one_study(tmp_path):
 
 
 def test_a_complete_stored_study_is_reused_and_says_so(tmp_path, caplog):
-    """Issue 12, point 8: an identical rerun reuses the complete study (keyed by content hash) with a line
+    """An identical rerun reuses the complete study (keyed by content hash) with a line
     saying so, and --rerun (mc.rerun=true) recomputes it."""
     import logging
 
@@ -197,7 +197,7 @@ def test_an_unfinished_study_run_again_says_resume_would_continue_it(tmp_path, c
 
 
 def test_a_label_never_splits_one_study_in_two(tmp_path):
-    """Issue 24: `controller.label=X` on a stored study's identity uses that study (no recompute, no second
+    """`controller.label=X` on a stored study's identity uses that study (no recompute, no second
     copy); mc.reuse_any_label=false (what compare sets, whose rows are its labels) keeps the labels apart."""
     d = run_study(cfg_for(tmp_path))
     stamp = (d / "results.parquet").stat().st_mtime_ns

@@ -1,7 +1,8 @@
-"""Workers and threads do not change a number (issue 13, item 4).
+"""Workers and threads do not change a number.
 
 * ``mc.workers=2`` (two spawned worker processes) and ``mc.workers=1`` (in process) write identical Parquet
-  rows, part by part, and identical summaries (the README: "results do not depend on it").
+  rows, part by part, and identical summaries (docs/reliability.md: results do not depend on chunk size,
+  workers or resumption).
 * The numba parallel step kernel equals the serial one bit for bit on ≥ 512 runs with 2 threads, and
   the engine's per-step kernel (parallel for such batches when a core is free) gives the same bits with 1 thread.
 """

@@ -17,7 +17,7 @@ def bootstrap_mean_ci(x: np.ndarray, resamples: int, seed: int = 0, level: float
     The same procedure as ``scipy.stats.bootstrap(method="percentile")`` with the same generator calls
     (``resamples`` index rows drawn at once), which a test checks to round-off. Written out because
     scipy's generic version (and importing scipy.stats) was a large share of a whole ``fipwc mc`` command
-    (README "Benchmarks").
+    (docs/benchmarks.md).
     """
     x = np.asarray(x, dtype=float)
     if resamples <= 0 or len(x) < 2 or np.all(x == x[0]):

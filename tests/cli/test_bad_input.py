@@ -1,5 +1,5 @@
 """The bad-input matrix: every case gives one line naming the value and the fix, no traceback,
-exit code 2 (the README's promise for bad input), and no new files."""
+exit code 2 (the promise of docs/reliability.md for bad input), and no new files."""
 
 import os
 import re

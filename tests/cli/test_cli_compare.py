@@ -137,7 +137,7 @@ def test_studies_folder_inside_the_report_folder(tmp_path):
 
 
 def test_compare_has_the_adaptive_row_the_stability_split_and_the_estimates_figure(cli):
-    """Issue 21: the adaptive law is a classical row of Table 1, every row is split by open-loop-stable and
+    """The adaptive law is a classical row of Table 1, every row is split by open-loop-stable and
     -unstable draws, and the report shows the parameter estimates of a representative unstable run."""
     r = cli("compare", "--runs", "30", "--controllers", "nonlinear,adaptive", "--no-progress", "sim.duration=0.3",
             "mc.bootstrap=10", "threads=1")
@@ -156,7 +156,7 @@ def test_compare_has_the_adaptive_row_the_stability_split_and_the_estimates_figu
 
 @pytest.mark.slow  # about 60 s: two ES trainings and a comparison of four policies (tests/test_seeds.py is fast)
 def test_compare_aggregates_a_learned_method_over_its_training_seeds(tmp_path):
-    """Issue 25: `compare --seeds es=GLOB` scores every seed's policy on the same runs and writes seeds.{md,csv}
+    """`compare --seeds es=GLOB` scores every seed's policy on the same runs and writes seeds.{md,csv}
     (IQM with a bootstrap CI, worst and best seed, share beating PD, probability of improvement) and the
     performance profile; the seeds are not rows of Table 1."""
     from fipwc_cli.train.run import train
