@@ -287,4 +287,6 @@ def test_help_lists_come_from_the_registry_and_conf():
 
 def test_an_unknown_preset_lists_presets_not_internal_schemas(workdir, monkeypatch, capsys):
     code, _, err = in_process_runner(monkeypatch, capsys)(["mc", "--controller", "bogus"], workdir)
-    assert code == 2 and "choose one of adaptive, best, ddpg" in err and "_schema" not in err, err
+    from fipwc_cli.cli_options import presets
+
+    assert code == 2 and f"choose one of {', '.join(presets('controller'))}" in err and "_schema" not in err, err

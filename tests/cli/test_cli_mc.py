@@ -21,8 +21,9 @@ def test_help_lists_commands_and_groups_without_importing_torch():
     env = {**os.environ, "COLUMNS": "200"}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=env)
     assert out.returncode == 0, out.stderr
-    groups = ("controller: adaptive, best, ddpg, lqr, memory, mpc, mpc_hybrid, mpc_oracle, nonlinear, pd, "
-              "pd_paper_fit, pd_textbook, pd_tuned, policy, zero")
+    from fipwc_cli.cli_options import presets
+
+    groups = "controller: " + ", ".join(presets("controller"))  # every shipped preset, listed from conf/
     for word in ("mc", "simulate", "disturbance: no_zdot, none, paper", groups):
         assert word in out.stdout
 

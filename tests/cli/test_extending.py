@@ -49,16 +49,18 @@ def build(conf, sc):
     return CartBrake(conf.get("gain", 1.0), conf.get("hold", 1000))
 '''
 
-IMPORT_LINE = "from fipwc_cli.controllers import adaptive, linear, mpc, nonlinear, policy"
+IMPORT_PREFIX = "from fipwc_cli.controllers import "
 ENTRY_ANCHOR = '    ControllerKind("policy", '
-# The two lines a developer writes in registry.py: the import, and the entry (memory=True: it keeps state per run).
-NEW_IMPORT = "from fipwc_cli.controllers import adaptive, linear, mpc, nonlinear, policy, toy_law"
+# The two lines a developer writes in registry.py: the module in the import, and the entry (memory=True: it keeps
+# state per run).
 NEW_ENTRY = ('    ControllerKind("cart_brake", toy_law.CartBrakeConf, toy_law.build, title="Cart brake", memory=True),')
 
 
 def patched_registry() -> str:
     src = (REPO / "fipwc_cli" / "controllers" / "registry.py").read_text()
-    assert src.count(IMPORT_LINE + "\n") == 1 and src.count(ENTRY_ANCHOR) == 1, "registry.py changed shape"
+    imports = [ln for ln in src.splitlines() if ln.startswith(IMPORT_PREFIX)]
+    assert len(imports) == 1 and src.count(ENTRY_ANCHOR) == 1, "registry.py changed shape"
+    IMPORT_LINE, NEW_IMPORT = imports[0], imports[0] + ", toy_law"
     out = src.replace(IMPORT_LINE + "\n", NEW_IMPORT + "\n").replace(ENTRY_ANCHOR, NEW_ENTRY + "\n" + ENTRY_ANCHOR)
     import difflib
 
