@@ -83,6 +83,7 @@ plugins:
 nav:
   - Home: index.md
   - Getting started: getting-started.md
+  - "Tutorial: fipwc from Python": tutorials/quickstart.md
   - Concepts:
       - The model: concepts/model.md
       - Disturbances and uncertainty: concepts/disturbances.md

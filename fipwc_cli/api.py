@@ -3,7 +3,7 @@
     import fipwc_cli
 
     study = fipwc_cli.run_study(controller="pd", runs=10_000, seed=0, overrides=["disturbance=no_zdot"])
-    study.results["reward"].mean(), study.summary["reward"]["ci95"], study.path
+    study.results["reward"].mean(), study.summary["reward"]["ci95_low"], study.path
     traj = fipwc_cli.simulate(controller="lqr", run=3)          # one episode's trajectory (a DataFrame)
     ctrl = fipwc_cli.load_controller("shipped:ddpg")            # any controller, as the engine calls it
     env = fipwc_cli.make_env(disturbance="no_zdot")             # the Gymnasium env of a scenario

@@ -1,0 +1,59 @@
+"""The clairvoyant bound against the causal rows, term by term, on the same runs.
+
+For runs 0..N-1 of study seed 0 in each scenario, every controller's episode is recorded and its cost split by
+the reward's terms: ``cost_i = Σ_k dt · w_i · x_{k+1,i}²`` for the six states (post-disturbance, raw angles, as
+the engine scores) and ``Σ_k dt · 0.1 · F_k²`` for the force, over the steps the run is alive (a diverged run's
+last step scores the diverged reward, reported as its own column). Prints a markdown table per scenario.
+
+    python docs/experiments/clairvoyant_terms.py --runs 50 > docs/experiments/clairvoyant_terms.log
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from fipwc_cli.builders import controller_from_cfg, scenario_from_cfg
+from fipwc_cli.sim.batch import rollout
+from fipwc_cli.validate import compose
+
+TERMS = ("z", "ż", "φ", "φ̇", "θ", "θ̇")
+
+
+def terms(controller: str, scenario: str, runs: np.ndarray) -> dict[str, float]:
+    cfg = compose([f"controller={controller}", f"disturbance={scenario}", "seed=0"])
+    sc = scenario_from_cfg(cfg)
+    res = rollout(controller_from_cfg(cfg, sc), sc, 0, runs, record=True)
+    tr = res.trajectory
+    alive = tr["alive"]  # (N, steps): the run was alive at the start of step k
+    x, F, dt = tr["x"][:, 1:], tr["force"], sc.sim.dt
+    w = np.asarray(sc.reward.weights)
+    out = {t: float((dt * w[i] * x[..., i] ** 2 * alive).sum(1).mean()) for i, t in enumerate(TERMS)}
+    out["F"] = float((dt * sc.reward.force_weight * F ** 2 * alive).sum(1).mean())
+    out["total"] = float(-res.reward.mean())
+    out["diverged"] = int(res.diverged.sum())
+    out["rms F"] = float(res.rms_force.mean())
+    out["saturated %"] = float(100 * res.saturated_frac.mean())
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--runs", type=int, default=50)
+    ap.add_argument("--controllers", default="nonlinear,adaptive,clairvoyant")
+    a = ap.parse_args()
+    runs = np.arange(a.runs)
+    for scen in ("paper", "no_zdot"):
+        rows = {c: terms(c, scen, runs) for c in a.controllers.split(",")}
+        cols = [*TERMS, "F", "total", "rms F", "saturated %", "diverged"]
+        print(f"\n### {scen}: mean cost per run by term, runs 0-{a.runs - 1} of seed 0\n")
+        print("| controller | " + " | ".join(cols) + " |")
+        print("|---|" + "---:|" * len(cols))
+        for c, r in rows.items():
+            print(f"| {c} | " + " | ".join(f"{r[k]:.4g}" if isinstance(r[k], float) else str(r[k]) for k in cols)
+                  + " |")
+
+
+if __name__ == "__main__":
+    main()
