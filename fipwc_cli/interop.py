@@ -67,3 +67,12 @@ class PolicyInputs(gym.Wrapper):
         u = float(self.policy.action_map(x, a)[0])
         _, r, term, trunc, info = self.env.unwrapped.step_force(u)
         return self._inputs(), r, term, trunc, info
+
+
+def zoo_hyperparams(algo: str = "td3") -> Path:
+    """The rl-zoo3 hyperparameter file fipwc ships for ``fipwc/FIPWC-v0`` (``--conf-file``), per algorithm."""
+    p = Path(__file__).with_name("hyperparams") / f"{algo}.yml"
+    if not p.is_file():
+        have = sorted(f.stem for f in p.parent.glob("*.yml"))
+        raise FileNotFoundError(f"no rl-zoo3 hyperparameters for {algo!r}; fipwc ships {have}")
+    return p

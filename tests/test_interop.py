@@ -66,3 +66,32 @@ def test_the_env_id_with_the_package_prefix_needs_no_prior_import():
             "print(o.shape)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and r.stdout.strip() == "(6,)", r.stderr
+
+
+@pytest.mark.slow
+def test_rl_zoo3_trains_on_the_shipped_hyperparameters_and_fipwc_evaluates_the_run(tmp_path, in_process):
+    """The documented command, as written: rl-zoo3 finds the env through --gym-packages and trains TD3 on the
+    shipped hyperparameter file (300 steps here); `fipwc evaluate` scores the run folder with its VecNormalize."""
+    pytest.importorskip("rl_zoo3")
+    from fipwc_cli.interop import zoo_hyperparams
+
+    r = subprocess.run([sys.executable, "-m", "rl_zoo3.train", "--algo", "td3", "--env", "fipwc/FIPWC-v0",
+                        "--gym-packages", "fipwc_cli", "--conf-file", str(zoo_hyperparams("td3")), "-n", "300",
+                        "--eval-freq", "-1", "--hyperparams", "learning_starts:100"],
+                       cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    run = tmp_path / "logs" / "td3" / "fipwc-FIPWC-v0_1"
+    assert (run / "fipwc-FIPWC-v0" / "vecnormalize.pkl").is_file()
+    code, out, err = in_process("evaluate", str(run), "--runs", "3", "--no-progress", "threads=1")
+    assert code == 0 and "Applying the frozen observation normalisation" in out + err, err
+
+
+def test_the_zoo_hyperparameter_file_ships_for_the_env():
+    import yaml
+
+    from fipwc_cli.interop import zoo_hyperparams
+
+    conf = yaml.safe_load(zoo_hyperparams("td3").read_text())
+    assert set(conf) == {"fipwc/FIPWC-v0"} and conf["fipwc/FIPWC-v0"]["policy"] == "MlpPolicy"
+    with pytest.raises(FileNotFoundError, match="fipwc ships \\['td3'\\]"):
+        zoo_hyperparams("ppo")
