@@ -118,7 +118,38 @@ def table1(results: pd.DataFrame, resamples: int = 2000) -> pd.DataFrame:
             "Unstable draws": split.get("unstable", {}).get("runs", 0),
         })
     rows.sort(key=lambda r: _order_key(r["controller"], r["scenario"], law[r["controller"]]))
-    return pd.DataFrame(rows)
+    return _with_bound_gaps(pd.DataFrame(rows), results, law)
+
+
+BOUND = "clairvoyant"
+"""The controller kind whose study is each scenario's bound (an oracle that knows the plant and the future)."""
+
+
+def _with_bound_gaps(t: pd.DataFrame, results: pd.DataFrame, law: dict[str, str]) -> pd.DataFrame:
+    """Where a scenario has a clairvoyant bound study: each row's paired gap to it on the runs both hold,
+    ``mean(row − bound)`` (negative: below the bound), and the share of the bound's gain over the nonlinear law
+    the row captures, ``(row − nonlinear) / (bound − nonlinear)`` on those runs. NaN without a bound."""
+    gaps, shares = [], []
+    for _, r in t.iterrows():
+        g = results[results["scenario"] == r["scenario"]]
+        wide = g.pivot(index="run", columns="controller", values="reward")
+        bound = [c for c in wide.columns if law[c] == BOUND]
+        base = [c for c in wide.columns if c == "nonlinear" or (law[c] == "nonlinear" and c == law[c])]
+        if not bound:
+            gaps.append(np.nan)
+            shares.append(np.nan)
+            continue
+        both = wide[list(dict.fromkeys([r["controller"], bound[0], *base[:1]]))].dropna()
+        gap = float((both[r["controller"]] - both[bound[0]]).mean())
+        gaps.append(gap)
+        if base:
+            den = float((both[bound[0]] - both[base[0]]).mean())
+            shares.append(float((both[r["controller"]] - both[base[0]]).mean()) / den if den else np.nan)
+        else:
+            shares.append(np.nan)
+    if not np.isfinite(gaps).any():
+        return t
+    return t.assign(**{"Gap to bound": gaps, "Share of the bound's gain": shares})
 
 
 def paired(results: pd.DataFrame, resamples: int = 2000) -> pd.DataFrame:
@@ -156,9 +187,13 @@ TABLE1_SHOWN = ["Control System", "Average", "Standard Deviation", "Paper Averag
 
 
 def table1_display(t: pd.DataFrame) -> pd.DataFrame:
-    """Formatted strings, as in the Markdown and terminal tables."""
+    """Formatted strings, as in the Markdown and terminal tables (with the bound's columns when it is there)."""
     out = pd.DataFrame({c: t[c].map(_fmt) for c in TABLE1_SHOWN[:-1]})
     out["95% CI of mean"] = [f"[{_fmt(a)}, {_fmt(b)}]" for a, b in zip(t["CI95 low"], t["CI95 high"], strict=True)]
+    if "Gap to bound" in t.columns:
+        out["Gap to bound (paired)"] = t["Gap to bound"].map(_fmt)
+        out["Share of the bound's gain"] = t["Share of the bound's gain"].map(
+            lambda v: "" if not np.isfinite(v) else f"{100 * v:.1f}%")
     return out
 
 
