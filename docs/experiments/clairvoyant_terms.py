@@ -19,10 +19,13 @@ from fipwc_cli.sim.batch import rollout
 from fipwc_cli.validate import compose
 
 TERMS = ("z", "ż", "φ", "φ̇", "θ", "θ̇")
+# The bound studies' warm starts: the nonlinear law with d_ż, the adaptive law (the best causal row) without it.
+BOUND_OVERRIDES = {"no_zdot": ["controller.warm_start=[adaptive]"]}
 
 
 def terms(controller: str, scenario: str, runs: np.ndarray) -> dict[str, float]:
-    cfg = compose([f"controller={controller}", f"disturbance={scenario}", "seed=0"])
+    extra = BOUND_OVERRIDES.get(scenario, []) if controller == "clairvoyant" else []
+    cfg = compose([f"controller={controller}", f"disturbance={scenario}", "seed=0", *extra])
     sc = scenario_from_cfg(cfg)
     res = rollout(controller_from_cfg(cfg, sc), sc, 0, runs, record=True)
     tr = res.trajectory
