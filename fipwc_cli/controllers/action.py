@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from fipwc_cli.controllers.base import Hooks
+from fipwc_cli.controllers.base import ForwardsHooks, Hooks
 from fipwc_cli.transition import action_to_force
 
 
@@ -65,7 +65,7 @@ class PlainMap(Hooks):
         return action_to_force(a, self.scale)
 
 
-class ResidualMap(Hooks):
+class ResidualMap(ForwardsHooks):
     """``u = base(x) + scale · clip(a, −1, 1)`` [N], forwarding every hook of the controller contract
     (:mod:`fipwc_cli.controllers.base`) to its base law: a policy on a law with memory (the adaptive filter, an
     MPC's plans) has that memory, reset with every chunk of runs, bound to an oracle's plant, counted in
@@ -73,28 +73,7 @@ class ResidualMap(Hooks):
 
     def __init__(self, base, scale: float) -> None:
         self.base, self.scale = base, float(scale)
-
-    @property
-    def kernel_gains(self):
-        return None  # the policy's correction is not linear in x
-
-    def bind_plant(self, p) -> None:
-        self.base.bind_plant(p)
-
-    def bind_disturbance(self, xi: np.ndarray) -> None:
-        self.base.bind_disturbance(xi)
-
-    def reset(self, n: int) -> None:
-        self.base.reset(n)
-
-    def applied(self, u: np.ndarray) -> None:
-        self.base.applied(u)
-
-    def run_stats(self) -> dict[str, np.ndarray]:
-        return self.base.run_stats()
-
-    def estimates(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        return self.base.estimates()
+        self.hook_target = base
 
     def __call__(self, x: np.ndarray, a: np.ndarray) -> np.ndarray:
         u = self.base(x) + self.scale * np.clip(a, -1.0, 1.0)

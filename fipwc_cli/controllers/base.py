@@ -69,6 +69,32 @@ class Hooks:
         return {}
 
 
+class ForwardsHooks(Hooks):
+    """Every hook (but ``kernel_gains``: a wrapper is never linear in x) passed on to :attr:`hook_target`, the
+    law or force map this object wraps: a residual map forwards to its base law, a policy to its action map, so
+    the law at the bottom sees the plant, the disturbance, the resets and the force really requested."""
+
+    hook_target: Hooks
+
+    def bind_plant(self, p) -> None:
+        self.hook_target.bind_plant(p)
+
+    def bind_disturbance(self, xi: np.ndarray) -> None:
+        self.hook_target.bind_disturbance(xi)
+
+    def reset(self, n: int) -> None:
+        self.hook_target.reset(n)
+
+    def applied(self, u: np.ndarray) -> None:
+        self.hook_target.applied(u)
+
+    def run_stats(self) -> dict[str, np.ndarray]:
+        return self.hook_target.run_stats()
+
+    def estimates(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        return self.hook_target.estimates()
+
+
 class Controller(Hooks):
     """A control law ``u = controller(x)``: states (N, 6) → requested forces (N,) [N] (module docstring)."""
 

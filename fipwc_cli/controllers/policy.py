@@ -37,7 +37,7 @@ from fipwc_cli import policy_inputs as feats
 from fipwc_cli.algorithms import ACTOR_LOADERS
 from fipwc_cli.controllers import zoo
 from fipwc_cli.controllers.action import ActionMap, PlainMap
-from fipwc_cli.controllers.base import Controller
+from fipwc_cli.controllers.base import Controller, ForwardsHooks
 from fipwc_cli.errors import ControllerError, PolicyError
 from fipwc_cli.model.params import DEFAULT_ACTION_SCALE
 from fipwc_cli.transition import observe
@@ -174,7 +174,7 @@ def _build_map(amap: ActionMap, sim, build_base, source: str):
         raise PolicyError(f"{source or 'the model'}: its base law is invalid ({e})") from None
 
 
-class PolicyController(Controller):
+class PolicyController(ForwardsHooks, Controller):
     """``u = ActionMap(x, a)`` for a torch actor ``a`` (inputs (N, d) float32 → actions (N, 1) in [−1, 1]).
 
     An MLP actor up to :data:`~fipwc_cli.controllers.mlp.MAX_WIDTH` units wide is evaluated in numpy with
@@ -250,25 +250,13 @@ class PolicyController(Controller):
         """``u(x (N, 6), a (N,)) → (N,)`` [N]: the map from the policy's action to the requested force."""
         return self._u
 
-    # The contract's hooks reach the action map: a residual's base law (its memory, plant and counts).
-    def bind_plant(self, p) -> None:
-        self._u.bind_plant(p)
-
-    def bind_disturbance(self, xi: np.ndarray) -> None:
-        self._u.bind_disturbance(xi)
+    @property
+    def hook_target(self):
+        return self._u  # the contract's hooks reach the action map: a residual's base law
 
     def reset(self, n: int) -> None:
         self.history.reset(n)
-        self._u.reset(n)
-
-    def applied(self, u: np.ndarray) -> None:
-        self._u.applied(u)
-
-    def run_stats(self) -> dict[str, np.ndarray]:
-        return self._u.run_stats()
-
-    def estimates(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        return self._u.estimates()
+        super().reset(n)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         a = self.actions(self.inputs(x))

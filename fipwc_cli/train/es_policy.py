@@ -12,7 +12,7 @@ import numpy as np
 from omegaconf import DictConfig
 
 from fipwc_cli import policy_inputs as feats
-from fipwc_cli.controllers.base import Controller
+from fipwc_cli.controllers.base import Controller, ForwardsHooks
 from fipwc_cli.controllers.mlp import MLP
 from fipwc_cli.sim.scenario import Scenario
 
@@ -50,7 +50,7 @@ def unflatten(theta: np.ndarray, shapes) -> list[tuple[np.ndarray, np.ndarray]]:
     return out
 
 
-class PopulationMLP(Controller):
+class PopulationMLP(ForwardsHooks, Controller):
     """Batch controller for C candidates × R runs (rows ``c·R + r``), each candidate with its own weights."""
 
     def __init__(self, thetas: np.ndarray, shapes, act: str, features, u_map, steps: int, runs: int) -> None:
@@ -60,22 +60,13 @@ class PopulationMLP(Controller):
         self.u_map = u_map
         self.name = "es-population"
 
-    # The contract's hooks reach the action map: a residual's base law (its memory, plant and counts).
-    def bind_plant(self, p) -> None:
-        self.u_map.bind_plant(p)
-
-    def bind_disturbance(self, xi: np.ndarray) -> None:
-        self.u_map.bind_disturbance(xi)
+    @property
+    def hook_target(self):
+        return self.u_map  # the contract's hooks reach the action map: a residual's base law
 
     def reset(self, n: int) -> None:
         self.history.reset(n)
-        self.u_map.reset(n)
-
-    def applied(self, u: np.ndarray) -> None:
-        self.u_map.applied(u)
-
-    def run_stats(self) -> dict[str, np.ndarray]:
-        return self.u_map.run_stats()
+        super().reset(n)
 
     def actions(self, f: np.ndarray) -> np.ndarray:
         return self.mlp.forward(f)
