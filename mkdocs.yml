@@ -96,6 +96,7 @@ nav:
       - Adaptive control: controllers/adaptive.md
       - MPC: controllers/mpc.md
       - Trained policies: controllers/policies.md
+      - The clairvoyant bound (oracle): controllers/clairvoyant.md
   - Training: training.md
   - Tuning: tuning.md
   - Reproducing the paper:
@@ -108,7 +109,8 @@ nav:
   - Results and statistics: results.md
   - Experiments:
       - experiments/index.md
-      - MPC and the d_ż floor: experiments/mpc_floor.md
+      - "The clairvoyant bound: the d_ż floor is not one": experiments/clairvoyant_bound.md
+      - MPC and the d_ż drift: experiments/mpc_floor.md
       - MPC report, 200 runs: results_mpc_200/README.md
       - "MPC report: Table 1": results_mpc_200/table1.md
       - "MPC report: paired differences": results_mpc_200/paired.md

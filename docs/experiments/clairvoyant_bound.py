@@ -27,7 +27,9 @@ def load(root: Path) -> dict[tuple[str, str], pd.DataFrame]:
     for d in sorted(p for p in root.iterdir() if (p / "results.parquet").is_file()):
         ident = json.loads((d / "_identity.json").read_text())
         df = store.read_results(d).sort_values("run").reset_index(drop=True)
-        out[(ident["controller"]["name"], str(df["scenario"].iloc[0]))] = df
+        # keyed by the study's label (ddpg, best, memory are all controller.name=policy), the bound by its kind
+        name = "clairvoyant" if ident["controller"]["name"] == "clairvoyant" else str(df["controller"].iloc[0])
+        out[(name, str(df["scenario"].iloc[0]))] = df
     return out
 
 
