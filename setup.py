@@ -10,7 +10,7 @@ setup(
     package_dir={"fipwc_cli.conf": "conf"},
     # A shipped policy is what `shipped:NAME` loads: its model file, with its README, resolved training config and
     # train_info.json as metadata. Learning curves, evaluation CSVs and training logs stay in the repository.
-    package_data={"fipwc_cli": ["py.typed", "hyperparams/*.yml", "policies/*/model.zip", "policies/*/README.md", "policies/*/config.yaml",
-                                "policies/*/train_info.json"],
+    package_data={"fipwc_cli": ["py.typed", "hyperparams/*.yml", "policies/*/model.zip", "policies/*/README.md",
+                                "policies/*/config.yaml", "policies/*/train_info.json"],
                   "fipwc_cli.conf": ["*.yaml", "**/*.yaml"]},
 )
