@@ -1,7 +1,9 @@
 """fipwc: robust control versus reinforcement learning on a flexible inverted pendulum on a cart.
 
 Importing the package registers the Gymnasium environment ``fipwc/FIPWC-v0`` (and its vector env, for
-``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``).
+``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``) unless it is registered already: an installed
+fipwc registers it whenever Gymnasium is imported, with no import of this package (``_fipwc_gymnasium``, run by the
+``fipwc-gymnasium.pth`` file the wheel puts in site-packages), with the same spec (tests/test_interop.py).
 Heavy dependencies (torch, stable-baselines3) are imported lazily by the modules that need them.
 
 The Python API (:mod:`fipwc_cli.api`): :func:`run_study`, :func:`simulate`, :func:`compare`,

@@ -1,5 +1,6 @@
 """The field's loops on fipwc: SB3's model.predict through fipwc_cli.interop.PolicyInputs reproduces `fipwc
-evaluate` run for run, and the env id works from a fresh interpreter with the package prefix."""
+evaluate` run for run, and the env id works from a fresh interpreter: with the package prefix anywhere, by its plain id
+through the hook that the installed .pth file runs (_fipwc_gymnasium; the installed wheel: tests/cli/test_wheel.py)."""
 
 from __future__ import annotations
 
@@ -10,8 +11,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import fipwc_cli  # noqa: F401
+import fipwc_cli
 from fipwc_cli.interop import PolicyInputs, model_file
+from tests.conftest import REPO
 
 RUNS, SEED = 20, 0
 
@@ -60,13 +62,46 @@ def test_the_wrapper_takes_the_envs_scenario():
 
 
 def test_the_env_id_with_the_package_prefix_needs_no_prior_import():
-    """Gymnasium 1.x has no plugin entry points (its registry loads none), so the plain id needs `import fipwc_cli`
-    first; `fipwc_cli:fipwc/FIPWC-v0` imports the package itself."""
+    """`fipwc_cli:fipwc/FIPWC-v0` imports the package itself, whether or not the .pth file's hook is installed."""
     code = ("import gymnasium as gym; e = gym.make('fipwc_cli:fipwc/FIPWC-v0'); o, _ = e.reset(seed=0); "
             "print(o.shape)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and r.stdout.strip() == "(6,)", r.stderr
 
+
+def test_the_hook_registers_the_same_spec_as_the_package():
+    """The .pth file's hook and `import fipwc_cli` register one spec: whichever comes first, the other keeps it."""
+    import _fipwc_gymnasium as hook
+
+    spec = gym.spec(hook.ENV_ID)
+    assert hook.ENV_ID == fipwc_cli.ENV_ID
+    assert {k: getattr(spec, k) for k in hook.SPEC} == hook.SPEC
+
+
+HOOK = f"import sys; sys.path.insert(0, {str(REPO)!r}); import _fipwc_gymnasium as h; "
+
+
+@pytest.mark.parametrize("code", [
+    # installed at start (as the .pth file does): registered when gymnasium is imported, fipwc_cli not imported
+    HOOK + "h.install(); import gymnasium as g; s = g.spec('fipwc/FIPWC-v0'); assert 'fipwc_cli' not in sys.modules; "
+           "assert h._Finder not in sys.meta_path; import fipwc_cli; assert g.registry['fipwc/FIPWC-v0'] is s",
+    # gymnasium imported before the hook: it registers at once
+    "import gymnasium as g; " + HOOK + "h.install(); assert 'fipwc/FIPWC-v0' in g.registry",
+    # `import fipwc_cli` first: the hook finds the id registered and leaves it
+    HOOK + "h.install(); import fipwc_cli, gymnasium as g; s = g.spec('fipwc/FIPWC-v0'); h.register(); "
+           "assert g.registry['fipwc/FIPWC-v0'] is s",
+])
+def test_the_hook_registers_once_and_imports_nothing_of_fipwc(code):
+    r = subprocess.run([sys.executable, "-W", "error", "-c", code], capture_output=True, text=True, timeout=120)
+    assert (r.returncode, r.stderr) == (0, ""), r.stderr
+
+
+def test_a_failing_registration_warns_and_leaves_the_gymnasium_import_alone():
+    code = (HOOK + "h.register = lambda: 1 / 0; h.install(); import gymnasium; "
+            "print('CartPole-v1' in gymnasium.registry, 'fipwc/FIPWC-v0' in gymnasium.registry)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and r.stdout.split() == ["True", "False"], r.stderr
+    assert "RuntimeWarning: fipwc could not register fipwc/FIPWC-v0 with Gymnasium (ZeroDivisionError" in r.stderr
 
 @pytest.mark.slow
 def test_rl_zoo3_trains_on_the_shipped_hyperparameters_and_fipwc_evaluates_the_run(tmp_path, in_process):
