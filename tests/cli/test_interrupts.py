@@ -7,6 +7,9 @@ import sys
 import time
 
 import pandas as pd
+import pytest
+
+from tests.conftest import run_cli
 
 STUDY = ["mc", "--runs", "60", "--chunk-size", "6", "sim.duration=4", "--no-progress"]
 
@@ -29,14 +32,17 @@ def _parts(cwd):
     return sorted((cwd / "outputs" / "studies").glob("*/_parts/part-*.parquet.part"))
 
 
-def _reference(cli):
-    r = cli(*STUDY, "mc.studies_dir=ref")
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The uninterrupted study, computed once for the module's two mc tests (one fipwc process fewer)."""
+    cwd = tmp_path_factory.mktemp("ref")
+    r = run_cli([*STUDY, "mc.studies_dir=ref"], cwd)
     assert r.returncode == 0, r.stderr
-    (d,) = list((cli.cwd / "ref").iterdir())
+    (d,) = list((cwd / "ref").iterdir())
     return pd.read_parquet(d / "results.parquet")
 
 
-def test_sigkill_then_resume_is_bit_identical(cli):
+def test_sigkill_then_resume_is_bit_identical(cli, reference):
     p = _popen(STUDY, cli.cwd)
     _wait_for(lambda: len(_parts(cli.cwd)) >= 2, p)
     p.send_signal(signal.SIGKILL)
@@ -49,11 +55,11 @@ def test_sigkill_then_resume_is_bit_identical(cli):
         assert len(pd.read_parquet(f)) == 6
     r = cli(*STUDY, "--resume")
     assert r.returncode == 0, r.stderr
-    pd.testing.assert_frame_equal(pd.read_parquet(d / "results.parquet"), _reference(cli), check_exact=True)
+    pd.testing.assert_frame_equal(pd.read_parquet(d / "results.parquet"), reference, check_exact=True)
     assert not list(d.rglob("*.tmp-*"))
 
 
-def test_sigint_stops_after_the_chunk_and_prints_the_resume_command(cli):
+def test_sigint_stops_after_the_chunk_and_prints_the_resume_command(cli, reference):
     p = _popen(STUDY, cli.cwd)
     _wait_for(lambda: len(_parts(cli.cwd)) >= 1, p)
     p.send_signal(signal.SIGINT)
@@ -66,11 +72,16 @@ def test_sigint_stops_after_the_chunk_and_prints_the_resume_command(cli):
     assert 1 <= len(_parts(cli.cwd)) < 10
     r = cli(*STUDY, "--resume")
     assert r.returncode == 0, r.stderr
-    pd.testing.assert_frame_equal(pd.read_parquet(d / "results.parquet"), _reference(cli), check_exact=True)
+    pd.testing.assert_frame_equal(pd.read_parquet(d / "results.parquet"), reference, check_exact=True)
+
+
+TRAIN_STEPS = 2000
 
 
 def test_sigint_in_training_saves_a_checkpoint_and_resume_continues(cli):
-    args = ["train", "agent.total_timesteps=20000", "agent.learning_starts=100", "agent.actor_layers=[8]",
+    # SIGINT comes about 100 steps in (the monitor's first lines); the resume runs the rest, so the total is kept
+    # small (2,000 steps: a few seconds) but far above where the signal lands.
+    args = ["train", f"agent.total_timesteps={TRAIN_STEPS}", "agent.learning_starts=100", "agent.actor_layers=[8]",
             "agent.critic_layers=[8]", "agent.batch_size=16", "agent.gradient_steps=1", "agent.actor_warmup=0",
             "train.n_envs=4", "train.eval_freq=100000", "train.eval_runs=2", "train.checkpoint_freq=100000",
             "sim.duration=0.5", "train.tensorboard=false", "--no-progress"]
@@ -85,7 +96,7 @@ def test_sigint_in_training_saves_a_checkpoint_and_resume_continues(cli):
     ckpts = list((run / "checkpoints").glob("ckpt_*"))  # one folder: model and replay buffer
     assert len(ckpts) == 1 and not (run / "model.zip").exists()
     steps = int(ckpts[0].name.split("_")[1])
-    assert 0 < steps < 20000
+    assert 0 < steps < TRAIN_STEPS
     r = cli(*args, "--resume")
     assert r.returncode == 0, r.stderr
     import json
