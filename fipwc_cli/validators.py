@@ -43,6 +43,15 @@ def integer(v: Any, key: str, *, example: Any, lo: int = 1, hi: int | None = Non
     return v
 
 
+def flag(v: Any, key: str, *, example: Any = "true", where: str = "controller",
+         error: type[Exception] = ControllerError) -> bool:
+    """``v`` if it is a boolean (YAML's true/false; not 0/1 nor a string)."""
+    name = f"{where}.{key}" if where else key
+    if not isinstance(v, bool):
+        raise error(f"{name} must be true or false, got {v!r}; e.g. {name}={example}")
+    return v
+
+
 def choice(v: Any, key: str, choices, *, where: str = "controller", error: type[Exception] = ControllerError):
     """``v`` if it is one of ``choices``."""
     name = f"{where}.{key}" if where else key

@@ -23,6 +23,7 @@ delta_max: null           # N: bound on that correction (base: nonlinear only); 
 warm_start: true          # start each solve from the last plan shifted; false: from a rollout of the nonlinear law
 solver: sqpmethod         # CasADi nlpsol plugin: sqpmethod (SQP with qrqp) or ipopt
 solver_options: {max_iter: 10}  # merged over the defaults of mpc.py SOLVER_DEFAULTS (e.g. {max_iter: 10}, or {ipopt.tol: 1e-8})
+jit: false                # true: the NLP's functions compiled to C (gcc, cached in ~/.cache/fipwc/mpc_jit or $FIPWC_JIT_CACHE): the same results bit for bit, faster solves, a one-off compile per problem (docs/benchmarks.md)
 max_solve_time: null      # s wall clock: slower solves are handed over (breaks bit-for-bit reproducibility); null: none
 drift_handover: 0.05      # m/s: once the inferred |y_ż| exceeds it, the nonlinear law for the rest of the run; null: never
 handover_params: null     # the handover law's 10 coefficients; null: conf/controller/nonlinear.yaml

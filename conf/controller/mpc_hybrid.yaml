@@ -21,6 +21,7 @@ delta_max: 5.0
 warm_start: true
 solver: sqpmethod
 solver_options: {max_iter: 10}
+jit: false
 max_solve_time: null
 drift_handover: null
 handover_params: null

@@ -24,7 +24,7 @@ from fipwc_cli.controllers.nonlinear import handover_law
 from fipwc_cli.errors import ControllerError
 from fipwc_cli.model.dynamics import plant_constants
 from fipwc_cli.model.params import UNCERTAIN
-from fipwc_cli.validators import choice, integer, number
+from fipwc_cli.validators import choice, flag, integer, number
 
 PLANTS = ("nominal", "adaptive", "true")
 MODELS = ("nonlinear", "linear")
@@ -40,6 +40,7 @@ SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {
                                     "error_on_fail": False}},
     "ipopt": {"print_time": False, "show_eval_warnings": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
               "ipopt.max_iter": 100, "ipopt.tol": 1e-6, "ipopt.warm_start_init_point": "yes"},
+    "fatrop": {"print_time": False, "show_eval_warnings": False, "fatrop": {"print_level": 0, "max_iter": 100}},
 }
 """Solver options merged under ``solver_options`` (one level deep for dict values such as ``qpsol_options``)."""
 
@@ -63,8 +64,9 @@ class MPCConf:
     base: str = "none"  # none | nonlinear (plan a correction on top of the nonlinear law)
     delta_max: float | None = None  # N; bound on that correction (base: nonlinear); null: none
     warm_start: bool = True
-    solver: str = "sqpmethod"  # sqpmethod | ipopt (any CasADi nlpsol plugin)
+    solver: str = "sqpmethod"  # sqpmethod | ipopt | fatrop (its stage order) | any CasADi nlpsol plugin
     solver_options: dict[str, Any] = field(default_factory=lambda: {"max_iter": 10})  # over SOLVER_DEFAULTS
+    jit: bool = False  # compile the NLP's functions to C (cached; the same bits, faster solves; mpc_jit.py)
     max_solve_time: float | None = None  # s; slower solves are handed over (null: no limit)
     drift_handover: float | None = 0.05  # m/s; once the inferred |y_ż| exceeds it, the law for the rest of the run
     handover_params: dict[str, float] | None = None  # null: conf/controller/nonlinear.yaml
@@ -229,9 +231,8 @@ def build_mpc(conf: dict[str, Any], sc) -> MPCController:
     plant = _plant(c)
     model, forecast, terminal, base = (choice(c[k], k, ch) for k, ch in (
         ("model", MODELS), ("forecast", FORECASTS), ("terminal", TERMINALS), ("base", BASES)))
-    if not isinstance(c["warm_start"], bool):
-        raise ControllerError(f"controller.warm_start must be true or false, got {c['warm_start']!r}; "
-                              f"e.g. controller.warm_start={str(_example('warm_start')).lower()}")
+    for key in ("warm_start", "jit"):
+        flag(c[key], key, example=str(_example(key)).lower())
     v = _numbers(c, base)
     solver, options = _solver(c)
     law = handover_law(c["handover_params"])
@@ -239,7 +240,8 @@ def build_mpc(conf: dict[str, Any], sc) -> MPCController:
     nominal = np.array([sc.plant.nominal_of(nm) for nm in UNCERTAIN])
     problem = _problem(sc, solver, options, nominal, horizon=horizon, hold=hold, forecast=forecast, model=model,
                        terminal=terminal, angle_limit=v["angle_limit"], angle_weight=v["angle_weight"],
-                       base_law=law if base == "nonlinear" else None, guess_law=law, delta_max=v["delta_max"])
+                       base_law=law if base == "nonlinear" else None, guess_law=law, delta_max=v["delta_max"],
+                       jit=c["jit"])
     return MPCController(problem=problem, plant=plant, nominal=nominal, sc=sc, law=law, replan=replan,
                          warm_start=c["warm_start"], max_solve_time=v["max_solve_time"], adaptive=adaptive,
                          drift=v["drift_handover"], name=str(c["label"] or c["name"]))

@@ -131,7 +131,7 @@ class MPCProblem:
 
     def __init__(self, *, pc, dt, weights, fw, horizon, hold, ou, forecast, F_max, model, terminal, S, angle_limit,
                  angle_weight, base_law: NonlinearLaw | None, guess_law: NonlinearLaw, solver, options,
-                 delta_max: float | None = None):
+                 delta_max: float | None = None, jit: bool = False):
         ca = casadi()
         self.ca = ca
         self.hold, self.nc, self.horizon = hold, horizon // hold, horizon
@@ -144,8 +144,33 @@ class MPCProblem:
         self.step = step_function(ca, pc, dt, model)
         self._prediction = None
         P = ca.SX.sym("P", NX + NP + NY + 1)
-        U = ca.SX.sym("U", self.nc)
-        X = ca.SX.sym("X", NX, self.nc)
+        self.nv = self.nc + NX * self.nc
+        self.staged = solver == "fatrop"  # fatrop's structure detection needs the stage order (_staged_nlp)
+        nlp, lbg, ubg, eq = (self._staged_nlp if self.staged else self._nlp)(P, terminal, S)
+        if self.staged:
+            options = {"structure_detection": "auto", "equality": eq, **options}
+        self.compiled = False  # jit: whether this build ran the C compiler (false: the cache had the library)
+        if jit:
+            from fipwc_cli.controllers.mpc_jit import compiled_solver
+
+            self.solver, self.compiled = compiled_solver(ca, "mpc", solver, nlp, options)
+        else:
+            self.solver = ca.nlpsol("mpc", solver, nlp, options)
+        self.guess = ca.Function("guess", [P], [self._guess(P)])
+        self._bounds(delta_max)
+        if self.staged:  # the same bounds in the stage order; x0 is free there (fixed by its constraint)
+            self.lbx_s = self._to_stage(self.lbx, np.full(NX, -np.inf))
+            self.ubx_s = self._to_stage(self.ubx, np.full(NX, np.inf))
+        self.lbg = np.asarray(lbg, dtype=float)
+        self.ubg = np.asarray(ubg, dtype=float)
+        self.ng = len(lbg)
+
+    # -- the transcription ---------------------------------------------------------------------------------
+    def _nlp(self, P, terminal, S):
+        """The NLP in the runtime's order, ``w = [U, vec(X)]``; per interval the force limits of its steps
+        (hybrid with F_max), then its shooting gap: ``(nlp, lbg, ubg, equality)``."""
+        ca, F_max = self.ca, self.F_max
+        U, X = ca.SX.sym("U", self.nc), ca.SX.sym("X", NX, self.nc)
         J, g, lbg, ubg = 0, [], [], []
         for i, interval in enumerate(self._intervals(P, U, X)):
             for xi, F in interval:
@@ -158,16 +183,39 @@ class MPCProblem:
             lbg += [0.0] * NX
             ubg += [0.0] * NX
         J = self._add_terminal_cost(J, terminal, S, X[:, self.nc - 1], P[-1])
-        self.nv = self.nc + NX * self.nc
         nlp = {"x": ca.vertcat(U, ca.vec(X)), "p": P, "f": J, "g": ca.vertcat(*g)}
-        self.solver = ca.nlpsol("mpc", solver, nlp, options)
-        self.guess = ca.Function("guess", [P], [self._guess(P)])
-        self._bounds(delta_max)
-        self.lbg = np.asarray(lbg, dtype=float)
-        self.ubg = np.asarray(ubg, dtype=float)
-        self.ng = len(lbg)
+        return nlp, lbg, ubg, [lo == hi for lo, hi in zip(lbg, ubg, strict=True)]
 
-    # -- the transcription ---------------------------------------------------------------------------------
+    def _staged_nlp(self, P, terminal, S):
+        """The same NLP in the stage order of fatrop's ``structure_detection: auto``: ``v = [x0, u0, x1, u1, ...,
+        x_nc]`` with x0 a variable; per stage its gap ``x_{i+1} − end`` first, then (stage 0) ``x0 − P[:6] = 0``,
+        then the stage's force limits; the cost summed in the same order."""
+        ca, F_max, nc = self.ca, self.F_max, self.nc
+        x0, U, X = ca.SX.sym("x0", NX), ca.SX.sym("U", nc), ca.SX.sym("X", NX, nc)
+        J, g, lbg, ubg = 0, [], [], []
+        for i, interval in enumerate(self._intervals(ca.vertcat(x0, P[NX:]), U, X)):
+            g.append(X[:, i] - interval[-1][0])
+            if i == 0:
+                g.append(x0 - P[:NX])
+            lbg += [0.0] * (NX * (2 if i == 0 else 1))
+            for xi, F in interval:
+                if self.hybrid and F_max is not None:
+                    g.append(F)
+                    lbg.append(-F_max)
+                J = self._add_stage_cost(J, xi, F)
+        ubg = [0.0 if lo == 0.0 else F_max for lo in lbg]
+        J = self._add_terminal_cost(J, terminal, S, X[:, nc - 1], P[-1])
+        v = ca.vertcat(x0, *[ca.vertcat(U[i], X[:, i]) for i in range(nc)])
+        self._iu = NX + (NX + 1) * np.arange(nc)
+        self._ix = (self._iu[:, None] + 1 + np.arange(NX)).ravel()
+        return {"x": v, "p": P, "f": J, "g": ca.vertcat(*g)}, lbg, ubg, [lo == 0.0 for lo in lbg]
+
+    def _to_stage(self, w: np.ndarray, x0: np.ndarray) -> np.ndarray:
+        """``w = [U, vec(X)]`` (and x0) in the stage order of :meth:`_staged_nlp`."""
+        v = np.empty(NX + self.nv)
+        v[:NX], v[self._iu], v[self._ix] = x0, w[:self.nc], w[self.nc:]
+        return v
+
     def _intervals(self, P, U, X=None):
         """The predicted steps from ``x0 = P[:6]`` under the forces ``U``: per interval, a list of ``(x_{j+1}, F_j)``.
 
@@ -250,6 +298,8 @@ class MPCProblem:
     def solve(self, p: np.ndarray, w0: np.ndarray, lam_g: np.ndarray | None, lam_x: np.ndarray | None):
         """One solve: ``(ok, w, lam_g, lam_x, status, seconds)``; exceptions count as failures."""
         args = {"x0": w0, "p": p, "lbx": self.lbx, "ubx": self.ubx, "lbg": self.lbg, "ubg": self.ubg}
+        if self.staged:
+            args.update(x0=self._to_stage(w0, p[:NX]), lbx=self.lbx_s, ubx=self.ubx_s)
         if lam_g is not None:
             args["lam_g0"] = lam_g
             args["lam_x0"] = lam_x
@@ -261,6 +311,8 @@ class MPCProblem:
         dt = time.perf_counter() - t0
         st = self.solver.stats()
         wv = np.asarray(r["x"]).ravel()
+        if self.staged:
+            wv = np.r_[wv[self._iu], wv[self._ix]]
         ok = bool(st.get("success", False)) and bool(np.all(np.isfinite(wv)))
         return ok, wv, np.asarray(r["lam_g"]).ravel(), np.asarray(r["lam_x"]).ravel(), str(
             st.get("return_status", "")), dt
