@@ -1,4 +1,8 @@
-"""`fipwc compare` end to end: files, numbers recomputed from Parquet, --from byte for byte, mixing guard."""
+"""`fipwc compare` end to end: files, numbers recomputed from Parquet, --from byte for byte, mixing guard.
+
+The module's report is made by a real `fipwc compare` process; the other commands run in this process
+(``tests/conftest.in_process``: the same entry point, real Hydra, no interpreter start-up), since they test compare's
+rules rather than process behaviour."""
 
 import json
 
@@ -74,26 +78,26 @@ def test_representative_trajectories_replay_the_study_runs(report):
         assert abs(r[meta["run"]] - r.mean()) == (r - r.mean()).abs().min()
 
 
-def test_from_reproduces_tables_byte_for_byte(report, cli):
+def test_from_reproduces_tables_byte_for_byte(report, in_process, tmp_path):
     _, out = report
-    r = cli("compare", "--from", str(out), "mc.bootstrap=100")
-    assert r.returncode == 0, r.stderr
-    (again,) = list((cli.cwd / "outputs" / "compare").glob("*/*"))
+    code, _, err = in_process("compare", "--from", str(out), "mc.bootstrap=100")
+    assert code == 0, err
+    (again,) = list((tmp_path / "outputs" / "compare").glob("*/*"))
     for f in ("table1.md", "table1.csv", "table1.tex", "paired.md", "paired.csv"):
         assert (again / f).read_bytes() == (out / f).read_bytes(), f
     assert (again / "figures" / "pd-paper-motion.png").exists()
 
 
-def test_second_compare_reuses_the_studies(report):
-    from tests.conftest import run_cli
+def test_second_compare_reuses_the_studies(report, monkeypatch, capsys):
+    from tests.conftest import in_process_runner
 
     cwd, _ = report
-    r = run_cli(ARGS, cwd)
-    assert r.returncode == 0, r.stderr
-    assert r.stdout.count("Reusing the stored study") == 4
+    code, out, err = in_process_runner(monkeypatch, capsys)(ARGS, cwd)
+    assert code == 0, err
+    assert out.count("Reusing the stored study") == 4
 
 
-def test_compare_refuses_mixed_configs_and_corrupt_parts(report, tmp_path, cli):
+def test_compare_refuses_mixed_configs_and_corrupt_parts(report, tmp_path, in_process):
     import shutil
 
     _, out = report
@@ -106,43 +110,41 @@ def test_compare_refuses_mixed_configs_and_corrupt_parts(report, tmp_path, cli):
     one = run_study(compose([f"mc.studies_dir={mixed / 'studies'}", "mc.runs=12", "controller=lqr", "sim.F_max=5",
                              "sim.duration=0.3", "mc.bootstrap=100", "mc.progress=false"]))
     assert json.loads((one / "_identity.json").read_text())["sim"]["F_max"] == 5.0
-    r = cli("compare", "--from", str(mixed))
-    assert r.returncode != 0 and "differ in ['sim']" in r.stderr and "allow_mixed" in r.stderr
-    assert len(r.stderr.strip().splitlines()) == 1
-    r = cli("compare", "--from", str(mixed), "--allow-mixed")
-    assert r.returncode == 0, r.stderr
+    code, _, err = in_process("compare", "--from", str(mixed))
+    assert code != 0 and "differ in ['sim']" in err and "allow_mixed" in err
+    assert len(err.strip().splitlines()) == 1
+    code, _, err = in_process("compare", "--from", str(mixed), "--allow-mixed")
+    assert code == 0, err
     (one / "results.parquet").write_bytes(b"garbage")
-    r = cli("compare", "--from", str(mixed), "--allow-mixed")
-    assert r.returncode != 0 and "corrupt Parquet file" in r.stderr
-    r = cli("compare", "--from", str(tmp_path / "absent"))
-    assert r.returncode != 0 and "does not exist" in r.stderr
+    code, _, err = in_process("compare", "--from", str(mixed), "--allow-mixed")
+    assert code != 0 and "corrupt Parquet file" in err
+    code, _, err = in_process("compare", "--from", str(tmp_path / "absent"))
+    assert code != 0 and "does not exist" in err
 
 
-def test_studies_folder_inside_the_report_folder(tmp_path):
+def test_studies_folder_inside_the_report_folder(tmp_path, in_process):
     """One folder per experiment: mc.studies_dir inside hydra.run.dir works, and --from re-renders it."""
-    from tests.conftest import run_cli
-
     args = ["compare", "--runs", "6", "--controllers", "pd,zero", "--no-progress", "sim.duration=0.2",
             "mc.bootstrap=50", "hydra.run.dir=exp1", "mc.studies_dir=exp1/studies", "compare.figures=false"]
-    r = run_cli(args, tmp_path)
-    assert r.returncode == 0, r.stderr
-    assert "same file" not in r.stderr
+    code, _, err = in_process(*args)
+    assert code == 0, err
+    assert "same file" not in err
     studies = sorted((tmp_path / "exp1" / "studies").iterdir())
     assert len(studies) == 4 and all((d / "results.parquet").is_file() for d in studies)
     first = (tmp_path / "exp1" / "table1.csv").read_text()
-    r = run_cli(["compare", "--from", "exp1", "hydra.run.dir=exp2", "compare.figures=false", "mc.bootstrap=50"],
-                tmp_path)
-    assert r.returncode == 0, r.stderr
+    code, _, err = in_process("compare", "--from", "exp1", "hydra.run.dir=exp2", "compare.figures=false",
+                              "mc.bootstrap=50")
+    assert code == 0, err
     assert (tmp_path / "exp2" / "table1.csv").read_text() == first
 
 
-def test_compare_has_the_adaptive_row_the_stability_split_and_the_estimates_figure(cli):
+def test_compare_has_the_adaptive_row_the_stability_split_and_the_estimates_figure(in_process, tmp_path):
     """The adaptive law is a classical row of Table 1, every row is split by open-loop-stable and
     -unstable draws, and the report shows the parameter estimates of a representative unstable run."""
-    r = cli("compare", "--runs", "30", "--controllers", "nonlinear,adaptive", "--no-progress", "sim.duration=0.3",
-            "mc.bootstrap=10", "threads=1")
-    assert r.returncode == 0, r.stderr
-    (out,) = list((cli.cwd / "outputs" / "compare").glob("*/*"))
+    code, _, err = in_process("compare", "--runs", "30", "--controllers", "nonlinear,adaptive", "--no-progress",
+                              "sim.duration=0.3", "mc.bootstrap=10", "threads=1")
+    assert code == 0, err
+    (out,) = list((tmp_path / "outputs" / "compare").glob("*/*"))
     t = pd.read_csv(out / "table1.csv")
     assert "Adaptive (classical) no d_ż" in t["Control System"].tolist()
     unstable = t["Unstable draws"].iloc[0]
