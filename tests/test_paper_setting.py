@@ -54,11 +54,13 @@ def test_pd_presets_are_pd_rows_beside_the_paper():
     assert (t["Paper Average"] == -79005.72).all()
 
 
-def test_cli_compare_in_the_paper_setting(cli):
-    r = cli("compare", "compare=paper_setting", "--runs", "4", "--controllers", "pd_paper_fit,pd_textbook,zero",
-            "--no-progress", "sim.duration=0.2", "mc.bootstrap=10", "compare.figures=false", "threads=1")
-    assert r.returncode == 0, r.stderr
-    (out,) = list((cli.cwd / "outputs" / "compare").glob("*/*"))
+def test_cli_compare_in_the_paper_setting(in_process, tmp_path):
+    # in-process (tests/conftest.in_process): the preset's rule for every study, not process behaviour
+    code, _, err = in_process("compare", "compare=paper_setting", "--runs", "4", "--controllers",
+                              "pd_paper_fit,pd_textbook,zero", "--no-progress", "sim.duration=0.2", "mc.bootstrap=10",
+                              "compare.figures=false", "threads=1")
+    assert code == 0, err
+    (out,) = list((tmp_path / "outputs" / "compare").glob("*/*"))
     cfg = compose(["compare=paper_setting"])
     want = [OmegaConf.select(cfg, k) for k in SETTING]
     idents = [json.loads(f.read_text()) for f in (out / "studies").glob("*/_identity.json")]
@@ -71,8 +73,8 @@ def test_cli_compare_in_the_paper_setting(cli):
     assert len(pd_rows) == 4 and pd_rows["Paper Average"].notna().all()
     if cfg.sim.F_max is None:
         assert "Actuator limit F_max: none (sim.F_max=null)." in (out / "README.md").read_text()
-    r = cli("compare", "--from", str(out), "mc.bootstrap=10", "compare.figures=false")
-    assert r.returncode == 0, r.stderr
+    code, _, err = in_process("compare", "--from", str(out), "mc.bootstrap=10", "compare.figures=false")
+    assert code == 0, err
 
 
 @pytest.mark.parametrize("key", SETTING)

@@ -144,16 +144,17 @@ def test_every_command_accepts_no_limit(command, extra, tmp_path):
     check_config(command, cfg)
 
 
-def test_cli_mc_and_simulate_without_limit(cli):
-    r = cli("mc", "--runs", "5", "--no-progress", "sim=unbounded", "sim.duration=0.3", "controller=pd_textbook",
-            "threads=1", "mc.bootstrap=10")
-    assert r.returncode == 0, r.stderr
-    (res,) = list((cli.cwd / "outputs" / "studies").glob("pd_textbook-paper+unbounded-*/results.parquet"))
+def test_cli_mc_and_simulate_without_limit(in_process, tmp_path):
+    # in-process (tests/conftest.in_process): the commands' handling of no limit, not process behaviour
+    code, _, err = in_process("mc", "--runs", "5", "--no-progress", "sim=unbounded", "sim.duration=0.3",
+                              "controller=pd_textbook", "threads=1", "mc.bootstrap=10")
+    assert code == 0, err
+    (res,) = list((tmp_path / "outputs" / "studies").glob("pd_textbook-paper+unbounded-*/results.parquet"))
     df = pandas.read_parquet(res)
     assert len(df) == 5 and (df["saturated_frac"] == 0).all()
-    r = cli("simulate", "sim=unbounded", "sim.duration=0.3", "controller=pd_textbook", "threads=1")
-    assert r.returncode == 0, r.stderr
-    (traj,) = list((cli.cwd / "outputs" / "simulate").rglob("trajectory.parquet"))
+    code, _, err = in_process("simulate", "sim=unbounded", "sim.duration=0.3", "controller=pd_textbook", "threads=1")
+    assert code == 0, err
+    (traj,) = list((tmp_path / "outputs" / "simulate").rglob("trajectory.parquet"))
     assert len(pandas.read_parquet(traj)) == 31
 
 
