@@ -145,16 +145,18 @@ def test_the_statistics_are_part_of_the_studys_identity(zoo_run, tmp_path):
     assert ident(run, "controller.precision=float32")["controller"]["precision"] == "float32"
 
 
-def test_fipwc_evaluate_on_a_zoo_run_says_it_normalises_and_refuses_what_it_cannot_apply(zoo_run, cli, tmp_path):
+def test_fipwc_evaluate_on_a_zoo_run_says_it_normalises_and_refuses_what_it_cannot_apply(zoo_run, in_process,
+                                                                                         tmp_path):
     """The user's path: `fipwc evaluate <zoo run>` names the statistics in one line and labels the study
-    zoo-td3-1; a statistics file of another model, or an unknown precision, is one line, exit 2, nothing written."""
+    zoo-td3-1; a statistics file of another model, or an unknown precision, is one line, exit 2, nothing written.
+    In-process (tests/conftest.in_process): evaluate's rules, not process behaviour."""
     import shutil
 
     run, _, _ = zoo_run
-    r = cli("evaluate", str(run), "--runs", "4", "--out", "out")
-    assert r.returncode == 0, r.stderr
-    assert "Applying the frozen observation normalisation in" in r.stdout
-    (study,) = (cli.cwd / "out" / "studies").iterdir()
+    code, out, err = in_process("evaluate", str(run), "--runs", "4", "--out", "out")
+    assert code == 0, err
+    assert "Applying the frozen observation normalisation in" in out
+    (study,) = (tmp_path / "out" / "studies").iterdir()
     assert study.name.startswith("zoo-td3-1-paper-")
 
     bad = tmp_path / "td3" / "fipwc-FIPWC-v0_7"
@@ -164,11 +166,11 @@ def test_fipwc_evaluate_on_a_zoo_run_says_it_normalises_and_refuses_what_it_cann
     v.save(bad / "fipwc-FIPWC-v0" / "vecnormalize.pkl")
     for args, why in (([str(bad)], "holds statistics of shape (3,), but the model observes (6,)"),
                       ([str(run), "controller.precision=float16"], "controller.precision='float16' is not one of")):
-        r = cli("evaluate", *args, "--runs", "4", "--out", "bad")
-        assert r.returncode == 2, r.stdout + r.stderr
-        (line,) = [ln for ln in r.stderr.splitlines() if ln.strip()]
+        code, out, err = in_process("evaluate", *args, "--runs", "4", "--out", "bad")
+        assert code == 2, out + err
+        (line,) = [ln for ln in err.splitlines() if ln.strip()]
         assert why in line
-        assert not (cli.cwd / "bad" / "studies").exists() or not any((cli.cwd / "bad" / "studies").iterdir())
+        assert not (tmp_path / "bad" / "studies").exists() or not any((tmp_path / "bad" / "studies").iterdir())
 
 
 def test_the_frozen_statistics_clip_as_vecnormalize_does(zoo_run):
