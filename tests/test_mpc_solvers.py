@@ -64,6 +64,18 @@ def test_jit_without_a_compiler_fails_in_one_line(cache, monkeypatch):
     assert "\n" not in str(e.value)
 
 
+def test_jit_is_not_part_of_the_study_identity():
+    """Compiled or not, the same numbers: one study, and the hash of an MPC study from before the key existed."""
+    from fipwc_cli.config import register_configs
+    from fipwc_cli.results.identity import identity, identity_hash
+    from fipwc_cli.validate import compose
+
+    register_configs()
+    for name in ("mpc", "mpc_hybrid", "mpc_oracle"):
+        off, on = (identity(compose([f"controller={name}", f"controller.jit={v}"])) for v in ("false", "true"))
+        assert "jit" not in off["controller"] and identity_hash(off) == identity_hash(on)
+
+
 @pytest.mark.parametrize("bad", ["yes", 1, None])
 def test_jit_must_be_a_boolean(bad):
     with pytest.raises(ControllerError, match=r"^controller.jit must be true or false, got .*; e.g. controller.jit="):

@@ -59,6 +59,11 @@ def identity(cfg: DictConfig) -> dict:
         stats = stats_file(f)
         if stats is not None:  # the frozen observation normalisation changes every action
             ident["controller"]["normalization_sha256"] = sha256_file(stats)
+    if ident["controller"].get("name") in ("mpc", "mpc_hybrid"):
+        # controller.jit (the MPC's functions compiled to C) changes no number, bit for bit
+        # (tests/test_mpc_solvers.py): dropped, so compiled and interpreted runs are one study, and the hashes of
+        # MPC studies made before the option existed did not change.
+        ident["controller"].pop("jit", None)
     if ident["controller"].get("precision") == "float64":
         # The default, dropped so the hashes of studies made before the option existed did not change.
         ident["controller"].pop("precision")
