@@ -29,7 +29,8 @@ def test_cpus_per_task_follows_threads(extra, multirun, want):
         assert auto_threads({"cpus_per_task": int(got[0].split("=")[1])}, cores=16) == int(got[0].split("=")[1])
 
 
-def test_submitit_local_jobs_record_cores_per_job(cli):
+@pytest.mark.slow  # the same submitit_local sweep, with this check, is tests/cli/test_launchers.py's default-run
+def test_submitit_local_jobs_record_cores_per_job(cli):  # test_mc_multirun_through_submitit_local
     import os
 
     r = cli("mc", "-m", "controller=zero,pd", "hydra/launcher=submitit_local", "--runs", "3", "sim.duration=0.2",

@@ -1,6 +1,7 @@
 """Real multiruns through Hydra's joblib and submitit_local launchers, checking each job's output."""
 
 import pandas as pd
+import pytest
 
 FAST = ["--runs", "5", "sim.duration=0.2", "--no-progress"]
 
@@ -26,7 +27,11 @@ def test_mc_multirun_through_joblib(cli):
     assert "Joblib.Parallel(n_jobs=2" in r.stdout + r.stderr
 
 
-def test_mc_multirun_through_submitit_local(cli):
+def test_mc_multirun_through_submitit_local(cli, in_process):
+    import os
+
+    import yaml
+
     r = cli("mc", "-m", "controller=zero,pd", "hydra/launcher=submitit_local", *FAST)
     assert r.returncode == 0, r.stderr
     studies = _studies(cli.cwd)
@@ -34,15 +39,24 @@ def test_mc_multirun_through_submitit_local(cli):
     assert all(len(pd.read_parquet(s / "results.parquet")) == 5 for s in studies)
     logs = list((cli.cwd / "outputs" / "multirun" / "mc").glob("*/*/.submitit/*/*_log.out"))
     assert len(logs) == 2
+    # each job records its share of the cores (as tests/cli/test_launcher_threads.py's slow test does on its own)
+    want = max(1, (os.cpu_count() or 1) // 2)
+    confs = sorted((cli.cwd / "outputs" / "multirun" / "mc").glob("*/*/*/.hydra/hydra.yaml"))
+    assert len(confs) == 2
+    for f in confs:
+        assert yaml.safe_load(f.read_text())["hydra"]["launcher"]["cpus_per_task"] == want
     # and a gathered table over the multirun folder, via the pointers the jobs left
     (sweep,) = list((cli.cwd / "outputs" / "multirun" / "mc").glob("*/*"))
-    g = cli("compare", "--from", str(sweep), "mc.bootstrap=50")
-    assert g.returncode == 0, g.stderr
+    code, _, err = in_process("compare", "--from", str(sweep), "mc.bootstrap=50")  # compare's rule: in-process
+    assert code == 0, err
     (rep,) = list((cli.cwd / "outputs" / "compare").glob("*/*"))
     t = pd.read_csv(rep / "table1.csv")
     assert sorted(t["controller"]) == ["pd", "zero"]
 
 
+# About 30 s (three processes importing torch): fipwc's launch path is one for every command, so the joblib sweep
+# is proven in the default run by test_mc_multirun_through_joblib and training itself by tests/test_train.py.
+@pytest.mark.slow
 def test_train_multirun_through_joblib(cli):
     tiny = ["agent.total_timesteps=120", "agent.learning_starts=60", "agent.actor_layers=[8]",
             "agent.critic_layers=[8]", "agent.batch_size=16", "train.eval_freq=120", "train.eval_runs=2",
