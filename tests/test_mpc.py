@@ -319,25 +319,25 @@ def test_bad_config_raises_one_line_naming_the_value(change, match):
     assert "\n" not in str(e.value)
 
 
-def test_bad_input_on_the_cli_exits_2_and_writes_nothing(cli):
-    r = cli("mc", "--runs", "2", "--no-progress", "controller=mpc", "controller.horizon=0", "sim.duration=0.1")
-    assert r.returncode == 2, r.stderr
-    assert "controller.horizon must be an integer" in r.stderr + r.stdout
-    assert "Traceback" not in r.stderr
-    assert not any(p.suffix == ".parquet" for p in Path(cli.cwd).rglob("*"))
+def test_bad_input_on_the_cli_exits_2_and_writes_nothing(in_process, tmp_path):
+    # in-process (tests/conftest.in_process): a config check, not the CLI's own parsing
+    code, out, err = in_process("mc", "--runs", "2", "--no-progress", "controller=mpc", "controller.horizon=0",
+                                "sim.duration=0.1")
+    assert code == 2, err
+    assert "controller.horizon must be an integer" in err + out
+    assert "Traceback" not in err
+    assert not any(p.suffix == ".parquet" for p in Path(tmp_path).rglob("*"))
 
 
-def test_a_study_records_solver_failures_per_run_and_the_oracle_runs_from_the_cli(tmp_path):
+def test_a_study_records_solver_failures_per_run_and_the_oracle_runs_from_the_cli(tmp_path, in_process):
     """The results gain a solver_failures column (0 for every other controller); controller=mpc_oracle runs as
-    a plain `fipwc mc` (the engine gives it the drawn plants)."""
+    a plain `fipwc mc` (the engine gives it the drawn plants). In-process (tests/conftest.in_process)."""
     import pandas as pd
 
-    from tests.conftest import run_cli
-
     for preset in ("mpc_oracle", "pd"):
-        r = run_cli(["mc", "-c", preset, "--runs", "3", "--no-progress", "sim.duration=0.1", "mc.bootstrap=5",
-                     "threads=1"], tmp_path)
-        assert r.returncode == 0, r.stderr
+        code, _, err = in_process("mc", "-c", preset, "--runs", "3", "--no-progress", "sim.duration=0.1",
+                                  "mc.bootstrap=5", "threads=1")
+        assert code == 0, err
     dfs = {str(df["controller"].iloc[0]): df for df in (pd.read_parquet(d / "results.parquet")
                                                         for d in (tmp_path / "outputs" / "studies").iterdir())}
     assert dfs["pd"]["solver_failures"].eq(0).all()
