@@ -13,8 +13,6 @@ import optuna
 import pytest
 import yaml
 
-from tests.conftest import run_cli
-
 FAST = ["sim.duration=0.5"]  # 50-step episodes: the tuning mechanics, not the control problem
 
 
@@ -67,10 +65,11 @@ def test_nelder_mead_option_starts_from_the_configured_gains(tmp_path, tune):
     assert len(ts) == 5 and ts[0].params["kd_z"] == pytest.approx(-0.6124)
 
 
-def test_two_worker_processes_share_the_study(tmp_path):
-    r = run_cli(["tune", "pd", "--trials", "4", "--runs", "10", *FAST, "--n-jobs", "2",
-                 f"tune.preset_dir={tmp_path}/conf"], tmp_path)
-    assert r.returncode == 0, r.stderr
+def test_two_worker_processes_share_the_study(tmp_path, tune):
+    # the parent in this process (the two workers are real spawned processes either way)
+    code, _, err = tune("pd", "--trials", "4", "--runs", "10", *FAST, "--n-jobs", "2",
+                        f"tune.preset_dir={tmp_path}/conf")
+    assert code == 0, err
     ts = trials(tmp_path / "outputs" / "tune" / "pd.db", "pd")
     assert sorted(t.number for t in ts) == [0, 1, 2, 3]
     assert all(t.state == optuna.trial.TrialState.COMPLETE for t in ts)

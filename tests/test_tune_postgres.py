@@ -1,5 +1,6 @@
 """`fipwc tune` on a real PostgreSQL server: two `fipwc tune` processes, as on two machines (each its own --out,
-one storage URL), share one study; a URL that does not connect is one line and exit 2.
+one storage URL), share one study (one of them is this test process, ``tests/conftest.in_process``, the other a
+real `fipwc tune`); a URL that does not connect is one line and exit 2.
 
 The server is the `pgserver` wheel's own PostgreSQL (the `dev` extra), started in this module's temporary
 folder and stopped at the end; fipwc reaches it through SQLAlchemy's default `postgresql://` driver, psycopg 3.
@@ -49,16 +50,18 @@ def _tune(url: str, out: str, worker: int, cwd) -> subprocess.Popen:
                             cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def test_two_processes_share_one_study_on_postgresql(tmp_path, postgres):
+def test_two_processes_share_one_study_on_postgresql(tmp_path, postgres, tune):  # noqa: F811
     url = postgres.get_uri("fipwc")  # postgresql://postgres:@/fipwc?host=<socket folder>
     # B's URL carries a password (the server trusts local users, so it is not checked): fipwc never shows it
     secret = url.replace("postgres:@", "postgres:s3cret@")
     assert secret != url
     urls = {"A": url, "B": shown(secret)}
-    ps = [_tune(u, out, w, tmp_path) for w, out, u in ((0, "A", url), (1, "B", secret))]  # at once: both create
-    res = [p.communicate(timeout=scaled(300)) for p in ps]                                # the schema
-    for p, (out, err), o in zip(ps, res, "AB", strict=True):
-        assert p.returncode == 0, err
+    b = _tune(secret, "B", 1, tmp_path)  # at once: both create the schema
+    code_a, *out_err_a = tune("pd", "--trials", "3", "--runs", "10", *FAST, "--storage", url, "--out", "A",
+                              "tune.worker=0")
+    out_err_b = b.communicate(timeout=scaled(300))
+    for code, (out, err), o in zip((code_a, b.returncode), (out_err_a, out_err_b), "AB", strict=True):
+        assert code == 0, err
         assert f"Study 'pd' in {urls[o]}" in out and "s3cret" not in out + err
     assert "***" in urls["B"]
     S = optuna.trial.TrialState
