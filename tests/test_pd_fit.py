@@ -1,8 +1,6 @@
 """The PD presets for the paper's own setting: the textbook pole placement and the fit to the paper's PD rows
 (tune.pd_paper_fit)."""
 
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -16,7 +14,6 @@ from fipwc_cli.model.params import PlantParams, SimParams
 from fipwc_cli.report.tables import PAPER_TABLE1
 from fipwc_cli.transition import RewardSpec
 from fipwc_cli.tune import pd_paper_fit as T
-from tests.conftest import REPO
 
 TINY = {"runs": 6, "maxfev": 8, "eval_runs": 6, "duration": 0.3, "starts": T.PAPER_STARTS[:2]}
 
@@ -90,11 +87,13 @@ def test_a_target_without_both_scenarios_is_refused(rows, fragment):
                       "pass e.g. --runs 150 --maxfev 100 --eval-runs 2000"),
     (["--F-max", "20,-1"], "error: --F-max takes positive numbers of newtons or none, got '-1' (e.g. --F-max 20,none)"),
 ])
-def test_cli_refuses_bad_fit_settings_in_one_line_before_any_output(args, line):
-    r = subprocess.run([sys.executable, "-m", "fipwc_cli.tune.pd_paper_fit", "--target", "paper", *args],
-                       cwd=REPO, capture_output=True, text=True, timeout=120)
-    assert r.returncode == 2 and r.stdout == ""
-    assert r.stderr.strip().splitlines() == [line]
+def test_cli_refuses_bad_fit_settings_in_one_line_before_any_output(args, line, capsys):
+    # the script's main() in this process: its argument checks, without an interpreter start per case
+    with pytest.raises(SystemExit) as e:
+        T.main(["--target", "paper", *args])
+    r = capsys.readouterr()
+    assert e.value.code == 2 and r.out == ""
+    assert r.err.strip().splitlines() == [line]
 
 
 def test_residuals_are_log_ratios():
