@@ -90,6 +90,10 @@ class MCConf:
     bootstrap: int = 2000  # resamples for the CI of the mean
     progress: bool = True
     reuse_any_label: bool = True  # a stored study of the same identity under another label is reused, not redone
+    shards: int = 1  # the study's runs split into this many shards (fipwc_cli/study_shards.py); no number changes
+    shard: int | None = None  # which shard this process computes (0..shards-1); null: the whole study
+    backend: str = "local"  # local (this process, or mc.workers processes) | ray (Ray tasks: fipwc_cli/study_ray.py)
+    ray_address: str | None = None  # mc.backend=ray: null starts a local Ray with mc.workers CPUs; auto or ray://...
 
 
 @dataclass
@@ -234,6 +238,9 @@ def register_configs() -> None:
         cs.store(group="controller", name=f"{k.name}_schema", node=k.schema)
 
 
+BACKENDS = ("local", "ray")
+
+
 def check_mc(cfg: DictConfig) -> None:
     from fipwc_cli.results.identity import valid_runs
 
@@ -248,6 +255,29 @@ def check_mc(cfg: DictConfig) -> None:
         raise ConfigError(f"seed must be a non-negative integer, got {cfg.seed}; pass e.g. --seed 0")
     if m.bootstrap < 0:
         raise ConfigError(f"mc.bootstrap must be >= 0, got {m.bootstrap}")
+    if m.get("backend", "local") not in BACKENDS:
+        raise ConfigError(f"mc.backend must be one of {', '.join(BACKENDS)}, got {m.backend!r}; pass e.g. "
+                          f"mc.backend=ray")
+    _check_shards(m)
+
+
+def _check_shards(m: DictConfig) -> None:
+    """``mc.shards`` is a positive integer and ``mc.shard`` null or in ``0 .. shards-1`` (fipwc_cli/study_shards.py);
+    a shard computes its chunks in its own process, and does not restart the other shards' study."""
+    shards, shard = m.get("shards", 1), m.get("shard")
+    if not isinstance(shards, int) or isinstance(shards, bool) or shards < 1:
+        raise ConfigError(f"mc.shards must be a positive integer, got {shards!r}; pass e.g. mc.shards=16")
+    if shard is None:
+        return
+    if not isinstance(shard, int) or isinstance(shard, bool) or not 0 <= shard < shards:
+        raise ConfigError(f"mc.shard must be null or an integer in 0..{shards - 1} (mc.shards={shards}), got "
+                          f"{shard!r}; pass e.g. mc.shards=16 mc.shard=3, or a sweep mc.shard='range(0,16)'")
+    if m.get("rerun", False):
+        raise ConfigError("mc.rerun=true cannot be combined with mc.shard (each shard would restart the others' "
+                          "study); delete the study folder to recompute it, or run it without mc.shard")
+    if m.get("backend", "local") != "local":
+        raise ConfigError(f"mc.shard computes its chunks in this process, so mc.backend must be local, got "
+                          f"{m.get('backend')!r}; with mc.backend=ray the driver sends every chunk (no mc.shard)")
 
 
 def scenario_name(cfg: DictConfig) -> str:

@@ -267,7 +267,7 @@ def _holder(d, seconds):
 def test_a_second_writer_waits_for_the_first_and_names_its_pid(tmp_path, caplog, reference):
     caplog.set_level(logging.INFO, logger="fipwc")
     d = spec_from_cfg(cfg_for(tmp_path)).directory
-    p = _holder(d, 1.0)
+    p = _holder(d, 3.0)  # long enough that the study below meets it on a loaded machine
     with pytest.raises(UserError, match=rf"is being written by process {p.pid}; wait for it"):
         with lock.exclusive(d, "Study", wait=False):
             pass

@@ -14,10 +14,12 @@ COMMAND_CODE = ("fipwc_cli.cli", "fipwc_cli.tasks", "fipwc_cli.validate", "fipwc
 # Services and the model: none of them may reach up into command code.
 BELOW = ("fipwc_cli.report", "fipwc_cli.sim", "fipwc_cli.model", "fipwc_cli.results", "fipwc_cli.controllers",
          "fipwc_cli.builders", "fipwc_cli.errors", "fipwc_cli.paths", "fipwc_cli.algorithms", "fipwc_cli.tune",
-         "fipwc_cli.montecarlo", "fipwc_cli.train", "fipwc_cli.composition", "fipwc_cli.logs",
+         "fipwc_cli.montecarlo", "fipwc_cli.study_chunks", "fipwc_cli.study_finish", "fipwc_cli.study_shards",
+         "fipwc_cli.study_ray", "fipwc_cli.train", "fipwc_cli.composition", "fipwc_cli.logs",
          "fipwc_cli.progress", "fipwc_cli.config")
 # The modules of the old circle (cli, tasks, validate, report/compare, report/render) and their neighbours.
-ACYCLIC = (*COMMAND_CODE, "fipwc_cli.report", "fipwc_cli.results", "fipwc_cli.montecarlo", "fipwc_cli.composition",
+ACYCLIC = (*COMMAND_CODE, "fipwc_cli.report", "fipwc_cli.results", "fipwc_cli.montecarlo", "fipwc_cli.study_chunks",
+           "fipwc_cli.study_finish", "fipwc_cli.study_shards", "fipwc_cli.study_ray", "fipwc_cli.composition",
            "fipwc_cli.logs", "fipwc_cli.progress")
 
 

@@ -57,7 +57,9 @@ def test_fipwc_mc_builds_its_controller_once(in_process, monkeypatch):
 
 def test_a_prepared_controller_is_only_taken_by_the_same_config(tmp_path, monkeypatch):
     montecarlo.prepare(cfg_for(tmp_path))
-    calls = _count(monkeypatch, montecarlo, "controller_from_cfg")
+    from fipwc_cli import study_chunks
+
+    calls = _count(monkeypatch, study_chunks, "controller_from_cfg")
     montecarlo.run_study(cfg_for(tmp_path, "sim.F_max=10"))
     assert calls["n"] == 1 and montecarlo._PREPARED  # another config: built anew, the prepared one kept
     montecarlo.run_study(cfg_for(tmp_path))

@@ -40,7 +40,10 @@ def test_two_workers_write_the_same_rows_as_one(tmp_path):
     for c in range(4):
         pd.testing.assert_frame_equal(store.read_part(store.part_path(d1, c)),
                                       store.read_part(store.part_path(d2, c)), check_exact=True)
-    assert json.loads((d1 / store.SUMMARY_JSON).read_text()) == json.loads((d2 / store.SUMMARY_JSON).read_text())
+    s1, s2 = (json.loads((d / store.SUMMARY_JSON).read_text()) for d in (d1, d2))
+    # The compute time is a measurement of each run, not a number of the study: every part recorded one.
+    c1, c2 = s1.pop("compute"), s2.pop("compute")
+    assert s1 == s2 and c1["parts_timed"] == c2["parts_timed"] == 4 and c1["cpu_s"] > 0 and c2["cpu_s"] > 0
     assert a["reward"].nunique() == 40  # the runs differ from each other: a shifted stream would show
 
 

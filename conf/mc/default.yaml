@@ -8,3 +8,7 @@ record: false       # keep full trajectories (memory heavy)
 bootstrap: 2000     # bootstrap resamples for the 95% CI of the mean
 progress: true
 reuse_any_label: true  # a label changes no number: a stored study of the same identity under another label is reused
+shards: 1           # split the study's runs into this many shards, computed by separate processes or machines
+shard: null         # the shard this process computes (0..shards-1), e.g. a sweep mc.shard='range(0,16)'; null: all
+backend: local      # local: this process (or mc.workers processes); ray: Ray tasks on a local instance or a cluster
+ray_address: null   # backend=ray: null starts a local Ray with mc.workers CPUs; auto or ray://host:10001 joins a cluster

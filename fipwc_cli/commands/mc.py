@@ -26,6 +26,9 @@ def mc(cfg: DictConfig, hydra_dir: Path | None) -> Path:
     if hydra_dir is not None:
         # A pointer from the Hydra job folder to its study, so `compare --from` can gather a multirun.
         write_pointer(hydra_dir / "study_dir.txt", d)
+    if not (d / store.RESULTS).is_file():  # a shard whose study other shards have yet to finish (it said so)
+        info(f"Shard {cfg.mc.shard} of {cfg.mc.shards} written to {d}; the study is not complete yet")
+        return d
     print_summary(d)
     # A reused study was not written: say so rather than claim a write (its own line said "Reusing ...").
     info(f"Study written to {d}" if _results_stamp(d) != before else f"Study folder (stored, not rewritten): {d}")

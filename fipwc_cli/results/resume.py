@@ -116,9 +116,11 @@ def _foreign(path: Path, spec: StudySpec) -> str | None:
     return None if got == spec.study.encode() else f"{path.name} was written by another study ({got!r})"
 
 
-def verified_parts(d: Path, spec: StudySpec, m: dict) -> set[int]:
+def verified_parts(d: Path, spec: StudySpec, m: dict, report_unlisted: bool = True) -> set[int]:
     """The chunks whose parts the manifest lists with the expected run range and a matching SHA-256, written by
-    this study (their Parquet metadata); every other listed part is dropped from ``m`` and recomputed, saying why."""
+    this study (their Parquet metadata); every other listed part is dropped from ``m`` and recomputed, saying why.
+    ``report_unlisted=False``: part files that ``m`` does not list are not reported (a shard's manifest lists
+    only its own parts; the other shards' are theirs)."""
     chunk = m["chunk_size"]
     good, dropped = set(), []
     expected = {store.part_path(d, c).name: c for c in range(n_chunks(spec.runs, chunk))}
@@ -137,7 +139,7 @@ def verified_parts(d: Path, spec: StudySpec, m: dict) -> set[int]:
     for why in dropped:
         info(f"Study {spec.study}: {why}; recomputing it")
     unlisted = [p.name for p in store.part_files(d) if p.name not in m["parts"]]
-    if unlisted and m["parts"]:
+    if unlisted and m["parts"] and report_unlisted:
         info(f"Study {spec.study}: {len(unlisted)} part file(s) not in its manifest (a run killed as it wrote "
              f"them, or copied in): {', '.join(sorted(unlisted)[:3])}; recomputing them")
     return good
