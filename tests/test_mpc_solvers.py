@@ -100,3 +100,30 @@ def test_fatrop_in_stage_order_solves_the_same_problem(name):
     assert r_fat.solver_failures.sum() == 0
     np.testing.assert_allclose(u_fat, u_sqp, atol=1e-4)
     np.testing.assert_allclose(r_fat.reward, r_sqp.reward, rtol=1e-6)
+
+
+@pytest.mark.slow
+def test_two_builders_at_once_compile_one_library(cache):
+    """Two builds of one problem at the same time: one compiles under the lock, the other waits and loads it."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    sc = scenario(0.3, "paper")
+    plain = build_mpc(conf(**SMALL), sc).problem
+    with ThreadPoolExecutor(2) as ex:
+        done = list(ex.map(lambda _: mpc_jit.library(plain.ca, plain.solver), range(2)))
+    assert sorted(c for _, c in done) == [False, True] and done[0][0] == done[1][0]
+    assert [p.name for p in cache.glob("*.so")] == [done[0][0].name]
+
+
+@pytest.mark.slow
+def test_jit_where_flock_is_refused_still_builds(cache, monkeypatch):
+    """A file system without flock (some network ones): the atomic rename alone keeps the cache valid."""
+    import fcntl
+
+    def refuse(*a):
+        raise OSError("flock not supported")
+
+    monkeypatch.setattr(fcntl, "flock", refuse)
+    sc = scenario(0.3, "paper")
+    assert build_mpc(conf(**SMALL, jit=True), sc).problem.compiled
+    assert not build_mpc(conf(**SMALL, jit=True), sc).problem.compiled
