@@ -127,3 +127,12 @@ def test_jit_where_flock_is_refused_still_builds(cache, monkeypatch):
     sc = scenario(0.3, "paper")
     assert build_mpc(conf(**SMALL, jit=True), sc).problem.compiled
     assert not build_mpc(conf(**SMALL, jit=True), sc).problem.compiled
+
+
+@pytest.mark.parametrize(("name", "ng"), [("mpc", "[6, 0, 0, 0]"), ("mpc_hybrid", "[11, 5, 5, 0]")])
+def test_fatrop_detects_the_stages(capfd, name, ng):
+    """structure_detection auto finds one stage per shooting interval (6 states, 1 control; x0 = p and, in the
+    hybrid, the force limits of each interval's steps as its stage constraints), not one dense block."""
+    build_mpc(conf(name, horizon=15, solver="fatrop", solver_options={"verbose": True}), scenario(0.3, "paper"))
+    out = capfd.readouterr()
+    assert f"N 3, nx [6, 6, 6, 6], nu [1, 1, 1, 0], ng {ng}" in out.out + out.err
