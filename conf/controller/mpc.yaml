@@ -21,7 +21,7 @@ angle_weight: 100.0       # its weight
 base: none                # none: plan the force; nonlinear: plan a correction on top of the nonlinear law (mpc_hybrid)
 delta_max: null           # N: bound on that correction (base: nonlinear only); null: none
 warm_start: true          # start each solve from the last plan shifted; false: from a rollout of the nonlinear law
-solver: sqpmethod         # CasADi nlpsol plugin: sqpmethod (SQP with qrqp) or ipopt
+solver: sqpmethod         # CasADi nlpsol plugin: sqpmethod (SQP with qrqp), ipopt or fatrop (built in its stage order); with another than sqpmethod, drop max_iter: '~controller.solver_options.max_iter'
 solver_options: {max_iter: 10}  # merged over the defaults of mpc.py SOLVER_DEFAULTS (e.g. {max_iter: 10}, or {ipopt.tol: 1e-8})
 jit: false                # true: the NLP's functions compiled to C (gcc, cached in ~/.cache/fipwc/mpc_jit or $FIPWC_JIT_CACHE): the same results bit for bit, faster solves, a one-off compile per problem (docs/benchmarks.md)
 max_solve_time: null      # s wall clock: slower solves are handed over (breaks bit-for-bit reproducibility); null: none
