@@ -1,10 +1,11 @@
 """A new controller and a new agent through the documented path alone (docs/development.md): one module, one
 registry entry (its import and its line), one YAML. The module and the YAML are written to a temporary folder;
 the registry is the real ``fipwc_cli/controllers/registry.py`` source with exactly those two lines edited (the
-test checks the diff), loaded in place of the installed one; the real CLI runs in a subprocess."""
+test checks the diff), loaded in place of the installed one; the real CLI runs in a subprocess (one per test, running its commands in turn)."""
 
 from __future__ import annotations
 
+import json
 import shutil
 import subprocess
 import sys
@@ -88,10 +89,22 @@ from fipwc_cli.algorithms import ALGORITHMS, Algorithm
 # the algorithm's entry, as its one line in fipwc_cli/algorithms.py
 ALGORITHMS["td3_slow"] = Algorithm("td3_slow", "TD3", actor="td3", policy_module="stable_baselines3.td3.policies",
                                    defaults={{"policy_delay": 4}})
+import json
+
 from fipwc_cli.cli import main
-sys.argv = ["fipwc", *sys.argv[1:]]
-main()
+
+# each argument is one command line (a JSON list): run in turn in this one process, each ended by a marker line
+# with its exit code on both streams (one interpreter start for all of a test's commands)
+for i, argv in enumerate(sys.argv[1:]):
+    try:
+        main(json.loads(argv))
+        code = 0
+    except SystemExit as e:
+        code = e.code if isinstance(e.code, int) else 0 if e.code is None else print(e.code, file=sys.stderr) or 1
+    for f in (sys.stdout, sys.stderr):
+        print(f"\\n{END} {{i}} {{code}}", file=f, flush=True)
 '''
+END = "@@fipwc-command-done@@"
 
 
 def _setup(tmp_path):
@@ -116,29 +129,40 @@ def _setup(tmp_path):
     (tmp_path / "registry_patched.py").write_text(patched_registry())
     (tmp_path / "launch.py").write_text(LAUNCHER.format(
         tmp=str(tmp_path), patched=str(tmp_path / "registry_patched.py"),
-        registry_file=str(REPO / "fipwc_cli" / "controllers" / "registry.py")))
+        registry_file=str(REPO / "fipwc_cli" / "controllers" / "registry.py"), END=END))
 
-    def run(*args):
+    def run(*commands: list[str]) -> list[subprocess.CompletedProcess]:
+        """Each command (fipwc's arguments) in turn, in one fresh interpreter with the patched registry."""
         env = {"FIPWC_CONF_DIR": str(conf), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
-        return subprocess.run([sys.executable, str(tmp_path / "launch.py"), *args], cwd=tmp_path, env=env,
-                              capture_output=True, text=True, timeout=600)
+        r = subprocess.run([sys.executable, str(tmp_path / "launch.py"), *map(json.dumps, commands)], cwd=tmp_path,
+                           env=env, capture_output=True, text=True, timeout=600)
+        outs, errs = (text.split(f"\n{END} ") for text in (r.stdout, r.stderr))
+        assert len(outs) == len(errs) == len(commands) + 1, (r.returncode, r.stderr[-3000:])
+        done = []
+        for i, args in enumerate(commands):
+            code = int(errs[i + 1].split("\n", 1)[0].split()[1])
+            out, err = (parts[i].split("\n", 1)[1] if i else parts[i] for parts in (outs, errs))
+            done.append(subprocess.CompletedProcess(args, code, out, err))
+        return done
 
     return run
 
 
 def test_a_toy_controller_runs_in_mc_and_is_a_classical_row_of_compare(tmp_path):
     run = _setup(tmp_path)
-    r = run("mc", "--controller", "brake_hard", "--runs", "6", "--no-progress", "sim.duration=0.3", "threads=1")
+    r, bad_mc, bad_train, r2 = run(
+        ["mc", "--controller", "brake_hard", "--runs", "6", "--no-progress", "sim.duration=0.3", "threads=1"],
+        ["mc", "--controller", "brake_hard", "controller.gian=2", "--runs", "2", "--no-progress"],
+        ["train", "agent=ddpg", "agent.residual.base=brake_hard", "--no-progress"],
+        ["compare", "--runs", "6", "--controllers", "brake_hard,pd", "--no-progress", "sim.duration=0.3",
+         "mc.bootstrap=10", "compare.figures=false", "threads=1"])
     assert r.returncode == 0, r.stderr
     (study,) = (tmp_path / "outputs" / "studies").glob("brake_hard-paper-*")
     assert len(pd.read_parquet(study / "results.parquet")) == 6
-    bad = run("mc", "--controller", "brake_hard", "controller.gian=2", "--runs", "2", "--no-progress")
-    assert bad.returncode == 2 and "gian" in bad.stderr  # its schema is registered: a typo fails at composition
+    assert bad_mc.returncode == 2 and "gian" in bad_mc.stderr  # its schema is registered: a typo fails at composition
     # Its memory flag is read: an SB3 residual on a law with per-run memory is refused in one line.
-    bad = run("train", "agent=ddpg", "agent.residual.base=brake_hard", "--no-progress")
-    assert bad.returncode == 2 and "keeps per-run memory" in bad.stderr, bad.stderr
-    r = run("compare", "--runs", "6", "--controllers", "brake_hard,pd", "--no-progress", "sim.duration=0.3",
-            "mc.bootstrap=10", "compare.figures=false", "threads=1")
+    assert bad_train.returncode == 2 and "keeps per-run memory" in bad_train.stderr, bad_train.stderr
+    r = r2
     assert r.returncode == 0, r.stderr
     (report,) = (tmp_path / "outputs" / "compare").glob("*/*")
     t = pd.read_csv(report / "table1.csv")
@@ -149,10 +173,11 @@ def test_a_toy_controller_runs_in_mc_and_is_a_classical_row_of_compare(tmp_path)
 
 def test_a_toy_agent_trains_and_evaluates(tmp_path):
     run = _setup(tmp_path)
-    r = run("train", "agent=slow_td3", "--steps", "300", "--no-progress", "agent.learning_starts=100",
-            "train.eval_freq=200", "train.eval_runs=4", "train.tensorboard=false", "threads=1")
-    assert r.returncode == 0, r.stderr
     d = tmp_path / "outputs" / "models" / "slow_td3-seed0"
+    r, r2 = run(["train", "agent=slow_td3", "--steps", "300", "--no-progress", "agent.learning_starts=100",
+                 "train.eval_freq=200", "train.eval_runs=4", "train.tensorboard=false", "threads=1"],
+                ["evaluate", str(d / "model.zip"), "--runs", "4", "--no-progress", "sim.duration=0.3", "threads=1"])
+    assert r.returncode == 0, r.stderr
     assert (d / "model.zip").is_file()
-    r = run("evaluate", str(d / "model.zip"), "--runs", "4", "--no-progress", "sim.duration=0.3", "threads=1")
+    r = r2
     assert r.returncode == 0, r.stderr
