@@ -15,8 +15,10 @@ one compile while the others wait and then load its library; the library is writ
 renamed into place (atomic on POSIX), so a reader never sees a partial file, also where ``flock`` does not hold
 (some network file systems), where at worst two processes compile the same library.
 
-The compile is a one-off cost per problem and machine: about 1–4 minutes with gcc ``-O1`` for the presets (the
-Hessian's code is some 15 MB of straight-line C), after which a build loads the library in milliseconds.
+The compile is a one-off cost per problem and machine: about 3 minutes with gcc ``-O1`` for the presets (163–221 s
+on the loaded 2-core machine of docs/benchmarks.md; 15–17 MB of straight-line C, most of it the Hessian, and about
+1.8 GB of compiler memory), after which a build takes a few seconds (the code is generated again to find its
+library).
 """
 
 from __future__ import annotations
