@@ -1,5 +1,7 @@
 """Training pieces, the policy controller, and bad model files."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -233,10 +235,18 @@ def test_policy_study_does_not_depend_on_chunking():
     np.testing.assert_array_equal(whole, parts)
 
 
-def test_an_existing_run_is_never_replaced_without_asking(tmp_path):
+def _copy_of(tiny_run, tmp_path):
+    """The module's trained run, copied to ``tmp_path``: the run that `train` with ``TINY`` there would have made."""
+    import shutil
+
+    d, _ = tiny_run
+    return Path(shutil.copytree(d, tmp_path / d.name))
+
+
+def test_an_existing_run_is_never_replaced_without_asking(tmp_path, tiny_run):
     from fipwc_cli.errors import ConfigError
 
-    d = train(compose([*TINY, f"train.out_dir={tmp_path}"]))
+    d = _copy_of(tiny_run, tmp_path)
     before = (d / "model.zip").read_bytes()
     with pytest.raises(ConfigError, match="exists: use --resume to continue it or --overwrite to replace it"):
         train(compose([*TINY, f"train.out_dir={tmp_path}"]))
@@ -245,10 +255,10 @@ def test_an_existing_run_is_never_replaced_without_asking(tmp_path):
     assert (d / "model.zip").exists()
 
 
-def test_a_missing_device_fails_before_the_run_folder_is_touched(tmp_path):
+def test_a_missing_device_fails_before_the_run_folder_is_touched(tmp_path, tiny_run):
     from fipwc_cli.errors import ConfigError
 
-    d = train(compose([*TINY, f"train.out_dir={tmp_path}"]))
+    d = _copy_of(tiny_run, tmp_path)
     files = sorted(p.name for p in d.iterdir())
     if torch.cuda.is_available():
         pytest.skip("this machine has a GPU")
