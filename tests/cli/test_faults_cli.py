@@ -118,7 +118,7 @@ def test_es_ctrl_c_saves_a_checkpoint_and_never_crashes(tmp_path):
         assert list((log.parent / "checkpoints").glob("ckpt_*"))
 
 
-@pytest.mark.parametrize(("args", "msg"), [
+CONTRADICTIONS = [
     (["train", "--resume", "--overwrite"], "--resume continues a run and --overwrite replaces it: pass one of them"),
     (["mc", "--resume", "--rerun"], "--resume continues a stored study and --rerun recomputes it from scratch"),
     (["mc", "--controller", "pd", "controller=lqr"], "--controller pd and the override controller=lqr contradict"),
@@ -128,8 +128,20 @@ def test_es_ctrl_c_saves_a_checkpoint_and_never_crashes(tmp_path):
     # es_memory inherits algo: es through its defaults list; the old regex on the preset file missed it.
     (["train", "--agent", "es_memory", "--steps", "100"], "agent=es_memory trains for agent.es.generations"),
     (["mc", "-c", "ddpg", "threads=-2"], "threads must be null (auto), 0 (auto) or a positive integer, got -2"),
-])
-def test_contradictory_or_ignored_options_are_refused_in_one_line(tmp_path, args, msg):
+]
+
+
+@pytest.mark.parametrize(("args", "msg"), CONTRADICTIONS)
+def test_contradictory_or_ignored_options_are_refused_in_one_line(in_process, tmp_path, args, msg):
+    """In this process (tests/conftest.in_process: the same entry point; an interpreter start costs 2-3 s a case);
+    the console script itself on two of the cases below."""
+    code, _, err = in_process(*args)
+    assert code == 2 and msg in err, err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "outputs").exists()
+
+
+@pytest.mark.parametrize(("args", "msg"), [CONTRADICTIONS[0], CONTRADICTIONS[-1]])
+def test_contradictory_options_through_the_console_script(tmp_path, args, msg):
     from tests.conftest import run_cli
 
     r = run_cli(args, tmp_path, timeout=120)
