@@ -69,7 +69,7 @@ def _last_force(law) -> np.ndarray:
     return law.Fprev.copy()
 
 
-@pytest.mark.parametrize("base", ["adaptive", "mpc", "mpc_hybrid", "mpc_adaptive"])
+@pytest.mark.parametrize("base", ["adaptive", "mpc", "mpc_hybrid", "mpc_adaptive", "drift_law"])
 def test_a_residual_tells_its_base_law_the_force_really_requested(base):
     """The residual adds ±5 N to the base's own force; the base must take the sum (saturated) as its last force,
     and an MPC that identifies the plant must pass it on to its filter too."""

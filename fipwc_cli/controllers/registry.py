@@ -17,7 +17,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, fields
 from typing import Any
 
-from fipwc_cli.controllers import adaptive, clairvoyant, linear, mpc, nonlinear, policy
+from fipwc_cli.controllers import adaptive, clairvoyant, drift_law, linear, mpc, nonlinear, policy
 from fipwc_cli.controllers.base import Controller
 from fipwc_cli.errors import ControllerError
 
@@ -62,6 +62,8 @@ CONTROLLERS: dict[str, ControllerKind] = {k.name: k for k in (
     ControllerKind("mpc", mpc.MPCConf, mpc.build_mpc, title="MPC", memory=True),
     ControllerKind("mpc_hybrid", mpc.MPCHybridConf, mpc.build_mpc, title="MPC (hybrid)", memory=True),
     ControllerKind("policy", policy.PolicyConf, _policy, learned=True, title="DRL"),
+    ControllerKind("drift_law", drift_law.DriftLawConf, drift_law.build, title="Nonlinear + drift observer",
+                   memory=True),
     ControllerKind("clairvoyant", clairvoyant.ClairvoyantConf, clairvoyant.build_clairvoyant, title="Clairvoyant bound",
                    memory=True),
 )}
