@@ -22,6 +22,7 @@ Two ways to drive it, with the same arithmetic in the same order, so they give t
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit, prange
@@ -32,10 +33,54 @@ from fipwc_cli.threads import use_thread_pool
 from fipwc_cli.transition import saturate_scalar, step_scalar
 
 
-@register_jitable(inline="always")
-def _advance_one(u, x0, x1, x2, x3, x4, x5, y0, y1, y2, xi0, xi1, xi2, k1, k2, b1, b2, b3, pc, ou, w, fw, bound,
-                 div_r, fmax, bounded):
+class Plants(NamedTuple):
+    """Each run's uncertain parameters, (N,) arrays: k1, k2 [N/m], b1, b2, b3 [N·s/m]."""
+
+    k1: np.ndarray
+    k2: np.ndarray
+    b1: np.ndarray
+    b2: np.ndarray
+    b3: np.ndarray
+
+
+class Consts(NamedTuple):
+    """What every step of every run shares: the plant constants ``pc`` (m_t, m_b, m_c, L, g, m_φ, dt:
+    :func:`~fipwc_cli.model.dynamics.plant_constants`), the reward's state weights ``w`` (6,), force weight ``fw``,
+    divergence bound and reward, and the force limit ``fmax`` [N] (``bounded`` False: none)."""
+
+    pc: np.ndarray
+    w: np.ndarray
+    fw: float
+    bound: float
+    div_r: float
+    fmax: float
+    bounded: bool
+
+
+class Stats(NamedTuple):
+    """The running statistics of N runs (updated in place): Σ r, steps, max |xᵢ| (N, 6), Σ F², max |F|,
+    saturated steps."""
+
+    total: np.ndarray
+    nsteps: np.ndarray
+    max_abs: np.ndarray
+    sumF2: np.ndarray
+    maxF: np.ndarray
+    nsat: np.ndarray
+
+
+class StepOut(NamedTuple):
+    """One step's outputs per run: applied force F [N], reward r, raw next state (N, 6)."""
+
+    F: np.ndarray
+    r: np.ndarray
+    x_next: np.ndarray
+
+
+@register_jitable
+def _advance_one(u, x0, x1, x2, x3, x4, x5, y0, y1, y2, xi0, xi1, xi2, k1, k2, b1, b2, b3, ou, c):
     """Steps 1-3 of the module docstring for one run; returns ``(F, sat, y0, y1, y2, x⁺ (6), r, bad)``."""
+    pc, w, fw, bound, div_r, fmax, bounded = c
     F = saturate_scalar(u, fmax, bounded)
     sat = bounded and abs(u) >= fmax
     # ou rows: a, c, s, on (OUDisturbance.coefficients), one column per channel.
@@ -47,9 +92,8 @@ def _advance_one(u, x0, x1, x2, x3, x4, x5, y0, y1, y2, xi0, xi1, xi2, k1, k2, b
     return F, sat, y0, y1, y2, s0, s1, s2, s3, s4, s5, r, bad
 
 
-@register_jitable(inline="always")
-def _linear_run(i, K, k1, k2, b1, b2, b3, pc, oxi, yinit, ou, w, fw, bound, div_r, fmax, bounded,
-                total, nsteps, diverged, max_abs, sumF2, maxF, nsat):
+@register_jitable  # a call, not inline="always": numba 0.68 drops writes to arrays unpacked from a tuple in inlined IR
+def _linear_run(i, K, p, oxi, yinit, ou, c, st, diverged):
     """Run i of a chunk under ``u = −K[i]·x`` through all steps (the statistics written at the end)."""
     x0 = x1 = x2 = x3 = x4 = x5 = 0.0
     m0 = m1 = m2 = m3 = m4 = m5 = 0.0
@@ -62,12 +106,13 @@ def _linear_run(i, K, k1, k2, b1, b2, b3, pc, oxi, yinit, ou, w, fw, bound, div_
     bad = False
     g0, g1, g2, g3, g4, g5 = K[i, 0], K[i, 1], K[i, 2], K[i, 3], K[i, 4], K[i, 5]
     oi = ou[i]
+    k1, k2, b1, b2, b3 = p[0][i], p[1][i], p[2][i], p[3][i], p[4][i]
     for k in range(oxi.shape[1]):
         # −(Σ_j x_j K_j) summed left to right, as numerics.rowdot does for the numpy path.
         u = -(((((x0 * g0 + x1 * g1) + x2 * g2) + x3 * g3) + x4 * g4) + x5 * g5)
         F, sat, y0, y1, y2, s0, s1, s2, s3, s4, s5, r, bad = _advance_one(
-            u, x0, x1, x2, x3, x4, x5, y0, y1, y2, oxi[i, k, 0], oxi[i, k, 1], oxi[i, k, 2], k1[i], k2[i], b1[i],
-            b2[i], b3[i], pc, oi, w, fw, bound, div_r, fmax, bounded)
+            u, x0, x1, x2, x3, x4, x5, y0, y1, y2, oxi[i, k, 0], oxi[i, k, 1], oxi[i, k, 2], k1, k2, b1, b2, b3,
+            oi, c)
         tot += r
         nk += 1
         f2 += F * F
@@ -78,46 +123,45 @@ def _linear_run(i, K, k1, k2, b1, b2, b3, pc, oxi, yinit, ou, w, fw, bound, div_
         m0, m1, m2 = max(m0, abs(s0)), max(m1, abs(s1)), max(m2, abs(s2))
         m3, m4, m5 = max(m3, abs(s3)), max(m4, abs(s4)), max(m5, abs(s5))
         x0, x1, x2, x3, x4, x5 = s0, s1, s2, s3, s4, s5
+    total, nsteps, ma, sumF2, maxF, nsat = st
     total[i], nsteps[i], diverged[i], sumF2[i], maxF[i], nsat[i] = tot, nk, bad, f2, fm, ns
-    max_abs[i, 0], max_abs[i, 1], max_abs[i, 2], max_abs[i, 3], max_abs[i, 4], max_abs[i, 5] = m0, m1, m2, m3, m4, m5
+    ma[i, 0], ma[i, 1], ma[i, 2], ma[i, 3], ma[i, 4], ma[i, 5] = m0, m1, m2, m3, m4, m5
 
 
 @njit(cache=True)
-def _linear_serial(K, k1, k2, b1, b2, b3, pc, oxi, yinit, ou, w, fw, bound, div_r, fmax, bounded, total, nsteps,
-                   diverged, max_abs, sumF2, maxF, nsat):  # pragma: no cover - jit
+def _linear_serial(K, p, oxi, yinit, ou, c, st, diverged):  # pragma: no cover - jit
+    """Every run of the chunk in turn (``p``, ``c``, ``st``: plain tuples in :class:`Plants`', :class:`Consts`' and
+    :class:`Stats`' order: see :meth:`Chunk._consts`)."""
     for i in range(K.shape[0]):
-        _linear_run(i, K, k1, k2, b1, b2, b3, pc, oxi, yinit, ou, w, fw, bound, div_r, fmax, bounded, total, nsteps,
-                    diverged, max_abs, sumF2, maxF, nsat)
+        _linear_run(i, K, p, oxi, yinit, ou, c, st, diverged)
 
 
 @njit(cache=True, parallel=True)
-def _linear_parallel(K, k1, k2, b1, b2, b3, pc, oxi, yinit, ou, w, fw, bound, div_r, fmax, bounded, total, nsteps,
-                     diverged, max_abs, sumF2, maxF, nsat):  # pragma: no cover - jit; runs are independent
+def _linear_parallel(K, p, oxi, yinit, ou, c, st, diverged):  # pragma: no cover - jit; runs are independent
     for i in prange(K.shape[0]):
-        _linear_run(i, K, k1, k2, b1, b2, b3, pc, oxi, yinit, ou, w, fw, bound, div_r, fmax, bounded, total, nsteps,
-                    diverged, max_abs, sumF2, maxF, nsat)
+        _linear_run(i, K, p, oxi, yinit, ou, c, st, diverged)
 
 
-@register_jitable(inline="always")
-def _step_run(i, u, x, y, oxi, k, alive, k1, k2, b1, b2, b3, pc, ou, w, fw, bound, div_r, fmax, bounded,
-              total, nsteps, max_abs, sumF2, maxF, nsat, F_out, r_out, xn_out):
+@register_jitable  # a call, not inline="always" (see _linear_run)
+def _step_run(i, u, x, y, oxi, k, alive, p, ou, c, st, out):
     """Step ``k[i]`` of run i in a batch (arrays updated in place). ``ou`` is (N, 4, 3): each run may have its
     own channel mask (the training envs mix scenarios). A frozen run still advances its OU state, as the numpy
-    engine did, so recorded disturbances do not depend on when a run diverged. ``xn_out[i]`` gets the raw
+    engine did, so recorded disturbances do not depend on when a run diverged. ``out.x_next[i]`` gets the raw
     next state even when it diverges (the Gymnasium env returns it), while ``x[i]`` keeps the last good one."""
     oi = ou[i]
     F, sat, y0, y1, y2, s0, s1, s2, s3, s4, s5, r, bad = _advance_one(
         u[i], x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], y[i, 0], y[i, 1], y[i, 2], oxi[i, k[i], 0],
-        oxi[i, k[i], 1], oxi[i, k[i], 2], k1[i], k2[i], b1[i], b2[i], b3[i], pc, oi, w, fw, bound, div_r, fmax,
-        bounded)
+        oxi[i, k[i], 1], oxi[i, k[i], 2], p[0][i], p[1][i], p[2][i], p[3][i], p[4][i], oi, c)
     y[i, 0], y[i, 1], y[i, 2] = y0, y1, y2
+    F_out, r_out, xn = out
     if not alive[i]:
         F_out[i] = 0.0
         r_out[i] = 0.0
         return
-    xn_out[i, 0], xn_out[i, 1], xn_out[i, 2], xn_out[i, 3], xn_out[i, 4], xn_out[i, 5] = s0, s1, s2, s3, s4, s5
+    xn[i, 0], xn[i, 1], xn[i, 2], xn[i, 3], xn[i, 4], xn[i, 5] = s0, s1, s2, s3, s4, s5
     F_out[i] = F
     r_out[i] = r
+    total, nsteps, ma, sumF2, maxF, nsat = st
     total[i] += r
     nsteps[i] += 1
     sumF2[i] += F * F
@@ -126,27 +170,21 @@ def _step_run(i, u, x, y, oxi, k, alive, k1, k2, b1, b2, b3, pc, ou, w, fw, boun
     if bad:
         alive[i] = False
         return
-    max_abs[i, 0], max_abs[i, 1], max_abs[i, 2] = max(max_abs[i, 0], abs(s0)), max(max_abs[i, 1], abs(s1)), \
-        max(max_abs[i, 2], abs(s2))
-    max_abs[i, 3], max_abs[i, 4], max_abs[i, 5] = max(max_abs[i, 3], abs(s3)), max(max_abs[i, 4], abs(s4)), \
-        max(max_abs[i, 5], abs(s5))
+    ma[i, 0], ma[i, 1], ma[i, 2] = max(ma[i, 0], abs(s0)), max(ma[i, 1], abs(s1)), max(ma[i, 2], abs(s2))
+    ma[i, 3], ma[i, 4], ma[i, 5] = max(ma[i, 3], abs(s3)), max(ma[i, 4], abs(s4)), max(ma[i, 5], abs(s5))
     x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5] = s0, s1, s2, s3, s4, s5
 
 
 @njit(cache=True)
-def _step_serial(u, x, y, oxi, k, alive, k1, k2, b1, b2, b3, pc, ou, w, fw, bound, div_r, fmax, bounded, total,
-                 nsteps, max_abs, sumF2, maxF, nsat, F_out, r_out, xn_out):  # pragma: no cover - jit
+def _step_serial(u, x, y, oxi, k, alive, p, ou, c, st, out):  # pragma: no cover - jit
     for i in range(x.shape[0]):
-        _step_run(i, u, x, y, oxi, k, alive, k1, k2, b1, b2, b3, pc, ou, w, fw, bound, div_r, fmax, bounded, total,
-                  nsteps, max_abs, sumF2, maxF, nsat, F_out, r_out, xn_out)
+        _step_run(i, u, x, y, oxi, k, alive, p, ou, c, st, out)
 
 
 @njit(cache=True, parallel=True)
-def _step_parallel(u, x, y, oxi, k, alive, k1, k2, b1, b2, b3, pc, ou, w, fw, bound, div_r, fmax, bounded, total,
-                   nsteps, max_abs, sumF2, maxF, nsat, F_out, r_out, xn_out):  # pragma: no cover - jit
+def _step_parallel(u, x, y, oxi, k, alive, p, ou, c, st, out):  # pragma: no cover - jit
     for i in prange(x.shape[0]):
-        _step_run(i, u, x, y, oxi, k, alive, k1, k2, b1, b2, b3, pc, ou, w, fw, bound, div_r, fmax, bounded, total,
-                  nsteps, max_abs, sumF2, maxF, nsat, F_out, r_out, xn_out)
+        _step_run(i, u, x, y, oxi, k, alive, p, ou, c, st, out)
 
 
 class Chunk:
@@ -169,7 +207,7 @@ class Chunk:
         n = oxi.shape[0]
         self.n = n
         self.oxi = np.ascontiguousarray(oxi, dtype=np.float64)
-        self.params = tuple(per_run(getattr(p, nm), n).copy() for nm in ("k1", "k2", "b1", "b2", "b3"))
+        self.params = tuple(per_run(getattr(p, nm), n).copy() for nm in Plants._fields)  # Plants' order
         self.pc = plant_constants(p, sc.sim.dt)
         coef = np.ascontiguousarray(np.stack(sc.disturbance.coefficients(sc.sim.dt)), dtype=np.float64)
         self.ou = np.broadcast_to(coef, (n, 4, 3)).copy()
@@ -225,8 +263,7 @@ class Chunk:
         K = np.ascontiguousarray(np.broadcast_to(np.asarray(K, dtype=np.float64), (self.n, 6)))
         diverged = np.zeros(self.n, dtype=np.bool_)
         kern = _linear_parallel if self._parallel() else _linear_serial
-        kern(K, *self.params, self.pc, self.oxi, self.yinit, self.ou, *self.reward, *self.limit, self.total,
-             self.nsteps, diverged, self.max_abs, self.sumF2, self.maxF, self.nsat)
+        kern(K, self.params, self.oxi, self.yinit, self.ou, self._consts(), self._stats(), diverged)
         self.alive = ~diverged
 
     def advance(self, u: np.ndarray, k) -> None:
@@ -241,9 +278,17 @@ class Chunk:
             kk = np.ascontiguousarray(k, dtype=np.int64)
         if self._step_kernel is None:
             self._step_kernel = _step_parallel if self._parallel_steps() else _step_serial
-        self._step_kernel(u, self.x, self.y, self.oxi, kk, self.alive, *self.params, self.pc, self.ou,
-                          *self.reward, *self.limit, self.total, self.nsteps, self.max_abs, self.sumF2, self.maxF,
-                          self.nsat, self.F, self.r, self.x_next)
+        self._step_kernel(u, self.x, self.y, self.oxi, kk, self.alive, self.params, self.ou, self._consts(),
+                          self._stats(), tuple(StepOut(self.F, self.r, self.x_next)))
+
+    # The kernels take plain tuples in these NamedTuples' order, and the per-run bodies are called, not inlined:
+    # numba 0.68 silently drops writes made through a NamedTuple's arrays in a prange body, and writes to arrays
+    # unpacked from a tuple in inline="always" code (tests/test_kernel.py and tests/test_batch.py catch both).
+    def _consts(self) -> tuple:
+        return tuple(Consts(self.pc, *self.reward, *self.limit))
+
+    def _stats(self) -> tuple:
+        return tuple(Stats(self.total, self.nsteps, self.max_abs, self.sumF2, self.maxF, self.nsat))
 
 
 def transition(x: np.ndarray, F: np.ndarray | float, p, y: np.ndarray, dt: float, spec

@@ -101,9 +101,14 @@ class LawState(NamedTuple):
     fails: np.ndarray  # (N,) int64: failed redesigns
 
 
-@register_jitable
+@register_jitable  # not inline="always": numba 0.68's prange loses writes to a NamedTuple's arrays in its body
 def _run_step(i, x, unl, k, do_design, fs, ls, fp, dp, lp):
-    """Run i's force at step k (module docstring): filter, redesign if scheduled, the law or the handover."""
+    """Run i's force at step k (module docstring): filter, redesign if scheduled, the law or the handover.
+
+    It writes the filter's and the law's state through ``fs`` and ``ls`` (NamedTuples of arrays). That is safe in
+    :func:`_step_parallel` only because this function is called, not inlined: numba 0.68's parallel loops silently
+    drop writes like ``st.a[i] = v`` made in the loop's own body (inlined code included), while a call, a local
+    alias ``a = st.a`` or a plain tuple keeps them (fipwc_cli/kernel.py passes plain tuples for that reason)."""
     if k > 0:
         filter_step(i, x, fs, fp)
     if do_design:

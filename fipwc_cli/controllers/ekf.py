@@ -49,7 +49,7 @@ from numba import njit
 from numba.extending import register_jitable
 
 from fipwc_cli.controllers.riccati import NX, NY, rk4_map
-from fipwc_cli.controllers.smallmat import solve
+from fipwc_cli.controllers.smallmat import matmul, solve
 
 NP = 5  # uncertain parameters
 NS = NP + NY  # filter state
@@ -151,18 +151,8 @@ def _linearise(x_i, xo, F, s, sbar, fp, th, H, nu):
 @register_jitable(inline="always")
 def _gain(Pp, H, rm2, PHt, S, X):
     """PHt = P̄ Hᵀ (8, 6), S = H P̄ Hᵀ + R_m (6, 6), X = S⁻¹ H P̄ (6, 8) = K_fᵀ. False if S is singular."""
-    for a in range(NS):
-        for r in range(NX):
-            acc = 0.0
-            for b in range(NS):
-                acc += Pp[a, b] * H[r, b]
-            PHt[a, r] = acc
-    for r in range(NX):
-        for q in range(NX):
-            acc = 0.0
-            for b in range(NS):
-                acc += H[r, b] * PHt[b, q]
-            S[r, q] = acc
+    matmul(Pp, H.T, PHt, NS, NS, NX)  # a view: the same products summed in the same order
+    matmul(H, PHt, S, NX, NS, NX)
     for r in range(NX):
         for q in range(r + 1, NX):
             v = 0.5 * (S[r, q] + S[q, r])

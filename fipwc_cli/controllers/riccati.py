@@ -111,18 +111,8 @@ def _sda_solve_w(Ak, G, H, W, X, n):
 @register_jitable
 def _sda_update_ag(Ak, G, X, T, An, n):
     """An = A (W⁻¹A) and, in place, G ← G + A (W⁻¹G) Aᵀ (kept exactly symmetric); both from the old A."""
-    for i in range(n):
-        for j in range(n):
-            acc = 0.0
-            for t in range(n):
-                acc += Ak[i, t] * X[t, j]
-            An[i, j] = acc
-    for i in range(n):
-        for j in range(n):
-            acc = 0.0
-            for t in range(n):
-                acc += Ak[i, t] * X[t, n + j]
-            T[i, j] = acc
+    matmul(Ak, X, An, n, n, n)  # X's first n columns: W⁻¹A
+    matmul(Ak, X[:, n:], T, n, n, n)  # its last n (a view): W⁻¹G
     for i in range(n):
         for j in range(i, n):
             acc = 0.0
