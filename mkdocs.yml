@@ -97,6 +97,7 @@ nav:
       - MPC: controllers/mpc.md
       - Trained policies: controllers/policies.md
       - The clairvoyant bound (oracle): controllers/clairvoyant.md
+      - "The drift law: nonlinear + drift observer": controllers/drift_law.md
   - Training: training.md
   - Tuning: tuning.md
   - Reproducing the paper:
@@ -110,6 +111,7 @@ nav:
   - Experiments:
       - experiments/index.md
       - "The clairvoyant bound: the d_ż floor is not one": experiments/clairvoyant_bound.md
+      - "The drift law: closing on the bound": experiments/drift_law.md
       - MPC and the d_ż drift: experiments/mpc_floor.md
       - MPC report, 200 runs: results_mpc_200/README.md
       - "MPC report: Table 1": results_mpc_200/table1.md
