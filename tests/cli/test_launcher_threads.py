@@ -29,8 +29,10 @@ def test_cpus_per_task_follows_threads(extra, multirun, want):
         assert auto_threads({"cpus_per_task": int(got[0].split("=")[1])}, cores=16) == int(got[0].split("=")[1])
 
 
-@pytest.mark.slow  # the same submitit_local sweep, with this check, is tests/cli/test_launchers.py's default-run
-def test_submitit_local_jobs_record_cores_per_job(cli):  # test_mc_multirun_through_submitit_local
+# Slow: the default run makes the same submitit_local sweep with this check in
+# tests/cli/test_launchers.py::test_mc_multirun_through_submitit_local.
+@pytest.mark.slow
+def test_submitit_local_jobs_record_cores_per_job(cli):
     import os
 
     r = cli("mc", "-m", "controller=zero,pd", "hydra/launcher=submitit_local", "--runs", "3", "sim.duration=0.2",
