@@ -131,7 +131,7 @@ def _linear_run(i, K, p, oxi, yinit, ou, c, st, diverged):
 @njit(cache=True)
 def _linear_serial(K, p, oxi, yinit, ou, c, st, diverged):  # pragma: no cover - jit
     """Every run of the chunk in turn (``p``, ``c``, ``st``: plain tuples in :class:`Plants`', :class:`Consts`' and
-    :class:`Stats`' order: see :meth:`Chunk._consts`)."""
+    `Stats`' order: see :class:`Chunk`'s ``__init__``)."""
     for i in range(K.shape[0]):
         _linear_run(i, K, p, oxi, yinit, ou, c, st, diverged)
 
@@ -231,6 +231,13 @@ class Chunk:
         self.x_next = np.zeros((n, 6))
         self._k = np.zeros(n, dtype=np.int64)
         self._step_kernel = None  # chosen at the first step, kept for the chunk
+        # The kernels' tuples, built once (their arrays are only ever updated in place). Plain tuples in these
+        # NamedTuples' order, and the per-run bodies are called, not inlined: numba 0.68 silently drops writes made
+        # through a NamedTuple's arrays in a prange body, and writes to arrays unpacked from a tuple in
+        # inline="always" code (tests/test_kernel.py and tests/test_batch.py catch both).
+        self._c = tuple(Consts(self.pc, *self.reward, *self.limit))
+        self._st = tuple(Stats(self.total, self.nsteps, self.max_abs, self.sumF2, self.maxF, self.nsat))
+        self._out = tuple(StepOut(self.F, self.r, self.x_next))
 
     def set_rows(self, idx: np.ndarray, p, oxi: np.ndarray, ou: np.ndarray | None = None,
                  y: np.ndarray | None = None) -> None:
@@ -263,7 +270,7 @@ class Chunk:
         K = np.ascontiguousarray(np.broadcast_to(np.asarray(K, dtype=np.float64), (self.n, 6)))
         diverged = np.zeros(self.n, dtype=np.bool_)
         kern = _linear_parallel if self._parallel() else _linear_serial
-        kern(K, self.params, self.oxi, self.yinit, self.ou, self._consts(), self._stats(), diverged)
+        kern(K, self.params, self.oxi, self.yinit, self.ou, self._c, self._st, diverged)
         self.alive = ~diverged
 
     def advance(self, u: np.ndarray, k) -> None:
@@ -278,17 +285,8 @@ class Chunk:
             kk = np.ascontiguousarray(k, dtype=np.int64)
         if self._step_kernel is None:
             self._step_kernel = _step_parallel if self._parallel_steps() else _step_serial
-        self._step_kernel(u, self.x, self.y, self.oxi, kk, self.alive, self.params, self.ou, self._consts(),
-                          self._stats(), tuple(StepOut(self.F, self.r, self.x_next)))
-
-    # The kernels take plain tuples in these NamedTuples' order, and the per-run bodies are called, not inlined:
-    # numba 0.68 silently drops writes made through a NamedTuple's arrays in a prange body, and writes to arrays
-    # unpacked from a tuple in inline="always" code (tests/test_kernel.py and tests/test_batch.py catch both).
-    def _consts(self) -> tuple:
-        return tuple(Consts(self.pc, *self.reward, *self.limit))
-
-    def _stats(self) -> tuple:
-        return tuple(Stats(self.total, self.nsteps, self.max_abs, self.sumF2, self.maxF, self.nsat))
+        self._step_kernel(u, self.x, self.y, self.oxi, kk, self.alive, self.params, self.ou, self._c, self._st,
+                          self._out)
 
 
 def transition(x: np.ndarray, F: np.ndarray | float, p, y: np.ndarray, dt: float, spec
