@@ -178,3 +178,35 @@ def test_bad_shard_settings_on_the_cli_exit_2(in_process, tmp_path):
     code, _out, err = in_process("mc", "--runs", "10", "mc.shards=2", "mc.shard=5", f"out_dir={tmp_path / 'o'}")
     assert code == 2 and "mc.shard must be null or an integer in 0..1" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()
+
+
+KILLABLE = """
+import sys, time
+from pathlib import Path
+from fipwc_cli import study_shards as S
+from fipwc_cli.montecarlo import run_study
+from tests.test_shards import cfg_for
+real = S.write_chunk
+def slow(*a, **k):
+    out = real(*a, **k)
+    print("part", flush=True)
+    time.sleep(60)  # killed here, after its first part, holding its lease
+    return out
+S.write_chunk = slow
+run_study(cfg_for(Path(sys.argv[1]), "mc.shards=2", "mc.shard=0"))
+"""
+
+
+def test_a_sigkilled_shard_process_is_redone_by_running_it_again(tmp_path, reference):
+    import signal
+
+    p = subprocess.Popen([sys.executable, "-c", KILLABLE, str(tmp_path)], cwd=REPO, stdout=subprocess.PIPE,
+                         text=True, env={**os.environ, "NUMBA_NUM_THREADS": "1"})
+    assert p.stdout.readline().strip() == "part"
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    d = spec_from_cfg(cfg_for(tmp_path)).directory
+    assert (d / "_shards" / f"shard-0000{lease.SUFFIX}").is_dir()  # a dead holder's lease is left behind
+    _shard(tmp_path, 0, 2)  # taken over at once (its holder's pid is gone on this host), the rest computed
+    _shard(tmp_path, 1, 2)
+    pd.testing.assert_frame_equal(store.read_results(d), reference, check_exact=True)
