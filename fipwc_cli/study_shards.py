@@ -27,7 +27,6 @@ Files, under the study folder (names starting with ``_`` are skipped by pyarrow 
 
 from __future__ import annotations
 
-import json
 import shutil
 from pathlib import Path
 
@@ -39,10 +38,10 @@ from fipwc_cli.results import lease, manifest, resume, store
 from fipwc_cli.results.atomic import write_json
 from fipwc_cli.results.identity import StudySpec
 from fipwc_cli.results.resume import chunk_runs, n_chunks
+from fipwc_cli.results.shard_manifest import SHARDS, listed_parts, listed_runs, read_shard_manifest, shard_file
 from fipwc_cli.study_chunks import chunk_frame, scenario_and_controller, write_chunk
 from fipwc_cli.study_finish import complete, refresh_summary
 
-SHARDS = "_shards"
 STUDY_LEASE = "_study"
 
 
@@ -51,39 +50,10 @@ def shard_chunks(total: int, shards: int, shard: int) -> list[int]:
     return [c for c in range(total) if c % shards == shard]
 
 
-def shard_file(d: Path, shard: int, shards: int) -> Path:
-    return Path(d) / SHARDS / f"shard-{shard:04d}-of-{shards:04d}.json"
-
-
-def _shard_manifest(f: Path, spec: StudySpec, chunk: int) -> dict:
-    """The parts a shard's manifest lists, if it is a valid one of this study and chunking (else none)."""
-    try:
-        m = json.loads(f.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        return {}
-    except (OSError, ValueError):
-        info(f"{f} is damaged (not JSON); its parts are recomputed")
-        return {}
-    ok = (isinstance(m, dict) and m.get("study") == spec.study and m.get("runs") == spec.runs
-          and m.get("chunk_size") == chunk and isinstance(m.get("parts"), dict))
-    if not ok:
-        info(f"{f} is not a shard manifest of study {spec.study} with chunk size {chunk}; its parts are not used")
-        return {}
-    return m["parts"]
-
-
-def listed_parts(d: Path, spec: StudySpec, chunk: int) -> dict:
-    """Every part that some shard's manifest lists (not yet verified; later files win on a name they share)."""
-    out: dict = {}
-    for f in sorted((Path(d) / SHARDS).glob("shard-*-of-*.json")):
-        out.update(_shard_manifest(f, spec, chunk))
-    return out
-
-
 def fold_shard_parts(d: Path, spec: StudySpec, m: dict) -> None:
     """Add the parts listed by the shards' manifests to the study's manifest ``m`` (a part the study already lists
     keeps its entry); they are verified with the others before use (:func:`resume.verified_parts`)."""
-    for name, e in listed_parts(d, spec, m["chunk_size"]).items():
+    for name, e in listed_parts(d, spec.study, spec.runs, m["chunk_size"]).items():
         m["parts"].setdefault(name, e)
 
 
@@ -124,7 +94,7 @@ def _start(cfg: DictConfig, spec: StudySpec) -> int | None:
 def _my_parts(d: Path, spec: StudySpec, chunk: int, f: Path) -> tuple[dict, set[int]]:
     """This shard's manifest and the chunks it lists that verify (the others are dropped, saying why)."""
     sm = {"format": 1, "study": spec.study, "runs": spec.runs, "chunk_size": chunk,
-          "parts": _shard_manifest(f, spec, chunk)}
+          "parts": read_shard_manifest(f, spec.study, spec.runs, chunk)}
     good = resume.verified_parts(d, spec, sm, report_unlisted=False)
     return sm, good
 
@@ -147,7 +117,7 @@ def _compute(cfg: DictConfig, spec: StudySpec, chunk: int, shards: int, shard: i
     # shows the study's progress, its rate and the time left, not only its own.
     with progress_bar(f"{spec.controller} / {spec.scenario} (shard {shard} of {shards})", total=spec.runs,
                       enabled=bool(cfg.mc.progress), unit="runs") as advance:
-        shown = [listed_runs(d, spec, chunk)]
+        shown = [listed_runs(listed_parts(d, spec.study, spec.runs, chunk, quiet=True), spec.runs)]
         advance(shown[0])
         for c in todo:
             runs = chunk_runs(c, chunk, spec.runs)
@@ -156,16 +126,10 @@ def _compute(cfg: DictConfig, spec: StudySpec, chunk: int, shards: int, shard: i
             held.check()  # a lease lost while computing: stop before writing a manifest
             sm["parts"][store.part_path(d, c).name] = entry
             write_json(f, sm)
-            now = listed_runs(d, spec, chunk)
+            now = listed_runs(listed_parts(d, spec.study, spec.runs, chunk, quiet=True), spec.runs)
             advance(max(0, now - shown[0]))
             shown[0] = max(now, shown[0])
     return len(todo)
-
-
-def listed_runs(d: Path, spec: StudySpec, chunk: int) -> int:
-    """Runs listed as done by the study's shards (for progress only: not verified)."""
-    return min(spec.runs, sum(int(e.get("rows", 0)) for e in listed_parts(d, spec, chunk).values()
-                              if isinstance(e, dict)))
 
 
 def assemble(cfg: DictConfig, spec: StudySpec) -> bool:

@@ -210,3 +210,17 @@ def test_a_sigkilled_shard_process_is_redone_by_running_it_again(tmp_path, refer
     _shard(tmp_path, 0, 2)  # taken over at once (its holder's pid is gone on this host), the rest computed
     _shard(tmp_path, 1, 2)
     pd.testing.assert_frame_equal(store.read_results(d), reference, check_exact=True)
+
+
+def test_fipwc_studies_shows_an_unfinished_sharded_studys_progress(tmp_path, in_process):
+    _shard(tmp_path, 0, 3)  # chunks 0 and 3 of 6: 10 of 30 runs
+    d = spec_from_cfg(cfg_for(tmp_path)).directory
+    held = lease.acquire(d / "_shards" / "shard-0001", "test")
+    try:
+        code, out, _err = in_process("studies", "--studies-dir", str(tmp_path / "studies"))
+        assert code == 0 and "unfinished: 10/30 runs, 1 shard(s)" in " ".join(out.split())
+        code, _out, err = in_process("studies", "show", d.name, "--studies-dir", str(tmp_path / "studies"))
+        assert code == 2 and "unfinished: 10/30 runs" in err and "shard-0001 (process" in err
+        assert "the last one to finish assembles it" in err
+    finally:
+        held.release()

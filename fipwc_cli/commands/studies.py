@@ -12,6 +12,16 @@ from pathlib import Path
 
 from fipwc_cli.results import manifest, store
 from fipwc_cli.results.catalog import find_study, list_studies
+from fipwc_cli.results.shard_manifest import progress
+
+
+def _unfinished(d: Path) -> str:
+    """``unfinished`` with what its manifests list as done, e.g. ``unfinished: 700/2,000 runs, 2 shards running``."""
+    done, runs, running = progress(d)
+    if not runs:
+        return "unfinished"
+    tail = f", {len(running)} shard(s) running" if running else ""
+    return f"unfinished: {done:,}/{runs:,} runs{tail}"
 
 
 def list_command(studies_dir: Path) -> int:
@@ -30,7 +40,7 @@ def list_command(studies_dir: Path) -> int:
                       ("mean reward", "right"), ("date", "left")):
         t.add_column(col, justify=just, overflow="fold")
     for s in found:
-        mean = "damaged" if s.problem else f"{s.mean:,.2f}" if s.mean is not None else "unfinished"
+        mean = "damaged" if s.problem else f"{s.mean:,.2f}" if s.mean is not None else _unfinished(s.directory)
         t.add_row(s.study, s.controller or "?", s.scenario or "?", f"{s.runs:,}" if s.runs else "?", mean,
                   s.date.strftime("%Y-%m-%d %H:%M"))
     console.print(t)
@@ -51,8 +61,11 @@ def show_command(studies_dir: Path, sid: str) -> Path:
         raise store.StudyError(s.problem)
     if not s.complete:
         parts = len(store.part_files(s.directory))
-        raise store.StudyError(f"study {s.study} is unfinished ({parts} chunk(s) stored, no results.parquet); "
-                               f"rerun its `fipwc mc` command with --resume")
+        _done, _runs, running = progress(s.directory)
+        todo = (f"shards running: {', '.join(running[:4])}; the last one to finish assembles it" if running else
+                "rerun its `fipwc mc` command with --resume")
+        raise store.StudyError(f"study {s.study} is {_unfinished(s.directory)} ({parts} chunk(s) stored, no "
+                               f"results.parquet); {todo}")
     verify(s.directory)
     print_summary(s.directory)
     summ = json.loads((s.directory / store.SUMMARY_JSON).read_text())
