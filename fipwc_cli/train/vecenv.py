@@ -39,11 +39,8 @@ from fipwc_cli import policy_inputs as feats
 from fipwc_cli.controllers.action import PlainMap
 from fipwc_cli.sim.episodes import Episodes
 from fipwc_cli.sim.scenario import Scenario
+from fipwc_cli.streams import TRAIN_STREAM_BASE  # noqa: F401 - re-exported (training's stream seeds)
 from fipwc_cli.train.aids import shape_reward
-
-TRAIN_STREAM_BASE = 1_000_000
-"""Training episodes use stream seed ``TRAIN_STREAM_BASE + seed``: disjoint from ``fipwc mc``'s seed 0,
-the tuning seed 1000 and the validation seed 10000."""
 
 
 class FIPWCVecEnv(VecEnv):

@@ -124,7 +124,7 @@ def _check_presets_writable(cfg: DictConfig) -> None:
 
 def _check_seed(cfg: DictConfig) -> None:
     """The tuning seed must share no run with the evaluation seed, training's validation seed or its streams."""
-    from fipwc_cli.train.vecenv import TRAIN_STREAM_BASE
+    from fipwc_cli.streams import TRAIN_STREAM_BASE  # not train.vecenv: that imports SB3 and torch (seconds)
 
     s = cfg.tune.seed
     if not (isinstance(s, int) and not isinstance(s, bool) and s >= 0):

@@ -1,7 +1,8 @@
 """A new controller and a new agent through the documented path alone (docs/development.md): one module, one
 registry entry (its import and its line), one YAML. The module and the YAML are written to a temporary folder;
 the registry is the real ``fipwc_cli/controllers/registry.py`` source with exactly those two lines edited (the
-test checks the diff), loaded in place of the installed one; the real CLI runs in a subprocess (one per test, running its commands in turn)."""
+test checks the diff), loaded in place of the installed one; the real CLI runs in a subprocess (one per test,
+running its commands in turn)."""
 
 from __future__ import annotations
 
