@@ -28,11 +28,13 @@ def _wrap(prefix: str, fn, *args, **kwargs):
 
 
 def build_plant(cfg: DictConfig):
-    from fipwc_cli.model.params import PlantParams
+    from fipwc_cli.model.params import PlantParams, check_physical_size
 
     d = OmegaConf.to_container(cfg.plant, resolve=True)
     try:
-        return PlantParams(**d)
+        plant = PlantParams(**d)
+        check_physical_size(plant)
+        return plant
     except ValueError as e:
         raise ConfigError(str(e)) from None
 

@@ -66,7 +66,8 @@ def check_limits(cfg: DictConfig) -> None:
              f"{cap:,} runs: run a larger study as several studies with different --seed)")
     steps = _steps(cfg)
     if steps * BYTES_PER_RUN_STEP > mem // 4:
-        raise ConfigError(f"sim.duration / sim.dt gives {steps:,} steps per episode, more than {gib} here can hold "
+        shown = f"{steps:,}" if steps < 10**15 else f"{float(steps):.3g}"  # not a 300-digit integer (sim.dt=1e-300)
+        raise ConfigError(f"sim.duration / sim.dt gives {shown} steps per episode, more than {gib} here can hold "
                           f"for one run; pass e.g. sim.duration=10 sim.dt=0.01")
     for key, example in (("mc.chunk_size", "--chunk-size 1000"), ("train.n_envs", "--n-envs 64"),
                          ("train.eval_runs", "train.eval_runs=200"), ("tune.runs", "--runs 200"),

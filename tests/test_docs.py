@@ -5,6 +5,7 @@ missing page or anchor, an API reference (mkdocstrings) that does not resolve, o
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 
@@ -31,3 +32,20 @@ def test_the_site_builds_strict_with_generated_references(tmp_path):
     assert all(f"<code>{name}</code>" in table for name in CONTROLLERS)
     api = (site / "reference" / "api" / "controllers" / "index.html").read_text(encoding="utf-8")
     assert 'id="fipwc_cli.controllers.base.Controller"' in api
+
+
+# An "issue N" (or "task N") reference points to a tracker that is not in the repository: a reader cannot follow it.
+_TRACKER_REF = re.compile(r"\b(?:issue|task)\s*#?\d+", re.IGNORECASE)
+
+
+def test_no_tracker_references_in_code_tests_or_docs():
+    roots = [REPO / "fipwc_cli", REPO / "tests", REPO / "docs", REPO / "conf", REPO / "benchmarks"]
+    files = [REPO / "README.md", REPO / "CHANGELOG.md"]
+    for root in roots:
+        files += [p for p in root.rglob("*") if p.suffix in {".py", ".md", ".yaml", ".yml"} and p.is_file()]
+    hits = []
+    for path in files:
+        for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+            if _TRACKER_REF.search(line):
+                hits.append(f"{path.relative_to(REPO)}:{n}: {line.strip()[:80]}")
+    assert not hits, "tracker references (say what the reference meant instead):\n" + "\n".join(hits)

@@ -178,3 +178,32 @@ def test_open_loop_stable_springs():
     # with the tip's gravity on φ, the last plant's beam spring no longer wins
     q2 = q.replace(tip_phi_gravity=True)
     np.testing.assert_array_equal(q2.open_loop_stable_springs(), [False, True, False, False, False])
+
+
+def test_physical_size_admits_its_edges_and_refuses_beyond_them():
+    from fipwc_cli.model.params import PHYSICAL_SIZE, check_physical_size
+
+    for name, (lo, hi) in PHYSICAL_SIZE.items():
+        for edge in (lo, hi):
+            check_physical_size(PlantParams().replace(**{name: edge}))
+        for beyond in (hi * 1.01, *([lo / 2] if lo else [])):
+            with pytest.raises(ValueError, match=rf"^plant\.{name}=.* is outside the sizes .*; set plant\.{name} "
+                                                 "within them$"):
+                check_physical_size(PlantParams().replace(**{name: beyond}))
+
+
+def test_at_the_edges_of_the_physical_size_the_linear_model_is_finite():
+    """The sizes are where the model stays finite: at every corner that matters the linearisation is finite."""
+    from fipwc_cli.model.linearize import linearize
+    from fipwc_cli.model.params import PHYSICAL_SIZE
+
+    for name, (lo, hi) in PHYSICAL_SIZE.items():
+        for edge in {lo, hi} - {0.0}:
+            A, B = linearize(PlantParams().replace(**{name: edge}))
+            assert np.isfinite(A).all() and np.isfinite(B).all(), (name, edge)
+    try:  # what the size check keeps out: a singular mass matrix or an overflow
+        A, B = linearize(PlantParams().replace(L=1e-300))
+        finite = np.isfinite(A).all() and np.isfinite(B).all()
+    except np.linalg.LinAlgError:
+        finite = False
+    assert not finite

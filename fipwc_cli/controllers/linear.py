@@ -86,11 +86,16 @@ def lqr_gain(plant: PlantParams, dt: float, Q: np.ndarray, R: float, discrete: b
     import control
 
     A, B = linearize(plant)
-    if discrete:
-        sysd = control.c2d(control.ss(A, B, np.eye(6), np.zeros((6, 1))), dt, method="zoh")
-        K, S, E = control.dlqr(sysd.A, sysd.B, Q, R)
-    else:
-        K, S, E = control.lqr(A, B, Q, R)
+    try:
+        if discrete:
+            sysd = control.c2d(control.ss(A, B, np.eye(6), np.zeros((6, 1))), dt, method="zoh")
+            K, S, E = control.dlqr(sysd.A, sysd.B, Q, R)
+        else:
+            K, S, E = control.lqr(A, B, Q, R)
+    except (ValueError, np.linalg.LinAlgError) as e:  # scipy's Riccati solvers: an ill-posed or ill-scaled plant
+        first = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise ValueError(f"the LQR design has no solution on this plant ({first}); check controller.Q, "
+                         f"controller.R and the plant.* values") from None
     return np.asarray(K).reshape(6), np.asarray(S), np.asarray(E)
 
 

@@ -24,6 +24,28 @@ UNCERTAIN = ("k1", "k2", "b1", "b2", "b3")
 """Names of the parameters drawn per run (the paper's parametric uncertainty)."""
 
 
+# The sizes a configured plant may have [SI]: inside them every product the dynamics form (m·L², k·L², the mass
+# matrix's determinant, of order (m L²)³) stays a normal float64, so a model built from them is finite. Outside
+# them (plant.k1=1e308, plant.L=1e-300) the linear model overflows to inf or divides by zero, which used to crash
+# mid-study with a traceback. The per-run draws around a configured value are not held to these sizes.
+PHYSICAL_SIZE = {"m_t": (1e-6, 1e6), "m_b": (1e-6, 1e6), "m_c": (1e-6, 1e6), "L": (1e-6, 1e6), "g": (1e-6, 1e6),
+                 "k1": (0.0, 1e9), "k2": (0.0, 1e9), "b1": (0.0, 1e9), "b2": (0.0, 1e9), "b3": (0.0, 1e9)}
+
+
+def check_physical_size(plant: PlantParams) -> None:
+    """Raise ``ValueError`` naming the first configured field outside :data:`PHYSICAL_SIZE` and the fix."""
+    for name, (lo, hi) in PHYSICAL_SIZE.items():
+        v = np.asarray(getattr(plant, name), dtype=float).reshape(-1)
+        out = (v < lo) | (v > hi)
+        if out.any():
+            unit = _UNITS[name[0] if name[0] in "mkb" else name]
+            raise ValueError(f"plant.{name}={v[out][0]:g} is outside the sizes this model computes finitely "
+                             f"({lo:g} to {hi:g} {unit}); set plant.{name} within them")
+
+
+_UNITS = {"m": "kg", "k": "N/m", "b": "N·s/m", "L": "m", "g": "m/s²"}
+
+
 def _check_positive(name: str, value: Any, *, allow_zero: bool = False) -> None:
     arr = np.asarray(value, dtype=float)
     if not np.all(np.isfinite(arr)):

@@ -24,6 +24,7 @@ CASES = [
     (["mc", "foo=1"], "unknown config key 'foo'; check its spelling: the config has keys seed, threads, out_dir,"),
     (["mc", "sim.Fmax=3"], "unknown config key 'sim.Fmax'; did you mean 'sim.F_max'? sim has keys dt, duration, F_max"),
     (["mc", "sim.dt=0"], "sim.dt must be a positive finite number, got 0.0; pass e.g. sim.dt=0.01"),
+    (["mc", "sim.dt=1e-300"], "sim.duration / sim.dt gives 1e+301 steps per episode, more than "),
     (["mc", "sim.F_max=-5"], "sim.F_max must be a positive finite number, got -5.0; pass e.g. sim.F_max=20.0"),
     (["mc", "sim.F_max=inf"], "sim.F_max must be a positive finite number, got inf"),
     # sim.F_max: null is no limit (sim=unbounded); zero, negative, NaN and strings are refused everywhere
@@ -38,6 +39,14 @@ CASES = [
     (["train", "sim.F_max=abc"], "sim.F_max must be a number, got 'abc'; pass e.g. sim.F_max=20.0"),
     (["train", "sim.F_max=-2"], "sim.F_max must be a positive finite number, got -2.0"),
     (["mc", "sim.reward.weights=[1,2]"], "reward.weights must be 6 non-negative numbers"),
+    # plant values that are finite but beyond float64's reach in the model (they used to crash mid-study)
+    (["mc", "plant.k1=1e308"], "plant.k1=1e+308 is outside the sizes this model computes finitely (0 to 1e+09 N/m); "
+                               "set plant.k1 within them"),
+    (["mc", "plant.L=1e-300"], "plant.L=1e-300 is outside the sizes this model computes finitely (1e-06 to 1e+06 m)"),
+    (["simulate", "plant.m_c=1e300"], "plant.m_c=1e+300 is outside the sizes this model computes finitely"),
+    (["mc", "controller=lqr", "plant.L=1e-6"], "the LQR design has no solution on this plant (The associated "
+     "symplectic pencil has eigenvalues too close to the unit circle); check controller.Q, controller.R and the "
+     "plant.* values"),
     (["mc", "controller=bogus"], "unknown controller preset 'bogus' (controller=bogus); choose one of "),
     (["mc", "controller.gains.kp_phi=nan"], "kp_phi must be a finite number"),
     (["mc", "controller.gains.kd_theta=inf"], "kd_theta must be a finite number"),
