@@ -83,8 +83,26 @@ def build_uncertainty(cfg: DictConfig):
 
 def scenario_from_cfg(cfg: DictConfig) -> Scenario:
     """The scenario of a composed config (plant, disturbance, uncertainty, sim and its reward)."""
-    return Scenario(plant=build_plant(cfg), disturbance=build_disturbance(cfg), uncertainty=build_uncertainty(cfg),
-                    sim=build_sim(cfg), reward=build_reward(cfg))
+    sc = Scenario(plant=build_plant(cfg), disturbance=build_disturbance(cfg), uncertainty=build_uncertainty(cfg),
+                  sim=build_sim(cfg), reward=build_reward(cfg))
+    _check_reward_is_finite(sc)
+    return sc
+
+
+def _check_reward_is_finite(sc: Scenario) -> None:
+    """Refuse weights that can overflow a run's return: every state of a live run is within ``bound``, so
+    ``|return| ≤ steps · (Σ wᵢ bound² + w_F F²) + |diverged_reward|`` with F ≤ F_max (or ``bound`` without a limit).
+    Weights of 1e308 used to reach the results' finiteness guard, which called it a bug."""
+    r, sim = sc.reward, sc.sim
+    force = sim.F_max if sim.F_max is not None else r.bound
+    try:
+        worst = sim.steps * (sum(r.weights) * r.bound * r.bound + r.force_weight * force * force)
+    except OverflowError:
+        worst = math.inf
+    if not worst + abs(r.diverged_reward) < 1e300:
+        raise ConfigError(f"sim.reward.weights={list(r.weights)} and force_weight={r.force_weight:g} with "
+                          f"sim.reward.bound={r.bound:g} over {sim.steps:,} steps can overflow a run's reward "
+                          f"(float64); lower the weights or sim.reward.bound")
 
 
 def controller_from_cfg(cfg: DictConfig, sc: Scenario | None = None):

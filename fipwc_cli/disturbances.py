@@ -144,6 +144,10 @@ class OUDisturbance:
         return out
 
 
+SCALE_MAX = 1e6
+"""The largest ``uncertainty.scale``: a spread of 10⁶ × nominal is far past any physical reading and still finite."""
+
+
 @dataclass(frozen=True)
 class Uncertainty:
     """Parametric uncertainty: each of k1, k2, b1, b2, b3 ~ |N(nominal, s²)|, drawn once per run.
@@ -162,6 +166,9 @@ class Uncertainty:
             raise ValueError(f"uncertainty.spread must be 'std' or 'variance', got {self.spread!r}")
         if not (math.isfinite(self.scale) and self.scale >= 0):
             raise ValueError(f"uncertainty.scale must be a non-negative number, got {self.scale!r}")
+        if self.scale > SCALE_MAX:  # the draws would overflow to inf (scale=1e308 crashed mid-study)
+            raise ValueError(f"uncertainty.scale={self.scale:g} is more than {SCALE_MAX:g}, beyond which the draws "
+                             f"leave the sizes the model computes finitely; pass e.g. uncertainty.scale=0.5")
 
     def std(self, nominal: float) -> float:
         return self.scale * nominal if self.spread == "std" else math.sqrt(self.scale * nominal)

@@ -44,6 +44,12 @@ CASES = [
                                "set plant.k1 within them"),
     (["mc", "plant.L=1e-300"], "plant.L=1e-300 is outside the sizes this model computes finitely (1e-06 to 1e+06 m)"),
     (["simulate", "plant.m_c=1e300"], "plant.m_c=1e+300 is outside the sizes this model computes finitely"),
+    (["mc", "sim.reward.weights=[1e308,1,1,1,1,1]"], "sim.reward.weights=[1e+308, 1.0, 1.0, 1.0, 1.0, 1.0] and "
+     "force_weight=0.1 with sim.reward.bound=1e+09 over 1,000 steps can overflow a run's reward (float64); lower "
+     "the weights or sim.reward.bound"),
+    (["train", "sim.reward.force_weight=1e308"], "can overflow a run's reward (float64)"),
+    (["mc", "uncertainty.scale=1e308"], "uncertainty.scale=1e+308 is more than 1e+06, beyond which the draws leave "
+                                        "the sizes the model computes finitely; pass e.g. uncertainty.scale=0.5"),
     (["mc", "controller=lqr", "plant.L=1e-6"], "the LQR design has no solution on this plant (The associated "
      "symplectic pencil has eigenvalues too close to the unit circle); check controller.Q, controller.R and the "
      "plant.* values"),
