@@ -113,9 +113,9 @@ nav:
       - "The clairvoyant bound: the d_ż floor is not one": experiments/clairvoyant_bound.md
       - "The drift law: closing on the bound": experiments/drift_law.md
       - MPC and the d_ż drift: experiments/mpc_floor.md
-      - MPC report, 200 runs: results_mpc_200/README.md
-      - "MPC report: Table 1": results_mpc_200/table1.md
-      - "MPC report: paired differences": results_mpc_200/paired.md
+      - MPC report, 2,000 runs: results_mpc_2000/README.md
+      - "MPC report: Table 1": results_mpc_2000/table1.md
+      - "MPC report: paired differences": results_mpc_2000/paired.md
       - Training seed runs: seed_runs/index.md
       - A tuned PD: tune_pd/index.md
   - Reliability: reliability.md
