@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import shutil
 from pathlib import Path
+from urllib.parse import quote
 
 import pandas as pd
 
@@ -205,10 +206,16 @@ def readme(df, shown, pr, figs, studies, limits: set | None = None) -> str:
              "over (|φ| or |θ| beyond 90°), the caption and the figure say so.", ""]
     lines += [f"- [{t}]({p})" for t, p in figs] or ["(none)"]
     lines += ["", "## Studies", ""]
-    lines += [f"- `{sid}`: [summary](studies/{sid}/{store.SUMMARY_MD}), [results](studies/{sid}/{store.RESULTS})"
-              for sid in sorted(studies)]
+    lines += [study_links(sid) for sid in sorted(studies)]
     lines += ["", "Rebuild this report without simulating: `fipwc compare --from <this folder>`.", ""]
     return "\n".join(lines)
+
+
+def study_links(sid: str) -> str:
+    """The README's line for study ``sid``. A study id holds its label ("MPC (true plant, oracle)-paper-…"), whose
+    spaces and parentheses would end a Markdown link target, so the targets are percent-encoded."""
+    q = quote(sid)
+    return f"- `{sid}`: [summary](studies/{q}/{store.SUMMARY_MD}), [results](studies/{q}/{store.RESULTS})"
 
 
 def _print(shown: pd.DataFrame) -> None:

@@ -41,6 +41,24 @@ def test_every_table_and_figure_exists(report):
     assert len(list((out / "studies").iterdir())) == 4
 
 
+def test_every_link_of_the_readme_reaches_a_file(report):
+    import re
+    from urllib.parse import unquote
+
+    from fipwc_cli.report.render import study_links
+
+    _, out = report
+    targets = re.findall(r"\]\(([^)\s]+)\)", (out / "README.md").read_text())
+    assert len(targets) > 10
+    for t in targets:
+        assert (out / unquote(t)).is_file(), t
+    # a label with spaces and parentheses (the oracles') still gives whole link targets
+    line = study_links("MPC (true plant, oracle)-paper-0123456789ab")
+    (summary, results) = re.findall(r"\]\(([^)\s]+)\)", line)
+    assert unquote(summary) == "studies/MPC (true plant, oracle)-paper-0123456789ab/_summary.md"
+    assert unquote(results).endswith("oracle)-paper-0123456789ab/results.parquet")
+
+
 def test_table_numbers_equal_those_recomputed_from_parquet(report):
     _, out = report
     t = pd.read_csv(out / "table1.csv")
