@@ -132,11 +132,16 @@ def _compute(cfg: DictConfig, spec: StudySpec, chunk: int, shards: int, shard: i
     return len(todo)
 
 
+# A shard holds the study's lease only to start the study or to assemble it: another shard waits seconds, not for
+# the study to finish (which the default message would say).
+_BRIEF = "waiting while it starts or assembles the study (seconds), then this shard computes its own chunks"
+
+
 def assemble(cfg: DictConfig, spec: StudySpec) -> bool:
     """Under the study's lease: complete the study if every chunk has a verified part listed by a shard or the
     study; returns whether the study is complete (it may have been completed by another shard before)."""
     d = spec.directory
-    with lease.held(d / STUDY_LEASE, f"Study {spec.study}"):
+    with lease.held(d / STUDY_LEASE, f"Study {spec.study}", waiting=_BRIEF):
         if resume.stored_state(d, spec.identity)[0] is not None:
             return True
         m = manifest.load(d) or manifest.new(spec.study, spec.runs, int(cfg.mc.chunk_size))
@@ -161,7 +166,7 @@ def run_shard(cfg: DictConfig, spec: StudySpec) -> Path:
     shards, shard = int(cfg.mc.shards), int(cfg.mc.shard)
     d = spec.directory
     d.mkdir(parents=True, exist_ok=True)
-    with lease.held(d / STUDY_LEASE, f"Study {spec.study}"):
+    with lease.held(d / STUDY_LEASE, f"Study {spec.study}", waiting=_BRIEF):
         chunk = _start(cfg, spec)
     if chunk is None:
         return d

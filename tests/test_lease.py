@@ -176,3 +176,21 @@ def test_without_flock_the_studys_lease_still_keeps_a_second_writer_out(tmp_path
     montecarlo.run_study(cfg_for(tmp_path))
     assert time.monotonic() - t0 > 0.5 and p.wait(10) == 0
     assert f"is being written by process {p.pid} on host" in caplog.text
+
+
+def test_a_shard_waiting_on_the_studys_lease_says_it_waits_seconds_not_for_the_study(tmp_path, caplog):
+    """The study's lease is held only while a shard starts or assembles the study: the waiting shard says so
+    instead of "waiting for it to finish" (which read as if it waited for the whole study)."""
+    import logging
+
+    from fipwc_cli import montecarlo, study_shards
+    from tests.test_shards import cfg_for
+
+    caplog.set_level(logging.INFO, logger="fipwc")
+    cfg = cfg_for(tmp_path, "mc.shards=2", "mc.shard=0")
+    d = montecarlo.spec_from_cfg(cfg).directory
+    p = _holder(d / "_study", 1.0)
+    montecarlo.run_study(cfg)
+    assert p.wait(10) == 0
+    assert f"is being written by process {p.pid}" in caplog.text
+    assert study_shards._BRIEF in caplog.text and "waiting for it to finish" not in caplog.text

@@ -161,10 +161,11 @@ def _try_break(folder: Path, token: str | None) -> None:
     shutil.rmtree(gone, ignore_errors=True)
 
 
-def acquire(path: Path, what: str, wait: bool = True, stale_s: float | None = None) -> Lease:
-    """Take the lease ``<path>.lease``: wait for its holder (saying once whom) when ``wait``, else raise a one-line
-    :class:`UserError` naming the holder. A stale lease (no heartbeat for ``stale_s`` seconds on this process's
-    clock, or a holder on this host that is gone) is broken, saying so."""
+def acquire(path: Path, what: str, wait: bool = True, stale_s: float | None = None,
+            waiting: str = "waiting for it to finish") -> Lease:
+    """Take the lease ``<path>.lease``: wait for its holder (saying once whom, and ``waiting``: what is awaited)
+    when ``wait``, else raise a one-line :class:`UserError` naming the holder. A stale lease (no heartbeat for
+    ``stale_s`` seconds on this process's clock, or a holder on this host that is gone) is broken, saying so."""
     folder = Path(f"{path}{SUFFIX}")
     folder.parent.mkdir(parents=True, exist_ok=True)
     stale_s = stale_after() if stale_s is None else stale_s
@@ -191,15 +192,15 @@ def acquire(path: Path, what: str, wait: bool = True, stale_s: float | None = No
             raise UserError(f"{what} is being written by {describe(owner)} (lock {folder}); wait for it to finish "
                             f"(or stop it) and rerun")
         if not said:
-            info(f"{what} is being written by {describe(owner)}; waiting for it to finish (Ctrl-C stops waiting)")
+            info(f"{what} is being written by {describe(owner)}; {waiting} (Ctrl-C stops waiting)")
             said = True
         time.sleep(POLL_S)
 
 
 @contextmanager
-def held(path: Path, what: str, wait: bool = True):
+def held(path: Path, what: str, wait: bool = True, waiting: str = "waiting for it to finish"):
     """``with held(path, what) as lease:`` — the lease of ``path`` for the block (:func:`acquire`)."""
-    lease = acquire(path, what, wait)
+    lease = acquire(path, what, wait, waiting=waiting)
     try:
         yield lease
     finally:
