@@ -1,6 +1,8 @@
 """Monte Carlo studies: config → scenario + controller → chunked Parquet parts → summary.
 
-A study is identified by a hash of everything that can change its numbers (:mod:`fipwc_cli.results.identity`).
+A study is identified by a hash of every setting that can change its numbers (:mod:`fipwc_cli.results.identity`);
+each part records the code that computed it, and parts of other code are recomputed, never used
+(:mod:`fipwc_cli.results.code_version`).
 Its folder is ``<mc.studies_dir>/<controller>-<scenario>-<hash12>``, so re-running the same config finds the
 same folder: ``--resume`` continues it, and ``compare`` reuses it. Chunk size, worker count and resumption
 never change a number (common random numbers keyed by (seed, run)).
@@ -95,8 +97,9 @@ def _reuse_or_resume(cfg: DictConfig, spec: StudySpec) -> bool | None:
     d = spec.directory
     stored, why = resume.stored_state(d, spec.identity)
     if stored is not None:
-        # Safe to reuse: the folder is keyed by a hash of everything that changes a number, and
-        # results.parquet matches the manifest written after it, so the study is complete.
+        # Safe to reuse: the folder is keyed by a hash of the configuration that changes a number, every part
+        # was computed by this code (results/code_version.py), and results.parquet matches the manifest written
+        # after it, so the study is complete.
         info(f"Reusing the stored study {spec.study} ({spec.runs} runs, complete): {d}; "
              f"pass --rerun (mc.rerun=true) to recompute it")
         refresh_summary(d, stored, int(cfg.mc.bootstrap))

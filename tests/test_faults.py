@@ -23,6 +23,7 @@ from fipwc_cli.errors import StudyError, UserError
 from fipwc_cli.montecarlo import run_study, spec_from_cfg
 from fipwc_cli.results import atomic, lock, manifest, resume, store
 from fipwc_cli.results.catalog import find_study, list_studies, load_identities
+from fipwc_cli.results.code_version import code_version
 from fipwc_cli.validate import compose
 from tests.conftest import REPO
 
@@ -241,7 +242,8 @@ def test_completion_checks_every_run_once(tmp_path, monkeypatch):
     store.write_table(store.part_path(d, 1), df,
                       resume.part_meta(spec_from_cfg(cfg_for(tmp_path)), df["run"].to_numpy()))
     m = manifest.load(d)
-    m["parts"]["part-00001.parquet.part"] = manifest.entry(store.part_path(d, 1), 5, first=5, stop=10)
+    m["parts"]["part-00001.parquet.part"] = manifest.entry(store.part_path(d, 1), 5, first=5, stop=10,
+                                                           code=code_version())  # forged by this code
     manifest.save(d, m)
     with pytest.raises(StudyError, match=r"part-00001.parquet.part holds 5 rows that are not runs 5..9"):
         run_study(cfg_for(tmp_path, "mc.resume=true"))

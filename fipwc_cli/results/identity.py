@@ -1,7 +1,8 @@
 """A study's identity: the part of its config that determines its numbers, and the hash that names its folder.
 
-A study is identified by a hash of everything that can change its numbers (seed, runs, plant, disturbance,
-uncertainty, sim, controller, and the policy file's content for ``controller=policy``). Its folder is
+A study is identified by a hash of every setting that can change its numbers (seed, runs, plant, disturbance,
+uncertainty, sim, controller, and the policy file's content for ``controller=policy``); the code that computes
+them is recorded per part instead (:mod:`fipwc_cli.results.code_version`). Its folder is
 ``<mc.studies_dir>/<controller>-<scenario>-<hash12>`` (:class:`StudySpec`), and that name is the study id that
 its manifest, its Parquet files' metadata and its rows carry (:func:`fipwc_cli.results.store.study_id_problem`).
 """

@@ -19,6 +19,7 @@ import pandas as pd
 from fipwc_cli.errors import StudyError
 from fipwc_cli.logs import info
 from fipwc_cli.results import manifest, store
+from fipwc_cli.results.code_version import code_version
 from fipwc_cli.results.identity import StudySpec
 
 
@@ -41,7 +42,7 @@ def write_part(d: Path, c: int, runs: np.ndarray, df: pd.DataFrame, spec: StudyS
     """Write chunk ``c``'s part; returns its manifest entry (run range, rows, SHA-256)."""
     path = store.part_path(d, c)
     store.write_table(path, df, part_meta(spec, runs))
-    return manifest.entry(path, len(df), first=int(runs[0]), stop=int(runs[-1]) + 1)
+    return manifest.entry(path, len(df), first=int(runs[0]), stop=int(runs[-1]) + 1, code=code_version())
 
 
 def _identity_matches(d: Path, ident: dict) -> bool:
@@ -74,7 +75,15 @@ def stored_state(d: Path, ident: dict) -> tuple[dict | None, str | None]:
     why = store.study_id_problem(d, m, parts=True)
     if why:
         return None, why
+    other = _other_code(m["parts"].values())
+    if other:
+        return None, f"{other} of its parts were computed by other fipwc code than this"
     return m, None
+
+
+def _other_code(entries) -> int:
+    """How many of the manifest ``entries`` were computed by code other than this (or record none)."""
+    return sum(e.get("code") != code_version() for e in entries)
 
 
 def start_manifest(d: Path, spec: StudySpec, chunk: int, resume: bool) -> dict:
@@ -129,6 +138,8 @@ def verified_parts(d: Path, spec: StudySpec, m: dict, report_unlisted: bool = Tr
         runs = chunk_runs(c, chunk, spec.runs) if c is not None else None
         if runs is None or (e["first"], e["stop"], e["rows"]) != (int(runs[0]), int(runs[-1]) + 1, len(runs)):
             why = f"{name} is not a part of this study's chunking"
+        elif _other_code([e]):  # never mix the numbers of two versions of the code in one study
+            why = f"{name} was computed by other fipwc code than this (another version, or another machine's install)"
         else:
             why = manifest.mismatch(store.part_path(d, c), e["sha256"]) or _foreign(store.part_path(d, c), spec)
         if why:
