@@ -12,6 +12,7 @@ sums it over the parts (:mod:`fipwc_cli.study_finish`).
 
 from __future__ import annotations
 
+import socket
 import time
 from pathlib import Path
 
@@ -20,8 +21,10 @@ import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
 from fipwc_cli.builders import controller_from_cfg, scenario_from_cfg
+from fipwc_cli.errors import StudyError
 from fipwc_cli.model.linearize import open_loop_stable
 from fipwc_cli.results import resume, store
+from fipwc_cli.results.code_version import code_version
 from fipwc_cli.results.identity import StudySpec
 from fipwc_cli.sim.batch import BatchResult, rollout
 from fipwc_cli.sim.scenario import Scenario
@@ -119,9 +122,15 @@ def run_chunk(cfg_yaml: str, spec: StudySpec, c: int, threads: int) -> tuple[int
     return c, write_chunk(spec.directory, c, runs, df, spec, cpu_s)
 
 
-def remote_chunk(cfg_yaml: str, spec: StudySpec, c: int, threads: int) -> tuple[int, pd.DataFrame, float]:
+def remote_chunk(cfg_yaml: str, spec: StudySpec, c: int, threads: int,
+                 code: str | None = None) -> tuple[int, pd.DataFrame, float]:
     """Remote-task entry (Ray): simulate chunk ``c`` and return its rows and CPU seconds; the driver writes the
-    part, so the workers need no shared file system."""
+    part, so the workers need no shared file system. ``code``: the driver's code version; a worker whose install
+    differs refuses (the driver stamps the part with its own version, so a mismatch would pass unseen)."""
+    if code is not None and code != code_version():
+        raise StudyError(f"a Ray worker on host {socket.gethostname()} runs other fipwc code than the driver "
+                         f"(version {code_version()[:12]}, the driver's {code[:12]}); install the driver's fipwc on "
+                         f"every node of the cluster")
     cfg, sc, ctrl = _worker_state(cfg_yaml, threads)
     runs = resume.chunk_runs(c, int(cfg.mc.chunk_size), spec.runs)
     df, cpu_s = chunk_frame(ctrl, sc, spec, runs)

@@ -18,6 +18,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from fipwc_cli.errors import FipwcError, UserError
+from fipwc_cli.results.code_version import code_version
 from fipwc_cli.study_chunks import remote_chunk
 
 
@@ -80,7 +81,8 @@ def run_ray(cfg_yaml: str, spec, todo: list[int], address: str | None, workers: 
     ray, started = _init(address, workers)
     try:
         task = ray.remote(num_cpus=1, max_retries=2)(remote_chunk)
-        pending = {task.remote(cfg_yaml, spec, c, 1): c for c in todo}
+        code = code_version()  # every worker must run it (remote_chunk refuses otherwise)
+        pending = {task.remote(cfg_yaml, spec, c, 1, code): c for c in todo}
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)
             for ref in done:

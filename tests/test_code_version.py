@@ -87,3 +87,20 @@ def test_the_version_follows_the_counted_sources_only(tmp_path, monkeypatch):
         assert version() != base
     finally:
         cv.code_version.cache_clear()
+
+
+def test_a_ray_worker_on_another_install_refuses_its_chunk(tmp_path):
+    """The driver writes and stamps the parts of a Ray study, so each task checks the driver's version first."""
+    from omegaconf import OmegaConf
+
+    from fipwc_cli.errors import StudyError
+    from fipwc_cli.montecarlo import spec_from_cfg
+    from fipwc_cli.study_chunks import remote_chunk
+
+    cfg = cfg_for(tmp_path)
+    spec, yaml = spec_from_cfg(cfg), OmegaConf.to_yaml(cfg)
+    with pytest.raises(StudyError, match=r"a Ray worker on host .* runs other fipwc code than the driver \(version "
+                                         r"[0-9a-f]{12}, the driver's 000000000000\); install the driver's fipwc"):
+        remote_chunk(yaml, spec, 0, 1, OTHER)
+    c, df, _ = remote_chunk(yaml, spec, 0, 1, cv.code_version())
+    assert c == 0 and len(df) == 5
