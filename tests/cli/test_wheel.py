@@ -66,6 +66,12 @@ def test_installed_wheel_runs_from_an_unrelated_folder(tmp_path):
     assert r.returncode == 0 and r.stdout.strip() == "fipwc 0.1.0", r.stderr
     where = _python(py, "import fipwc_cli.paths as p; print(p.conf_dir())", work).stdout.strip()
     assert where.startswith(site), where  # the packaged configs, not this checkout's
+    # the installed wheel computes with this checkout's code, so the two share stored studies
+    from fipwc_cli.results.code_version import code_version
+
+    got = _python(py, "from fipwc_cli.results.code_version import PACKAGE, code_version as v; print(PACKAGE, v())",
+                  work).stdout.split()
+    assert got[0].startswith(site) and got[1] == code_version(), got
     r = subprocess.run([fipwc, "mc", "--runs", "20", "--controller", "pd", "--no-progress", "sim.duration=0.5"],
                        cwd=work, capture_output=True, text=True, env=ENV, timeout=300)
     assert r.returncode == 0, r.stderr
