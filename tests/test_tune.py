@@ -57,6 +57,17 @@ def test_a_changed_setting_is_refused_instead_of_mixed_into_the_study(tmp_path, 
     assert len(trials(tmp_path / "outputs" / "tune" / "pd.db", "pd")) == 1
 
 
+def test_a_study_tuned_by_other_code_is_refused_instead_of_mixed_into(tmp_path, tune, monkeypatch):
+    from fipwc_cli.tune import optuna_study
+
+    base = ["pd", "--trials", "1", "--runs", "5", *FAST, f"tune.preset_dir={tmp_path}/conf"]
+    assert tune(*base)[0] == 0
+    monkeypatch.setattr(optuna_study, "code_version", lambda: "0" * 64)  # an upgraded fipwc continuing it
+    code, _, err = tune(*base)
+    assert code == 2 and "was tuned with a different code" in err and "tune.name=NEW" in err
+    assert len(trials(tmp_path / "outputs" / "tune" / "pd.db", "pd")) == 1
+
+
 def test_nelder_mead_option_starts_from_the_configured_gains(tmp_path, tune):
     code, _, err = tune("pd", "--trials", "5", "--runs", "10", *FAST, "tune.sampler=nelder_mead",
                         f"tune.preset_dir={tmp_path}/conf")

@@ -31,6 +31,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from fipwc_cli.errors import ConfigError
+from fipwc_cli.results.code_version import code_version
 from fipwc_cli.results.identity import without_presentation
 from fipwc_cli.tune import CONTROLLER_TARGETS
 from fipwc_cli.tune.results import BASELINE, is_baseline
@@ -45,7 +46,9 @@ def identity(cfg: DictConfig, params: list[Param]) -> dict:
         keys += ["agent", "seed"]
     c = OmegaConf.to_container(cfg, resolve=True)
     t = c["tune"]
-    ident = {"target": t["target"], "objective": t["objective"], "tuning_seed": t["seed"], "runs": t["runs"],
+    # the code that scores the trials (results/code_version.py): trials of two versions would not compare either
+    ident = {"code": code_version(), "target": t["target"], "objective": t["objective"], "tuning_seed": t["seed"],
+             "runs": t["runs"],
              "scenarios": t["scenarios"], "space": t["space"], **{k: c[k] for k in keys},
              **({"train": {k: c["train"][k] for k in ("eval_runs", "eval_seed", "eval_freq", "n_envs")}}
                 if cfg.tune.target not in CONTROLLER_TARGETS else {})}
