@@ -122,12 +122,11 @@ def run_chunk(cfg_yaml: str, spec: StudySpec, c: int, threads: int) -> tuple[int
     return c, write_chunk(spec.directory, c, runs, df, spec, cpu_s)
 
 
-def remote_chunk(cfg_yaml: str, spec: StudySpec, c: int, threads: int,
-                 code: str | None = None) -> tuple[int, pd.DataFrame, float]:
+def remote_chunk(cfg_yaml: str, spec: StudySpec, c: int, threads: int, code: str) -> tuple[int, pd.DataFrame, float]:
     """Remote-task entry (Ray): simulate chunk ``c`` and return its rows and CPU seconds; the driver writes the
     part, so the workers need no shared file system. ``code``: the driver's code version; a worker whose install
     differs refuses (the driver stamps the part with its own version, so a mismatch would pass unseen)."""
-    if code is not None and code != code_version():
+    if code != code_version():
         raise StudyError(f"a Ray worker on host {socket.gethostname()} runs other fipwc code than the driver "
                          f"(version {code_version()[:12]}, the driver's {code[:12]}); install the driver's fipwc on "
                          f"every node of the cluster")

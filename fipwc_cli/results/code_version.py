@@ -3,7 +3,7 @@
 A study's folder is keyed by its identity, a hash of its configuration (and of any model file it loads), so a
 study stored by one version of fipwc used to be reused, resumed or assembled from shards by another: after an
 upgrade, or with shards on machines whose installs differ, the numbers of the old code (or a mix of both) came
-back with exit 0. :data:`CODE` is the SHA-256 of the package's Python sources, except the modules that only
+back with exit 0. :func:`code_version` is the SHA-256 of the package's Python sources, except the modules that only
 present numbers or take input (:data:`PRESENTATION`); every part's manifest entry records it, and a part or a
 stored study computed by other code is recomputed, never used (:mod:`fipwc_cli.results.resume`). Any change to a
 counted source file changes it, a comment included: a stored study is then recomputed, which is the safe side.

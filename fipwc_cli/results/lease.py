@@ -161,8 +161,10 @@ def _try_break(folder: Path, token: str | None) -> None:
     shutil.rmtree(gone, ignore_errors=True)
 
 
-def acquire(path: Path, what: str, wait: bool = True, stale_s: float | None = None,
-            waiting: str = "waiting for it to finish") -> Lease:
+WAITING = "waiting for it to finish"  # what a waiter says it awaits, unless its caller knows better
+
+
+def acquire(path: Path, what: str, wait: bool = True, stale_s: float | None = None, waiting: str = WAITING) -> Lease:
     """Take the lease ``<path>.lease``: wait for its holder (saying once whom, and ``waiting``: what is awaited)
     when ``wait``, else raise a one-line :class:`UserError` naming the holder. A stale lease (no heartbeat for
     ``stale_s`` seconds on this process's clock, or a holder on this host that is gone) is broken, saying so."""
@@ -198,7 +200,7 @@ def acquire(path: Path, what: str, wait: bool = True, stale_s: float | None = No
 
 
 @contextmanager
-def held(path: Path, what: str, wait: bool = True, waiting: str = "waiting for it to finish"):
+def held(path: Path, what: str, wait: bool = True, waiting: str = WAITING):
     """``with held(path, what) as lease:`` — the lease of ``path`` for the block (:func:`acquire`)."""
     lease = acquire(path, what, wait, waiting=waiting)
     try:
