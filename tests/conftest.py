@@ -11,6 +11,22 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 
+# The end-to-end tier (marker ``e2e``): real `fipwc` processes, signals and kills, launchers, training and tuning
+# runs, the wheel, other libraries' readers. Every file under tests/cli/ is in it, and these. `pytest -n 2` (the
+# quick loop) leaves them out; the README's test command and CI (`-m 'not slow'`) run them.
+E2E_FILES = frozenset({
+    "test_es.py", "test_faults_train.py", "test_faults_tune.py", "test_foreign_files.py", "test_interop.py",
+    "test_paper_setting.py", "test_study_ray.py", "test_tensorboard.py", "test_train.py", "test_tune.py",
+    "test_tune_out.py", "test_tune_postgres.py", "test_unbounded.py", "test_workers.py", "test_zoo.py",
+})
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        path = Path(str(item.fspath))
+        if path.parent.name == "cli" or path.name in E2E_FILES:
+            item.add_marker(pytest.mark.e2e)
+
 
 def timeout_scale() -> float:
     """How much slower than an idle machine this one is now: the 1-minute load per core (at least 1), times

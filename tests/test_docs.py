@@ -49,3 +49,22 @@ def test_no_tracker_references_in_code_tests_or_docs():
             if _TRACKER_REF.search(line):
                 hits.append(f"{path.relative_to(REPO)}:{n}: {line.strip()[:80]}")
     assert not hits, "tracker references (say what the reference meant instead):\n" + "\n".join(hits)
+
+
+def _fenced_commands(text: str) -> list[str]:
+    return [ln.strip() for block in re.findall(r"```bash\n(.*?)```", text, re.S) for ln in block.splitlines()
+            if ln.strip()]
+
+
+def test_ci_runs_the_readmes_test_command_and_it_includes_the_end_to_end_tier():
+    """`.ci/run` runs the README's test command and nothing else, the getting-started page shows the same command,
+    and it selects the end-to-end tier that the quick default run (`pytest -n 2`) leaves out."""
+    readme = [c for c in _fenced_commands((REPO / "README.md").read_text()) if "pytest" in c]
+    assert len(readme) == 1, readme
+    ci = [ln.strip() for ln in (REPO / ".ci" / "run").read_text().splitlines()
+          if ln.strip() and not ln.startswith("#") and not ln.startswith(("set ", "cd "))]
+    assert ci == readme, (ci, readme)
+    assert readme[0] in _fenced_commands((REPO / "docs" / "getting-started.md").read_text())
+    assert readme[0].endswith("-m 'not slow'"), readme[0]
+    addopts = re.search(r'^addopts = "(.*)"$', (REPO / "pyproject.toml").read_text(), re.M).group(1)
+    assert "not e2e" in addopts and "not slow" in addopts, addopts
