@@ -121,8 +121,8 @@ def build_base_law(conf: dict, sc: Scenario):
 
 def action_map(cfg: DictConfig):
     """The :class:`~fipwc_cli.controllers.action.ActionMap` of ``cfg.agent`` (base law resolved to its config)."""
-    from fipwc_cli.config import controller_preset
     from fipwc_cli.controllers.action import ActionMap
+    from fipwc_cli.paths import controller_preset
 
     r = cfg.agent.residual
     if r.base is None:

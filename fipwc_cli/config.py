@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import MISSING, DictConfig, OmegaConf
+from omegaconf import MISSING, DictConfig
 
 from fipwc_cli.errors import ConfigError
 
@@ -208,34 +208,27 @@ class Config:
     tune: Any = None  # `fipwc tune TARGET` only (conf/tune/<target>.yaml); checked by fipwc_cli.tune.check
 
 
-def controller_preset(name: str, out_dir: str | None = None) -> dict:
-    """The controller config of preset ``name`` as a plain dict: the package's ``conf/controller/<name>.yaml``, else
-    ``<out_dir>/conf/controller/<name>.yaml`` (``fipwc tune``'s presets), searched in Hydra's order."""
-    from pathlib import Path
-
-    from fipwc_cli.paths import conf_dir
-
-    folders = [conf_dir() / "controller", *([Path(out_dir) / "conf" / "controller"] if out_dir else [])]
-    path = next((f / f"{name}.yaml" for f in folders if (f / f"{name}.yaml").is_file()), None)
-    if path is None:
-        avail = sorted({p.stem for f in folders for p in f.glob("*.yaml")})
-        raise ConfigError(f"unknown controller preset {name!r}; choose one of {avail}")
-    d = OmegaConf.to_container(OmegaConf.load(path), resolve=True)
-    d.pop("defaults", None)
-    return d
-
-
 def register_configs() -> None:
     """Register the schemas; conf/config.yaml lists ``base_config`` first in its defaults, and each controller
     preset its kind's ``<name>_schema``."""
     from fipwc_cli.controllers.registry import CONTROLLERS
 
     cs = ConfigStore.instance()
-    cs.store(name="base_config", node=Config)
+    # Storing converts each dataclass to a config (a fifth of a composition's time), so a schema is stored once per
+    # process and again only when it is missing (a cleared store) or its kind's schema class changed (a plugin).
+    if "base_config.yaml" not in cs.repo:
+        cs.store(name="base_config", node=Config)
     # One schema per option of the controller group (as Hydra's structured-config tutorial does for a group):
     # each preset lists `<name>_schema` in its defaults, so a wrong key fails at composition.
+    group = cs.repo.get("controller", {})
     for k in CONTROLLERS.values():
-        cs.store(group="controller", name=f"{k.name}_schema", node=k.schema)
+        if _STORED.get(k.name) is not k.schema or f"{k.name}_schema.yaml" not in group:
+            cs.store(group="controller", name=f"{k.name}_schema", node=k.schema)
+            _STORED[k.name] = k.schema
+            group = cs.repo["controller"]
+
+
+_STORED: dict[str, type] = {}  # controller kind -> the schema class stored for it (register_configs)
 
 
 BACKENDS = ("local", "ray")

@@ -22,6 +22,24 @@ def conf_dir() -> Path:
     return packaged if (packaged / "config.yaml").is_file() else _PKG.parent / "conf"
 
 
+def controller_preset(name: str, out_dir: str | None = None) -> dict:
+    """The controller config of preset ``name`` as a plain dict: the package's ``conf/controller/<name>.yaml``, else
+    ``<out_dir>/conf/controller/<name>.yaml`` (``fipwc tune``'s presets), searched in Hydra's order. Only the file's
+    own keys: a preset that inherits another (``defaults: [adaptive]``) gives the keys it changes."""
+    from omegaconf import OmegaConf
+
+    from fipwc_cli.errors import ConfigError
+
+    folders = [conf_dir() / "controller", *([Path(out_dir) / "conf" / "controller"] if out_dir else [])]
+    path = next((f / f"{name}.yaml" for f in folders if (f / f"{name}.yaml").is_file()), None)
+    if path is None:
+        avail = sorted({p.stem for f in folders for p in f.glob("*.yaml")})
+        raise ConfigError(f"unknown controller preset {name!r}; choose one of {avail}")
+    d = OmegaConf.to_container(OmegaConf.load(path), resolve=True)
+    d.pop("defaults", None)
+    return d
+
+
 MIN_FREE_BYTES = 50 * 2**20
 
 

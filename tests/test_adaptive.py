@@ -213,6 +213,40 @@ def test_adaptive_beats_nonlinear_without_cart_drift():
     assert (ad >= nl).mean() > 0.8
 
 
+def _tip_mode_controllability(k1: float, k2: float = 8.0) -> float:
+    """PBH measure |wᵀB| / |w| of the linearised plant's slowest non-cart mode (w its left eigenvector)."""
+    A, B = (np.asarray(m) for m in linearize(dataclasses.replace(PLANT, k1=np.array([k1]), k2=np.array([k2]))))
+    A, B = A.reshape(6, 6), B.reshape(6, 1)
+    ev, V = np.linalg.eig(A)
+    W = np.linalg.inv(V)
+    ctr = np.abs(W @ B).ravel() / np.linalg.norm(W, axis=1)
+    link = (np.abs(ev) > 1e-9) & (ev.real > -30)  # not the cart's integrator, not its friction mode
+    i = np.flatnonzero(link)[np.argmin(np.abs(ev[link]))]
+    return float(ctr[i])
+
+
+def test_near_the_tips_critical_stiffness_its_mode_is_barely_controllable():
+    """k1 ≈ m_t g / L (0.58 N/m) is where the tip's upright rest loses its stiffness: just above it the slowest link
+    mode is a fraction of the controllability it has at the nominal k1 (docs/controllers/adaptive.md)."""
+    assert abs(PLANT.m_t * PLANT.g / PLANT.L - 0.5825) < 1e-3
+    assert _tip_mode_controllability(0.59) < 0.3 * _tip_mode_controllability(2.0)
+
+
+def test_adaptive_tight_holds_the_near_critical_tips_the_reward_weights_let_fall():
+    """Seed 1000's four falls with k1 in 0.59-0.61 N/m (docs/experiments/adaptive_tight.log): the shipped design
+    (the reward's weights) lets each tip drift over; conf/controller/adaptive_tight.yaml's weights hold every one."""
+    from fipwc_cli.paths import controller_preset
+
+    sc = scenario(10.0)
+    runs = np.array([348, 382, 632, 1860])
+    p = sc.uncertainty.apply(sc.plant, draw_runs(1000, runs, 1)[0])
+    assert np.all((p.k1 > 0.59) & (p.k1 < 0.61))
+    shipped = rollout(build_adaptive({"name": "adaptive"}, sc), sc, 1000, runs)
+    tight = rollout(build_adaptive({"name": "adaptive", **controller_preset("adaptive_tight")}, sc), sc, 1000, runs)
+    assert np.all(shipped.reward < -50) and np.all(shipped.max_abs_theta_deg > 180)
+    assert np.all(tight.reward > -5) and np.all(tight.max_abs_theta_deg < 30)  # held: −0.6 to −2.4 each
+
+
 def test_feedforward_of_the_inferred_disturbances_pays():
     """With d_ż the cart is kicked by the OU sample every step; feeding the inferred samples forward (the
     augmented design) makes the cost lower than the same controller designed on x alone in most runs."""

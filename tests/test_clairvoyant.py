@@ -182,7 +182,7 @@ def test_preset_values_are_the_schema_defaults():
     ({"label": "best"}, r"is an oracle .* its label must say so, got controller.label='best'; e.g. controller.label="),
     ({"label": None}, r"its label must say so, got controller.label=None"),
     ({"warm_start": ["nonlinear", "lqr"]}, r"warm_start must be a non-empty list of distinct laws from \['nonlinear', "
-                                           r"'adaptive'\], got \['nonlinear', 'lqr'\]"),
+                                           r"'adaptive', 'adaptive_tight'\], got \['nonlinear', 'lqr'\]"),
     ({"warm_start": []}, r"warm_start must be a non-empty list"),
     ({"warm_start": ["nonlinear", "nonlinear"]}, r"warm_start must be a non-empty list of distinct"),
     ({"max_iter": 0}, r"controller.max_iter must be an integer ≥ 1 \(IPOPT iterations\), got 0; e.g. "),

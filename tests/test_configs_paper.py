@@ -158,3 +158,35 @@ def test_model_dataclass_defaults_are_the_paper_too(cfg):
     assert Uncertainty() == B.build_uncertainty(cfg)
     assert SimParams() == B.build_sim(cfg)
     assert RewardSpec() == B.build_reward(cfg)
+
+
+def test_schemas_are_stored_once_and_again_when_missing_or_changed(monkeypatch):
+    """register_configs skips a schema already in Hydra's store (it is called before every composition), but a
+    schema removed from the store, or a kind whose schema class changed, is stored again: composition still checks
+    the keys."""
+    import dataclasses
+
+    from hydra.core.config_store import ConfigStore
+
+    from fipwc_cli.controllers import registry
+    from fipwc_cli.errors import ConfigError
+
+    C.register_configs()
+    repo = ConfigStore.instance().repo
+    monkeypatch.delitem(repo["controller"], "pd_schema.yaml")
+    C.register_configs()
+    assert "pd_schema.yaml" in repo["controller"]
+    with pytest.raises(ConfigError, match="gainz"):
+        compose(["controller=pd", "controller.gainz=1"])
+
+    @dataclasses.dataclass
+    class Narrow:  # a replaced schema without the pd keys: every pd preset must now fail to compose
+        name: str = "pd"
+
+    monkeypatch.setitem(registry.CONTROLLERS, "pd", dataclasses.replace(registry.CONTROLLERS["pd"], schema=Narrow))
+    C.register_configs()
+    with pytest.raises(Exception, match="gains"):  # Hydra's own error: the preset's key is not in the schema
+        compose(["controller=pd"])
+    monkeypatch.undo()
+    C.register_configs()
+    assert compose(["controller=pd"]).controller.name == "pd"

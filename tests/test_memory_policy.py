@@ -71,7 +71,7 @@ def test_a_residual_tells_an_identifying_base_the_force_really_applied():
     """The adaptive law's filter explains x_{k+1} − RK4(x_k, F_k) by the plant and the disturbances, so F_k must be
     the force the engine applied (base + residual, saturated), not the base's own request."""
     from fipwc_cli.builders import build_base_law
-    from fipwc_cli.config import controller_preset
+    from fipwc_cli.paths import controller_preset
 
     sc = scenario_from_cfg(compose([]))
     base = build_base_law(controller_preset("adaptive"), sc)

@@ -51,7 +51,7 @@ def test_per_row_params_equal_separate_controllers():
 
 
 def test_preset_builds_and_bad_params_fail_with_one_line():
-    from fipwc_cli.config import controller_preset
+    from fipwc_cli.paths import controller_preset
 
     conf = controller_preset("nonlinear")
     c = build(conf, _sc(PlantParams(), SimParams(), RewardSpec()))

@@ -5,12 +5,12 @@
 import numpy as np
 import pytest
 
-from fipwc_cli.config import controller_preset
 from fipwc_cli.controllers.linear import PDGains
 from fipwc_cli.controllers.registry import build
 from fipwc_cli.controllers.textbook import design, target_poles
 from fipwc_cli.model.linearize import linearize
 from fipwc_cli.model.params import PlantParams, SimParams
+from fipwc_cli.paths import controller_preset
 from fipwc_cli.report.tables import PAPER_TABLE1
 from fipwc_cli.transition import RewardSpec
 from fipwc_cli.tune import pd_paper_fit as T

@@ -67,8 +67,8 @@ def test_a_shipped_name_or_the_package_folder_is_refused(tmp_path, cli, args, ms
 
 def test_a_residual_base_may_be_a_preset_under_out(tmp_path):
     """`fipwc tune` writes presets to <out>/conf; agent.residual.base finds them there too (after the package's)."""
-    from fipwc_cli.config import controller_preset
     from fipwc_cli.errors import ConfigError as CE
+    from fipwc_cli.paths import controller_preset
 
     d = tmp_path / "conf" / "controller"
     d.mkdir(parents=True)

@@ -11,7 +11,7 @@ defaults:
   - _self_
 name: clairvoyant
 label: Clairvoyant bound (oracle)  # name in results; must contain "oracle"
-warm_start: [nonlinear]  # causal laws whose trajectories start the solves, each solved from, best replay kept: nonlinear | adaptive
+warm_start: [nonlinear]  # causal laws whose trajectories start the solves, each solved from, best replay kept: nonlinear | adaptive | adaptive_tight
 max_iter: 1000           # IPOPT iterations per solve (≥ 1); a solve that reaches it counts as failed
 tol: 1.0e-8              # IPOPT's convergence tolerance (> 0, dimensionless: its scaled optimality error)
 linear_solver: mumps     # IPOPT's sparse linear solver (mumps ships with CasADi)

@@ -12,12 +12,13 @@ add after each step (the same coefficients and initial value as the engine's ker
 
 **Planning** (in :meth:`~ClairvoyantController.reset`, before the chunk's first step). For each law of
 ``warm_start`` (``nonlinear``: the shipped conf/controller/nonlinear.yaml law; ``adaptive``: controller=adaptive
-with its schema's defaults), every run is first rolled out under that causal law on the engine's own kernel
-(:class:`fipwc_cli.kernel.Chunk`: the law's reward in a study, bit for bit), then the whole-episode OCP of
-:mod:`fipwc_cli.controllers.clairvoyant_ocp` is solved from that trajectory. Each solution's forces are replayed on
-the kernel, and per run the candidate with the best REPLAYED reward is kept, the warm starts' own forces among them
-(so the bound is never below its warm start). A run none of whose solves succeeded (IPOPT did not report success,
-an exception, a non-finite plan) keeps its best warm start's forces and counts one ``solver_failures``.
+with its schema's defaults; ``adaptive_tight``: its preset), every run is first rolled out under that causal law on
+the engine's own kernel (:class:`fipwc_cli.kernel.Chunk`: the law's reward in a study, bit for bit), then the
+whole-episode OCP of :mod:`fipwc_cli.controllers.clairvoyant_ocp` is solved from that trajectory. Each solution's
+forces are replayed on the kernel, and per run the candidate with the best REPLAYED reward is kept, the warm
+starts' own forces among them (so the bound is never below its warm start). A run none of whose solves succeeded
+(IPOPT did not report success, an exception, a non-finite plan) keeps its best warm start's forces and counts one
+``solver_failures``.
 
 **Acting.** The kept forces are replayed open loop, one step per call, so the study's reward is the engine's own
 replay of the plan (honest by construction; tests/test_clairvoyant.py checks it equals the NLP objective). The
@@ -51,7 +52,7 @@ from fipwc_cli.model.integrators import per_run
 from fipwc_cli.model.params import UNCERTAIN
 from fipwc_cli.validators import choice, integer, number
 
-WARM_LAWS = ("nonlinear", "adaptive")
+WARM_LAWS = ("nonlinear", "adaptive", "adaptive_tight")
 """The causal laws a plan may start from (``warm_start``)."""
 LINEAR_SOLVERS = ("mumps", "ma27", "ma57", "ma77", "ma86", "ma97", "pardiso", "spral")
 """IPOPT's linear solvers (only mumps ships with CasADi's wheels; the HSL ones need their library)."""
@@ -185,10 +186,13 @@ def build_clairvoyant(conf: dict[str, Any], sc) -> ClairvoyantController:
 # --------------------------------------------------------------------------- the controller
 def warm_law(name: str, sc) -> Controller:
     """A fresh causal law of :data:`WARM_LAWS` for scenario ``sc``."""
-    if name == "adaptive":
+    if name in ("adaptive", "adaptive_tight"):
         from fipwc_cli.controllers.adaptive import build_adaptive
+        from fipwc_cli.paths import controller_preset
 
-        return build_adaptive({"name": "adaptive"}, sc)
+        # adaptive: its schema's defaults (= conf/controller/adaptive.yaml, tested); adaptive_tight: its preset's
+        # keys over them (the preset inherits the rest from adaptive.yaml)
+        return build_adaptive({"name": "adaptive", **({} if name == "adaptive" else controller_preset(name))}, sc)
     return handover_law(None)
 
 

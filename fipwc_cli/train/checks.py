@@ -123,7 +123,7 @@ def _check_residual(cfg: DictConfig) -> None:
     rs = float(a.residual.scale)
     if not (math.isfinite(rs) and rs > 0):
         raise ConfigError(f"agent.residual.scale must be a positive number of newtons, got {a.residual.scale}")
-    from fipwc_cli.config import controller_preset
+    from fipwc_cli.paths import controller_preset
 
     base = controller_preset(str(a.residual.base), cfg.get("out_dir"))
     from fipwc_cli.controllers.registry import kind_of
