@@ -10,6 +10,7 @@ paper's appendix table "Simulation Parameter Values" and its eq. 12 (reward), as
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,6 +22,7 @@ from fipwc_cli.model.params import PlantParams, SimParams
 from fipwc_cli.transition import RewardSpec
 from fipwc_cli.validate import compose
 
+REPO = Path(__file__).resolve().parents[1]
 PAPER_OVERRIDES = ["plant=paper", "disturbance=paper", "uncertainty=paper", "sim=paper"]
 
 # The paper's appendix table, as printed: (value, unit).
@@ -190,3 +192,14 @@ def test_schemas_are_stored_once_and_again_when_missing_or_changed(monkeypatch):
     monkeypatch.undo()
     C.register_configs()
     assert compose(["controller=pd"]).controller.name == "pd"
+
+
+@pytest.mark.parametrize("agent", sorted(p.stem for p in (REPO / "conf" / "agent").glob("*.yaml")))
+def test_every_shipped_agent_preset_composes_and_passes_the_training_checks(agent):
+    """`fipwc train --agent NAME` for every shipped preset gets past its checks (a residual base that does not
+    exist, a key of another algorithm or a scenario the learner cannot train on fails here, not an hour in)."""
+    from fipwc_cli.train.checks import check_train_config
+
+    cfg = compose([f"agent={agent}"])
+    check_train_config(cfg)
+    assert cfg.agent.name == agent

@@ -47,3 +47,33 @@ def test_learning_curve_title_names_the_runs_validation_setting(tmp_path):
     (tmp_path / "config.yaml").write_text("train:\n  eval_runs: 64\n  eval_seed: 12345\n")
     assert _validation_title(tmp_path) == "validation: 64 runs of seed 12345 per scenario"
     assert _validation_title(tmp_path / "missing") == "validation runs"
+
+
+def _run_folder(tmp_path, means, baselines):
+    import json
+
+    tmp_path.mkdir()
+    pd.DataFrame({"timesteps": np.arange(1, len(means) + 1) * 5, "mean": means, "median": means}).to_csv(
+        tmp_path / "evaluations.csv", index=False)
+    (tmp_path / "eval_baselines.json").write_text(json.dumps(
+        {k: {"mean": v, "median": v} for k, v in baselines.items()}))
+    return tmp_path
+
+
+def test_learning_curve_zooms_on_a_residual_that_stays_near_its_base_law(tmp_path, monkeypatch):
+    """A residual within a few per run of its base law would be a flat line beside the zero-force and PD lines: the
+    validation panel gains an inset of the policy against its base; a policy far from its baselines, or one with no
+    base law, gets none."""
+    import matplotlib.pyplot as plt
+
+    from fipwc_cli.report import figures
+
+    shown = []  # per figure: the inset axes of its validation panel
+    monkeypatch.setattr(figures, "_save", lambda fig, path: shown.append(len(fig.axes[0].child_axes)) or plt.close(fig))
+    near = _run_folder(tmp_path / "near", [-238.5, -237.1, -238.0],
+                       {"zero": -1488.0, "pd": -1109.0, "drift_law": -237.6})
+    far = _run_folder(tmp_path / "far", [-640.0, -250.0, -220.0], {"zero": -790.0, "pd": -610.0, "nonlinear": -262.0})
+    no_base = _run_folder(tmp_path / "no_base", [-611.0, -609.0], {"zero": -790.0, "pd": -610.0})
+    for d in (near, far, no_base):
+        figures.learning_curve(d, d / "lc.png", x_label="ES generations")
+    assert shown == [1, 0, 0]

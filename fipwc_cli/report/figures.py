@@ -176,6 +176,34 @@ def _validation_title(run_dir: Path) -> str:
         return "validation runs"
 
 
+def _zoom_on_policy(ax, e: pd.DataFrame, baselines: Path) -> None:
+    """An inset of the policy's validation mean against its residual base law's (the last baseline) when both lie
+    within a twentieth of the panel's span: a residual on a good law moves by a few per run, which the zero-force
+    and PD lines would otherwise flatten into one line."""
+    import json
+
+    if not baselines.exists() or not len(e):
+        return
+    named = list(json.loads(baselines.read_text()).items())
+    if len(named) < 3:  # zero force and PD only: no residual base law
+        return
+    base_name, base = named[-1]
+    ys = [*e["mean"], base["mean"]]
+    lo, hi = ax.get_ylim()
+    if (max(ys) - min(ys)) > (hi - lo) / 20:
+        return
+    pad = max(0.5, 0.15 * (max(ys) - min(ys)))
+    z = ax.inset_axes([0.52, 0.38, 0.45, 0.42])
+    z.plot(e["timesteps"], e["mean"], "-o", ms=3, color="tab:blue")
+    z.axhline(base["mean"], color="tab:green", ls="--", lw=1)
+    best = e["mean"].idxmax()
+    z.plot(e["timesteps"][best], e["mean"][best], "*", ms=10, color="tab:red")
+    z.set_ylim(min(ys) - pad, max(ys) + pad)
+    z.set_title(f"zoom: policy mean against {base_name} mean", fontsize=7)
+    z.tick_params(labelsize=6)
+    z.grid(alpha=0.3)
+
+
 def learning_curve(run_dir: Path, path: Path, x_label: str = "training transitions (agent decisions, all envs)",
                    shipped: bool = False) -> Path:
     """Left: validation reward (batch MC on fixed seeds, paper reward) with the baselines on the same runs.
@@ -202,6 +230,7 @@ def learning_curve(run_dir: Path, path: Path, x_label: str = "training transitio
                 a1.axhline(v["median"], color=col, ls=":", lw=1, label=f"{name} median")
                 seen += [v["mean"], v["median"]]
         _reward_axis(a1, seen)
+        _zoom_on_policy(a1, e, run_dir / "eval_baselines.json")
         a1.legend(fontsize=7, ncol=2, loc="upper left", bbox_to_anchor=(0.0, -0.2), borderaxespad=0.5)
         if "generation" in x_label.lower():
             from matplotlib.ticker import MaxNLocator
