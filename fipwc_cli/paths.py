@@ -22,10 +22,11 @@ def conf_dir() -> Path:
     return packaged if (packaged / "config.yaml").is_file() else _PKG.parent / "conf"
 
 
-def controller_preset(name: str, out_dir: str | None = None) -> dict:
+def controller_preset(name: str, out_dir: str | None = None, _seen: tuple[str, ...] = ()) -> dict:
     """The controller config of preset ``name`` as a plain dict: the package's ``conf/controller/<name>.yaml``, else
-    ``<out_dir>/conf/controller/<name>.yaml`` (``fipwc tune``'s presets), searched in Hydra's order. Only the file's
-    own keys: a preset that inherits another (``defaults: [adaptive]``) gives the keys it changes."""
+    ``<out_dir>/conf/controller/<name>.yaml`` (``fipwc tune``'s presets), searched in Hydra's order. A preset that
+    inherits another (``defaults: [mpc, _self_]``, as ``mpc_oracle`` does) gets that preset's keys under its own, as
+    Hydra composes it; the ``<kind>_schema`` entries add no values (each preset's file or its parent's holds them)."""
     from omegaconf import OmegaConf
 
     from fipwc_cli.errors import ConfigError
@@ -35,9 +36,16 @@ def controller_preset(name: str, out_dir: str | None = None) -> dict:
     if path is None:
         avail = sorted({p.stem for f in folders for p in f.glob("*.yaml")})
         raise ConfigError(f"unknown controller preset {name!r}; choose one of {avail}")
+    if name in _seen:
+        raise ConfigError(f"controller preset {name!r} inherits itself ({' -> '.join([*_seen, name])}); fix its "
+                          "defaults list")
     d = OmegaConf.to_container(OmegaConf.load(path), resolve=True)
-    d.pop("defaults", None)
-    return d
+    parents = [e for e in d.pop("defaults", None) or [] if isinstance(e, str) and e != "_self_"
+               and not e.endswith("_schema")]
+    merged = OmegaConf.create({})
+    for parent in parents:
+        merged = OmegaConf.merge(merged, controller_preset(parent, out_dir, (*_seen, name)))
+    return OmegaConf.to_container(OmegaConf.merge(merged, d), resolve=True)
 
 
 MIN_FREE_BYTES = 50 * 2**20

@@ -203,3 +203,18 @@ def test_every_shipped_agent_preset_composes_and_passes_the_training_checks(agen
     cfg = compose([f"agent={agent}"])
     check_train_config(cfg)
     assert cfg.agent.name == agent
+
+
+@pytest.mark.parametrize("preset", sorted(p.stem for p in (REPO / "conf" / "controller").glob("*.yaml")))
+def test_a_controller_preset_read_as_a_residual_base_is_what_hydra_composes(preset):
+    """`controller_preset` (a residual's base law, the bound's warm starts) follows a preset's defaults list as Hydra
+    does: a preset that inherits another (mpc_oracle from mpc, adaptive_tight from adaptive) gets its kind and every
+    value it inherits, and its own values win."""
+    from omegaconf import OmegaConf
+
+    from fipwc_cli.paths import controller_preset
+
+    own = controller_preset(preset)
+    composed = OmegaConf.to_container(compose([f"controller={preset}"]).controller, resolve=True)
+    assert "name" in own
+    assert own == {k: composed[k] for k in own}

@@ -12,7 +12,7 @@ add after each step (the same coefficients and initial value as the engine's ker
 
 **Planning** (in :meth:`~ClairvoyantController.reset`, before the chunk's first step). For each law of
 ``warm_start`` (``nonlinear``: the shipped conf/controller/nonlinear.yaml law; ``adaptive``: controller=adaptive
-with its schema's defaults; ``adaptive_tight``: its preset), every run is first rolled out under that causal law on
+(its preset); ``adaptive_tight``: its preset), every run is first rolled out under that causal law on
 the engine's own kernel (:class:`fipwc_cli.kernel.Chunk`: the law's reward in a study, bit for bit), then the
 whole-episode OCP of :mod:`fipwc_cli.controllers.clairvoyant_ocp` is solved from that trajectory. Each solution's
 forces are replayed on the kernel, and per run the candidate with the best REPLAYED reward is kept, the warm
@@ -190,9 +190,7 @@ def warm_law(name: str, sc) -> Controller:
         from fipwc_cli.controllers.adaptive import build_adaptive
         from fipwc_cli.paths import controller_preset
 
-        # adaptive: its schema's defaults (= conf/controller/adaptive.yaml, tested); adaptive_tight: its preset's
-        # keys over them (the preset inherits the rest from adaptive.yaml)
-        return build_adaptive({"name": "adaptive", **({} if name == "adaptive" else controller_preset(name))}, sc)
+        return build_adaptive(controller_preset(name), sc)  # the preset as Hydra composes it (tested)
     return handover_law(None)
 
 

@@ -137,7 +137,8 @@ CASES = [
      "run's plant and whole disturbance path), so its label must say so, got controller.label='best'; e.g. "
      "controller.label='Clairvoyant bound (oracle)'"),
     (["mc", "controller=clairvoyant", "controller.warm_start=[nonlinear,bogus]"], "controller.warm_start must be a "
-     "non-empty list of distinct laws from ['nonlinear', 'adaptive'], got ['nonlinear', 'bogus']; e.g. "),
+     "non-empty list of distinct laws from ['nonlinear', 'adaptive', 'adaptive_tight'], got ['nonlinear', 'bogus']; "
+     "e.g. "),
     (["mc", "controller=clairvoyant", "controller.max_iter=0"], "controller.max_iter must be an integer ≥ 1 (IPOPT "
      "iterations), got 0; e.g. controller.max_iter=1000"),
     (["mc", "controller=clairvoyant", "controller.tol=0"], "controller.tol must be positive, got 0.0; e.g. "
