@@ -192,7 +192,7 @@ def _zoom_on_policy(ax, e: pd.DataFrame, baselines: Path) -> None:
     lo, hi = ax.get_ylim()
     if (max(ys) - min(ys)) > (hi - lo) / 20:
         return
-    pad = max(0.5, 0.15 * (max(ys) - min(ys)))
+    pad = max(0.15 * (max(ys) - min(ys)), 1e-3 * max(abs(y) for y in ys), 1e-6)  # a margin at any scale
     z = ax.inset_axes([0.52, 0.38, 0.45, 0.42])
     z.plot(e["timesteps"], e["mean"], "-o", ms=3, color="tab:blue")
     z.axhline(base["mean"], color="tab:green", ls="--", lw=1)

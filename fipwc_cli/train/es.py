@@ -339,7 +339,7 @@ class ESTraining:
             val = self.checkpoint(gen, self.opt.theta)
             kind = "relative gain over the base" if self.relative else "validation mean"
             logs.info(f"generation {gen}/{self.gens}: training fitness {fit.mean():.4g}, validation mean "
-                      f"{val:.1f} (best {kind} {self.best:.4g})")
+                      f"{val:.4g} (best {kind} {self.best:.4g})")
         elif flag:
             self.checkpoint(gen, None)
 
