@@ -233,7 +233,7 @@ def test_near_the_tips_critical_stiffness_its_mode_is_barely_controllable():
 
 
 def test_adaptive_tight_holds_the_near_critical_tips_the_reward_weights_let_fall():
-    """Seed 1000's four falls with k1 in 0.59-0.61 N/m (docs/experiments/adaptive_tight.log): the shipped design
+    """Four of seed 1000's five falls with k1 in 0.59-0.61 N/m (docs/experiments/adaptive_tight.log): the shipped design
     (the reward's weights) lets each tip drift over; conf/controller/adaptive_tight.yaml's weights hold every one."""
     from fipwc_cli.paths import controller_preset
 
