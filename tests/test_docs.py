@@ -68,3 +68,7 @@ def test_ci_runs_the_readmes_test_command_and_it_includes_the_end_to_end_tier():
     assert readme[0].endswith("-m 'not slow'"), readme[0]
     addopts = re.search(r'^addopts = "(.*)"$', (REPO / "pyproject.toml").read_text(), re.M).group(1)
     assert "not e2e" in addopts and "not slow" in addopts, addopts
+    from tests.conftest import E2E_FILES
+
+    missing = sorted(f for f in E2E_FILES if not (REPO / "tests" / f).is_file())
+    assert not missing, f"E2E_FILES names files that do not exist: {missing}"
