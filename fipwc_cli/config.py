@@ -214,18 +214,16 @@ def register_configs() -> None:
     from fipwc_cli.controllers.registry import CONTROLLERS
 
     cs = ConfigStore.instance()
-    # Storing converts each dataclass to a config (a fifth of a composition's time), so a schema is stored once per
-    # process and again only when it is missing (a cleared store) or its kind's schema class changed (a plugin).
+    # Storing converts each dataclass to a config (about a sixth of a composition's time), so a schema is stored
+    # once per process and again only when it is missing (a cleared store) or its kind's schema class changed.
     if "base_config.yaml" not in cs.repo:
         cs.store(name="base_config", node=Config)
     # One schema per option of the controller group (as Hydra's structured-config tutorial does for a group):
     # each preset lists `<name>_schema` in its defaults, so a wrong key fails at composition.
-    group = cs.repo.get("controller", {})
     for k in CONTROLLERS.values():
-        if _STORED.get(k.name) is not k.schema or f"{k.name}_schema.yaml" not in group:
+        if _STORED.get(k.name) is not k.schema or f"{k.name}_schema.yaml" not in cs.repo.get("controller", {}):
             cs.store(group="controller", name=f"{k.name}_schema", node=k.schema)
             _STORED[k.name] = k.schema
-            group = cs.repo["controller"]
 
 
 _STORED: dict[str, type] = {}  # controller kind -> the schema class stored for it (register_configs)

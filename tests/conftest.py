@@ -23,8 +23,7 @@ E2E_FILES = frozenset({
 
 def pytest_collection_modifyitems(config, items):
     for item in items:
-        path = Path(str(item.fspath))
-        if path.parent.name == "cli" or path.name in E2E_FILES:
+        if item.path.parent.name == "cli" or item.path.name in E2E_FILES:
             item.add_marker(pytest.mark.e2e)
 
 

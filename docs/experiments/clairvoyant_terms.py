@@ -23,9 +23,10 @@ TERMS = ("z", "ż", "φ", "φ̇", "θ", "θ̇")
 BOUND_OVERRIDES = {"no_zdot": ["controller.warm_start=[adaptive]"]}
 
 
-def terms(controller: str, scenario: str, runs: np.ndarray) -> dict[str, float]:
+def terms(controller: str, scenario: str, runs: np.ndarray, overrides: tuple[str, ...] = ()) -> dict[str, float]:
+    """Mean cost per run by term (``overrides``: more config, e.g. a policy's ``controller.path``)."""
     extra = BOUND_OVERRIDES.get(scenario, []) if controller == "clairvoyant" else []
-    cfg = compose([f"controller={controller}", f"disturbance={scenario}", "seed=0", *extra])
+    cfg = compose([f"controller={controller}", f"disturbance={scenario}", "seed=0", *extra, *overrides])
     sc = scenario_from_cfg(cfg)
     res = rollout(controller_from_cfg(cfg, sc), sc, 0, runs, record=True)
     tr = res.trajectory

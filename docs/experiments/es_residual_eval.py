@@ -21,8 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from fipwc_cli.results.store import read_results
-
-RNG = np.random.default_rng(0)
+from fipwc_cli.results.summary import bootstrap_mean_ci
 
 
 def rewards(studies: Path, prefix: str) -> np.ndarray:
@@ -30,10 +29,10 @@ def rewards(studies: Path, prefix: str) -> np.ndarray:
     return read_results(p).sort_values("run").reward.to_numpy()
 
 
-def boot(x: np.ndarray, n: int = 4000) -> tuple[float, float]:
-    m = np.array([x[RNG.integers(0, x.size, x.size)].mean() for _ in range(n)])
-    lo, hi = np.percentile(m, [2.5, 97.5])
-    return float(lo), float(hi)
+def boot(x: np.ndarray) -> tuple[float, float]:
+    """95% percentile-bootstrap CI of the mean, as every study's ``_summary.json`` gives it (2,000 resamples, seed 0),
+    so a row's interval here is the one its study and ``fipwc compare`` report."""
+    return bootstrap_mean_ci(x, 2000, seed=0)
 
 
 def main(studies: Path, method: str, base_name: str, scenario: str) -> None:

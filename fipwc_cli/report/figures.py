@@ -176,16 +176,12 @@ def _validation_title(run_dir: Path) -> str:
         return "validation runs"
 
 
-def _zoom_on_policy(ax, e: pd.DataFrame, baselines: Path) -> None:
-    """An inset of the policy's validation mean against its residual base law's (the last baseline) when both lie
-    within a twentieth of the panel's span: a residual on a good law moves by a few per run, which the zero-force
-    and PD lines would otherwise flatten into one line."""
-    import json
-
-    if not baselines.exists() or not len(e):
-        return
-    named = list(json.loads(baselines.read_text()).items())
-    if len(named) < 3:  # zero force and PD only: no residual base law
+def _zoom_on_policy(ax, e: pd.DataFrame, baselines: dict) -> None:
+    """An inset of the policy's validation mean against its residual base law's (the last of ``baselines``, the
+    run's eval_baselines.json) when both lie within a twentieth of the panel's span: a residual on a good law moves
+    by a few per run, which the zero-force and PD lines would otherwise flatten into one line."""
+    named = list(baselines.items())
+    if len(named) < 3 or not len(e):  # zero force and PD only: no residual base law
         return
     base_name, base = named[-1]
     ys = [*e["mean"], base["mean"]]
@@ -223,14 +219,15 @@ def learning_curve(run_dir: Path, path: Path, x_label: str = "training transitio
         a1.plot(e["timesteps"][best], e["mean"][best], "*", ms=12, color="tab:red",
                 label="best (shipped)" if shipped else "best (best_model.zip)")
         bl = run_dir / "eval_baselines.json"
-        if bl.exists():
+        baselines = json.loads(bl.read_text()) if bl.exists() else {}
+        if baselines:
             greys = ("0.15", "0.45", "tab:green", "tab:purple")
-            for (name, v), col in zip(json.loads(bl.read_text()).items(), greys, strict=False):
+            for (name, v), col in zip(baselines.items(), greys, strict=False):
                 a1.axhline(v["mean"], color=col, ls="--", lw=1, label=f"{name} mean")
                 a1.axhline(v["median"], color=col, ls=":", lw=1, label=f"{name} median")
                 seen += [v["mean"], v["median"]]
         _reward_axis(a1, seen)
-        _zoom_on_policy(a1, e, run_dir / "eval_baselines.json")
+        _zoom_on_policy(a1, e, baselines)
         a1.legend(fontsize=7, ncol=2, loc="upper left", bbox_to_anchor=(0.0, -0.2), borderaxespad=0.5)
         if "generation" in x_label.lower():
             from matplotlib.ticker import MaxNLocator
