@@ -41,6 +41,8 @@ def batch_frame(res: BatchResult, spec: StudySpec, sc: Scenario) -> pd.DataFrame
         "max_abs_phi_deg": res.max_abs_phi_deg, "max_abs_theta_deg": res.max_abs_theta_deg,
         "max_abs_z": res.max_abs_z, "rms_force": res.rms_force, "max_abs_force": res.max_abs_force,
         "saturated_frac": res.saturated_frac, "solver_failures": res.solver_failures,
+        "solver_status": res.solver_status, "solver_iterations": res.solver_iterations,
+        "solve_time_s": res.solve_time_s,
     })
     store.finite_check(df)
     return df

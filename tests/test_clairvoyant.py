@@ -57,7 +57,9 @@ def test_the_engines_reward_is_the_nlp_objective_and_beats_the_law(paper, ovs):
     np.testing.assert_allclose(res.reward, st["nlp_reward"], rtol=1e-8, atol=0)
     np.testing.assert_array_equal(st["warm_reward"], law)  # the warm start is the law's own run, bit for bit
     assert np.all(res.reward > law + 1e-3 * np.abs(law)), (res.reward, law)
-    assert np.all(st["iterations"] > 0) and np.all(st["solve_time_s"] > 0)
+    assert np.all(st["solver_iterations"] > 0) and np.all(st["solve_time_s"] > 0)
+    for col in ("solver_failures", "solver_status", "solver_iterations", "solve_time_s"):  # the results columns
+        np.testing.assert_array_equal(getattr(res, col), st[col])
     assert np.all(st["plan_departures"] == 0) and not res.diverged.any()
 
 
@@ -88,7 +90,7 @@ def test_same_seed_same_bits_and_run_i_is_independent_of_its_chunk():
     b, sb, cb = _study(["controller.jit=false"], seed=3)
     np.testing.assert_array_equal(a.reward, b.reward)
     np.testing.assert_array_equal(ca_.forces, cb.forces)
-    np.testing.assert_array_equal(sa["iterations"], sb["iterations"])
+    np.testing.assert_array_equal(sa["solver_iterations"], sb["solver_iterations"])
     one, _, _ = _study(["controller.jit=false"], seed=3, runs=np.array([2]))
     assert one.reward[0] == a.reward[2]
 
@@ -100,6 +102,7 @@ def test_a_failed_solve_keeps_the_laws_forces_and_is_counted(how):
     if how == "iteration_limit":
         res, st, _ = _study(["controller.jit=false", "controller.max_iter=1"])
         assert np.all(st["solver_status"] == -1)  # Maximum_Iterations_Exceeded
+        np.testing.assert_array_equal(res.solver_status, -1)  # and so is the engine's column
     else:
         cfg = compose(["controller=clairvoyant", *SHORT, "controller.jit=false"])
         sc = scenario_from_cfg(cfg)

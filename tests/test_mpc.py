@@ -17,7 +17,8 @@ import yaml
 
 from fipwc_cli.controllers.base import Controller
 from fipwc_cli.controllers.mpc import MPCConf, MPCHybridConf, build_mpc
-from fipwc_cli.controllers.mpc_runtime import MPCController
+from fipwc_cli.controllers.mpc_problem import NO_CODE
+from fipwc_cli.controllers.mpc_runtime import SLOW_CODE, MPCController
 from fipwc_cli.controllers.nonlinear import NAMES, NonlinearLaw
 from fipwc_cli.controllers.nonlinear import shipped_params as shipped_nonlinear_params
 from fipwc_cli.controllers.riccati import discrete_model
@@ -140,10 +141,15 @@ def test_forced_solver_failure_hands_over_to_the_law_and_is_counted():
     st = ctrl.run_stats()
     np.testing.assert_array_equal(st["solver_failures"], [sc.sim.steps // 5] * 3)
     np.testing.assert_array_equal(st["solves"], st["solver_failures"])
+    np.testing.assert_array_equal(r.solver_status, SLOW_CODE)  # the engine's column: handed over as too slow
+    assert np.all(r.solver_iterations > 0) and np.all(r.solve_time_s > 0)
     # a real solver failure (iteration limit 1) is also handed over and counted, and the study goes on
     ctrl = build_mpc(conf(horizon=20, replan=5, solver_options={"max_iter": 1}), sc)
     r = rollout(ctrl, sc, 1000, runs)
     assert ctrl.run_stats()["solver_failures"].sum() > 0 and np.all(np.isfinite(r.reward))
+    np.testing.assert_array_equal(r.solver_status, -1)  # IPOPT's Maximum_Iterations_Exceeded
+    st = ctrl.run_stats()
+    assert np.all((r.solver_iterations > 0) & (r.solver_iterations <= st["solves"]))  # ≤ 1 iteration per solve
 
 
 @pytest.mark.parametrize("name", ["mpc", "mpc_hybrid"])
@@ -157,7 +163,7 @@ def test_a_solve_failing_mid_run_hands_over_instead_of_keeping_the_stale_plan(na
     solve = ctrl.problem.solve
 
     def solve_then_fail(*args):
-        return solve(*args) if ctrl.k < FAIL else (False, None, None, None, "failed (test)", 0.0)
+        return solve(*args) if ctrl.k < FAIL else (False, None, None, None, "failed (test)", 0.0, 0)
 
     ctrl.problem.solve = solve_then_fail
     rec = Recorder(ctrl)
@@ -170,6 +176,7 @@ def test_a_solve_failing_mid_run_hands_over_instead_of_keeping_the_stale_plan(na
     n_solves = sc.sim.steps // replan
     np.testing.assert_array_equal(st["solves"], [n_solves])
     np.testing.assert_array_equal(st["solver_failures"], [n_solves - FAIL // replan])
+    np.testing.assert_array_equal(st["solver_status"], [NO_CODE])  # a status IPOPT has no code for
 
 
 def test_drift_handover_latches_to_the_law_and_stops_solving():
@@ -340,6 +347,9 @@ def test_a_study_records_solver_failures_per_run_and_the_oracle_runs_from_the_cl
         assert code == 0, err
     dfs = {str(df["controller"].iloc[0]): df for df in (pd.read_parquet(d / "results.parquet")
                                                         for d in (tmp_path / "outputs" / "studies").iterdir())}
-    assert dfs["pd"]["solver_failures"].eq(0).all()
+    for col in ("solver_failures", "solver_status", "solver_iterations", "solve_time_s"):
+        assert dfs["pd"][col].eq(0).all(), col  # a controller that solves nothing
     oracle = dfs["MPC (true plant, oracle)"]
     assert oracle["solver_failures"].dtype == np.int64 and len(oracle) == 3
+    assert oracle["solver_status"].eq(0).all() and oracle["solver_iterations"].gt(0).all()
+    assert oracle["solve_time_s"].gt(0).all() and oracle["solve_time_s"].dtype == np.float64

@@ -15,6 +15,7 @@ import pytest
 from fipwc_cli.errors import UserError
 from fipwc_cli.montecarlo import run_study
 from fipwc_cli.results import store
+from fipwc_cli.results.schema import REPRODUCIBLE
 from fipwc_cli.validate import compose
 
 ray = pytest.importorskip("ray")
@@ -37,9 +38,14 @@ def test_a_ray_study_is_the_one_process_study(tmp_path, local_ray, controller, r
     one = run_study(_cfg(tmp_path / "one", *base))
     on_ray = run_study(_cfg(tmp_path / "ray", *base, "mc.backend=ray", "mc.workers=2"))
     assert one.name == on_ray.name  # the backend is not part of the identity
-    pd.testing.assert_frame_equal(store.read_results(one), store.read_results(on_ray), check_exact=True)
-    for c in range(runs // chunk):
-        assert store.part_path(one, c).read_bytes() == store.part_path(on_ray, c).read_bytes()
+    a, b = store.read_results(one), store.read_results(on_ray)
+    pd.testing.assert_frame_equal(a[REPRODUCIBLE], b[REPRODUCIBLE], check_exact=True)
+    if controller == "mpc":  # MPC's solve_time_s is a wall clock: measured, so not the same twice
+        assert (a["solve_time_s"] > 0).all() and (b["solve_time_s"] > 0).all() and (a["solver_iterations"] > 0).all()
+    else:  # every other column is the same bits, and so is each part file
+        pd.testing.assert_frame_equal(a, b, check_exact=True)
+        for c in range(runs // chunk):
+            assert store.part_path(one, c).read_bytes() == store.part_path(on_ray, c).read_bytes()
     compute = json.loads((on_ray / store.SUMMARY_JSON).read_text())["compute"]
     assert compute["parts_timed"] == runs // chunk and compute["cpu_s"] > 0
 

@@ -20,8 +20,9 @@ calls, in order:
 3. ``reset(n)`` before the first step: fresh per-run state for n runs (a law with memory).
 4. per step k = 0, 1, …: ``u = controller(x)`` with the states after step k−1's disturbance; the engine then
    applies ``saturate(u)``. A diverged run is frozen (its state repeats) and its force ignored.
-5. ``run_stats()`` after the chunk: per-run counts as (N,) arrays; ``solver_failures`` becomes the results
-   column of that name (0 when absent).
+5. ``run_stats()`` after the chunk: per-run counts as (N,) arrays; ``solver_failures``, ``solver_status`` (IPOPT's
+   return code), ``solver_iterations`` and ``solve_time_s`` [s, wall clock] become the results columns of those
+   names (0 when absent; :data:`fipwc_cli.sim.batch.SOLVER_STATS`).
 
 A law used as the base of another one (a residual policy ``u = base(x) + scale·a``, an MPC's correction on a law)
 is told what its caller really requested: ``applied(u)`` after its own call in the same step, with the requested
@@ -61,7 +62,7 @@ class Hooks:
         """Learn the force (N,) [N, requested, before saturation] that the caller really requested this step."""
 
     def run_stats(self) -> dict[str, np.ndarray]:
-        """Per-run counts of the current chunk, name → (N,) array (``solver_failures`` among them); {} for none."""
+        """Per-run counts of the current chunk, name → (N,) array (the solver columns among them); {} for none."""
         return {}
 
     def estimates(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:

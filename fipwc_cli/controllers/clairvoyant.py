@@ -28,10 +28,10 @@ to the nonlinear law for the rest of its run and counted (``plan_departures``).
 
 Per-run counts (:meth:`~ClairvoyantController.run_stats`): ``solver_failures`` (0/1), ``solver_status`` (IPOPT's
 return code of the solve whose plan was kept, else of the solve from the first warm start: 0 solved, 1 acceptable,
-−1 iteration limit, …, −999 an exception), ``iterations`` and ``solve_time_s`` (all solves of the run; wall
-clock, so not reproducible bit for bit, unlike the forces and the reward), ``nlp_reward`` (the kept solve's
-NLP objective as a reward; NaN when a warm start was kept), ``warm_reward`` (the best warm start's reward) and
-``plan_departures``.
+−1 iteration limit, …, −999 an exception), ``solver_iterations`` and ``solve_time_s`` (all solves of the run;
+wall clock, so not reproducible bit for bit, unlike the forces and the reward): these four are results columns.
+Also ``nlp_reward`` (the kept solve's NLP objective as a reward; NaN when a warm start was kept), ``warm_reward``
+(the best warm start's reward) and ``plan_departures``.
 """
 
 from __future__ import annotations
@@ -234,7 +234,7 @@ class ClairvoyantController(Controller):
         self.plan_x = np.zeros((n, self.steps + 1, 6))
         self.departed = np.zeros(n, dtype=bool)
         self.stats = {"solver_failures": np.zeros(n, dtype=np.int64), "solver_status": np.zeros(n, dtype=np.int64),
-                      "iterations": np.zeros(n, dtype=np.int64), "solve_time_s": np.zeros(n),
+                      "solver_iterations": np.zeros(n, dtype=np.int64), "solve_time_s": np.zeros(n),
                       "nlp_reward": np.full(n, np.nan), "warm_reward": np.full(n, np.nan)}
 
     # -- the oracle's inputs -------------------------------------------------------------------------------
@@ -291,7 +291,7 @@ class ClairvoyantController(Controller):
         codes, ok = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=bool)
         for i in range(n):
             s = ocp.solve(ocp.parameters(np.zeros(6), theta[i], y[i]), ocp.guess(F[i], X[i]))
-            self.stats["iterations"][i] += s.iterations
+            self.stats["solver_iterations"][i] += s.iterations
             self.stats["solve_time_s"][i] += s.seconds
             codes[i], ok[i] = s.code, s.ok and not self.force_failure
             if ok[i]:

@@ -37,22 +37,11 @@ from pathlib import Path
 
 import numpy as np
 
-from fipwc_cli.controllers.mpc_problem import NP, NX, NY, RATES, casadi, sym_step
+from fipwc_cli.controllers.mpc_problem import IPOPT_CODES, NO_CODE, NP, NX, NY, RATES, casadi, sym_step
 
 NZ = NX + 1
 """Per step, the inputs ``z = (x, F)`` and the block ``[F, x⁺]`` of w: 7 numbers."""
 
-IPOPT_CODES = {
-    "Solve_Succeeded": 0, "Solved_To_Acceptable_Level": 1, "Infeasible_Problem_Detected": 2,
-    "Search_Direction_Becomes_Too_Small": 3, "Diverging_Iterates": 4, "User_Requested_Stop": 5,
-    "Feasible_Point_Found": 6, "Maximum_Iterations_Exceeded": -1, "Restoration_Failed": -2,
-    "Error_In_Step_Computation": -3, "Maximum_CpuTime_Exceeded": -4, "Maximum_WallTime_Exceeded": -5,
-    "Not_Enough_Degrees_Of_Freedom": -10, "Invalid_Problem_Definition": -11, "Invalid_Option": -12,
-    "Invalid_Number_Detected": -13, "Unrecoverable_Exception": -100, "NonIpopt_Exception_Thrown": -101,
-    "Insufficient_Memory": -102, "Internal_Error": -199,
-}
-"""IPOPT's ApplicationReturnStatus codes by the name CasADi reports; anything else (an exception) is −999."""
-NO_CODE = -999
 
 
 @dataclass

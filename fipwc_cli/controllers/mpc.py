@@ -210,7 +210,7 @@ def _problem(sc, solver: str, options: dict[str, Any], nominal: np.ndarray, **kw
         problem = MPCProblem(pc=pc, dt=dt, weights=weights, fw=fw, ou=(a, cc, on), F_max=sc.sim.F_max,
                              S=S, solver=solver, options=options, **kw)
         p0 = np.r_[np.zeros(NX), nominal, np.zeros(NY), 0.0]
-        ok, _, _, _, status, _ = problem.solve(p0, np.asarray(problem.guess(p0)).ravel(), None, None)
+        ok, _, _, _, status, _, _ = problem.solve(p0, np.asarray(problem.guess(p0)).ravel(), None, None)
     except RuntimeError as e:
         raise ControllerError(f"controller.solver_options rejected by {solver}: {_one_line(e)}") from None
     if not ok and "option" in status.lower():

@@ -61,6 +61,19 @@ for _ch, _r in enumerate(RATE_INDICES):
     RATES[_r, _ch] = 1.0
 
 
+IPOPT_CODES = {
+    "Solve_Succeeded": 0, "Solved_To_Acceptable_Level": 1, "Infeasible_Problem_Detected": 2,
+    "Search_Direction_Becomes_Too_Small": 3, "Diverging_Iterates": 4, "User_Requested_Stop": 5,
+    "Feasible_Point_Found": 6, "Maximum_Iterations_Exceeded": -1, "Restoration_Failed": -2,
+    "Error_In_Step_Computation": -3, "Maximum_CpuTime_Exceeded": -4, "Maximum_WallTime_Exceeded": -5,
+    "Not_Enough_Degrees_Of_Freedom": -10, "Invalid_Problem_Definition": -11, "Invalid_Option": -12,
+    "Invalid_Number_Detected": -13, "Unrecoverable_Exception": -100, "NonIpopt_Exception_Thrown": -101,
+    "Insufficient_Memory": -102, "Internal_Error": -199,
+}
+"""IPOPT's ApplicationReturnStatus codes by the name CasADi reports; anything else (an exception) is −999."""
+NO_CODE = -999
+
+
 def casadi():
     import casadi as ca
 
@@ -296,7 +309,7 @@ class MPCProblem:
 
     # -- solving -------------------------------------------------------------------------------------------
     def solve(self, p: np.ndarray, w0: np.ndarray, lam_g: np.ndarray | None, lam_x: np.ndarray | None):
-        """One solve: ``(ok, w, lam_g, lam_x, status, seconds)``; exceptions count as failures."""
+        """One solve: ``(ok, w, lam_g, lam_x, status, seconds, iterations)``; exceptions count as failures."""
         args = {"x0": w0, "p": p, "lbx": self.lbx, "ubx": self.ubx, "lbg": self.lbg, "ubg": self.ubg}
         if self.staged:
             args.update(x0=self._to_stage(w0, p[:NX]), lbx=self.lbx_s, ubx=self.ubx_s)
@@ -307,7 +320,7 @@ class MPCProblem:
         try:
             r = self.solver(**args)
         except RuntimeError as e:
-            return False, None, None, None, str(e).strip().splitlines()[-1], time.perf_counter() - t0
+            return False, None, None, None, str(e).strip().splitlines()[-1], time.perf_counter() - t0, 0
         dt = time.perf_counter() - t0
         st = self.solver.stats()
         wv = np.asarray(r["x"]).ravel()
@@ -315,7 +328,7 @@ class MPCProblem:
             wv = np.r_[wv[self._iu], wv[self._ix]]
         ok = bool(st.get("success", False)) and bool(np.all(np.isfinite(wv)))
         return ok, wv, np.asarray(r["lam_g"]).ravel(), np.asarray(r["lam_x"]).ravel(), str(
-            st.get("return_status", "")), dt
+            st.get("return_status", "")), dt, int(st.get("iter_count", 0) or 0)
 
     def shift(self, wv: np.ndarray, intervals: int) -> np.ndarray:
         """The last plan moved ``intervals`` intervals ahead, the last interval repeated (the warm start)."""

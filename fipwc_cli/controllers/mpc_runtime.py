@@ -35,13 +35,16 @@ from __future__ import annotations
 import numpy as np
 
 from fipwc_cli.controllers.base import Controller
-from fipwc_cli.controllers.mpc_problem import NP, NX, NY, MPCProblem
+from fipwc_cli.controllers.mpc_problem import IPOPT_CODES, NO_CODE, NP, NX, NY, MPCProblem
 from fipwc_cli.controllers.nonlinear import NonlinearLaw
 from fipwc_cli.errors import ControllerError
 from fipwc_cli.model.dynamics import RATE_INDICES
 from fipwc_cli.model.integrators import rk4_step
 from fipwc_cli.model.params import UNCERTAIN
 from fipwc_cli.transition import saturate
+
+SLOW_CODE = -998
+"""``solver_status`` of a solve handed to the law because it took longer than ``controller.max_solve_time``."""
 
 
 class MPCController(Controller):
@@ -93,16 +96,21 @@ class MPCController(Controller):
         self.solves = np.zeros(n, dtype=np.int64)
         self.solve_time = np.zeros(n)
         self.solve_time_max = np.zeros(n)
+        self.iterations = np.zeros(n, dtype=np.int64)
+        self.fail_code = np.zeros(n, dtype=np.int64)
         self.last_status: list[str] = [""] * n
         self._solve_log: list[float] = []
         if self.adaptive is not None:
             self.adaptive.reset(n)
 
     def run_stats(self) -> dict[str, np.ndarray]:
-        """Per-run counts of the current chunk: ``solver_failures`` (solves handed to the law), ``solves``,
-        ``drift_handover`` (handed to the law for good), ``solve_time_s`` (total wall time of the solves) and
-        ``solve_time_max_s``."""
-        return {"solver_failures": self.failures.copy(), "solves": self.solves.copy(),
+        """Per-run counts of the current chunk: ``solver_failures`` (solves handed to the law), ``solver_status``
+        (the IPOPT return code of the run's last failed solve, :data:`SLOW_CODE` for one slower than
+        ``max_solve_time``, :data:`~fipwc_cli.controllers.mpc_problem.NO_CODE` for an exception or a status without
+        a code; 0 if none failed), ``solver_iterations`` (summed over its solves), ``solves``, ``drift_handover``
+        (handed to the law for good), ``solve_time_s`` (total wall time of the solves) and ``solve_time_max_s``."""
+        return {"solver_failures": self.failures.copy(), "solver_status": self.fail_code.copy(),
+                "solver_iterations": self.iterations.copy(), "solves": self.solves.copy(),
                 "drift_handover": self.latched.copy(), "solve_time_s": self.solve_time.copy(),
                 "solve_time_max_s": self.solve_time_max.copy()}
 
@@ -189,18 +197,21 @@ class MPCController(Controller):
         else:
             w0 = np.asarray(pr.guess(p)).ravel()
             lam = None
-        ok, wv, lg, lx, status, secs = pr.solve(p, w0, *(lam if lam is not None else (None, None)))
+        ok, wv, lg, lx, status, secs, its = pr.solve(p, w0, *(lam if lam is not None else (None, None)))
         self.solves[i] += 1
+        self.iterations[i] += its
         self._solve_log.append(secs)
         self.solve_time[i] += secs
         self.solve_time_max[i] = max(self.solve_time_max[i], secs)
+        code = IPOPT_CODES.get(status, NO_CODE)
         if self.max_solve_time is not None and secs > self.max_solve_time:
-            ok, status = False, f"slower than controller.max_solve_time ({secs:.3f} s)"
+            ok, status, code = False, f"slower than controller.max_solve_time ({secs:.3f} s)", SLOW_CODE
         if self.force_failure:
-            ok, status = False, "forced failure (test)"
+            ok, status, code = False, "forced failure (test)", NO_CODE
         self.last_status[i] = status
         if not ok:
             self.failures[i] += 1
+            self.fail_code[i] = code if code != 0 else NO_CODE  # "succeeded" with a non-finite plan
             self.plan_ok[i] = False
             self.sol[i] = None
             self.lam[i] = None

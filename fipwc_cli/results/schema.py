@@ -19,7 +19,15 @@
 | rms_force         | float64 | N     | RMS of the applied (saturated) force                         |
 | max_abs_force     | float64 | N     | largest abs(F) applied                                        |
 | saturated_frac    | float64 |       | share of steps where the requested force hit F_max           |
-| solver_failures   | int64   |       | steps an optimising controller (MPC) handed to its fallback  |
+| solver_failures   | int64   |       | solves an optimiser (MPC, the bound) handed to its fallback    |
+| solver_status     | int64   |       | IPOPT's code: the bound's kept solve; MPC's last failure or 0  |
+| solver_iterations | int64   |       | IPOPT iterations, summed over the run's solves                 |
+| solve_time_s      | float64 | s     | wall-clock time of the run's solves (a clock: WALL_CLOCK)      |
+
+The solver columns are 0 for a controller that solves nothing. IPOPT's codes: 0 solved, 1 solved to an acceptable
+level, 2 infeasible, −1 iteration limit, −2 restoration failed, …; −999 an exception or a status IPOPT has no code
+for. Every column but those in :data:`WALL_CLOCK` is reproducible bit for bit: the same study computed anywhere
+(another process, shard, Ray task) gives the same values.
 """
 
 from __future__ import annotations
@@ -34,7 +42,15 @@ SCHEMA = pa.schema([
     ("reward", pa.float64()), ("steps", pa.int64()), ("diverged", pa.bool_()),
     ("max_abs_phi_deg", pa.float64()), ("max_abs_theta_deg", pa.float64()), ("max_abs_z", pa.float64()),
     ("rms_force", pa.float64()), ("max_abs_force", pa.float64()), ("saturated_frac", pa.float64()),
-    ("solver_failures", pa.int64()),
+    ("solver_failures", pa.int64()), ("solver_status", pa.int64()), ("solver_iterations", pa.int64()),
+    ("solve_time_s", pa.float64()),
 ])
 
 COLUMNS = SCHEMA.names
+
+WALL_CLOCK = ("solve_time_s",)
+"""The columns measured by a clock, which differ between two computations of the same study (0 for every
+controller that solves nothing); compare studies on :data:`REPRODUCIBLE`."""
+
+REPRODUCIBLE = [c for c in COLUMNS if c not in WALL_CLOCK]
+"""The columns that the same study gives bit for bit wherever it is computed."""

@@ -40,6 +40,9 @@ class BatchResult:
     max_abs_force: np.ndarray
     saturated_frac: np.ndarray
     solver_failures: np.ndarray
+    solver_status: np.ndarray
+    solver_iterations: np.ndarray
+    solve_time_s: np.ndarray
     trajectory: dict[str, np.ndarray] | None = None
 
 
@@ -61,7 +64,7 @@ def rollout(controller: Controller, sc: Scenario, seed: int, runs: np.ndarray, r
     (:meth:`fipwc_cli.kernel.Chunk.run_linear`; ``fused=False`` forces the step-by-step path, the
     benchmark's baseline, with the same bits, tested); any other controller is
     ``reset(n)`` and then called once per step with the states (N, 6); ``run_stats()`` gives the per-run
-    ``solver_failures``.
+    solver columns (:data:`SOLVER_STATS`).
     """
     from fipwc_cli.kernel import Chunk
 
@@ -90,16 +93,21 @@ def rollout(controller: Controller, sc: Scenario, seed: int, runs: np.ndarray, r
         max_abs_phi_deg=ch.max_abs[:, 2] * RAD2DEG, max_abs_theta_deg=ch.max_abs[:, 4] * RAD2DEG,
         max_abs_z=ch.max_abs[:, 0].copy(), rms_force=np.sqrt(ch.sumF2 / np.maximum(nsteps, 1)),
         max_abs_force=ch.maxF, saturated_frac=ch.nsat / np.maximum(nsteps, 1),
-        solver_failures=_solver_failures(controller, len(runs)),
+        **solver_stats(controller, len(runs)),
         trajectory=traj,
     )
 
 
-def _solver_failures(controller, n: int) -> np.ndarray:
-    """Per run, the solves an optimising controller handed to its fallback in this chunk (its ``run_stats()``);
-    0 for a controller without them."""
+SOLVER_STATS = {"solver_failures": np.int64, "solver_status": np.int64, "solver_iterations": np.int64,
+                "solve_time_s": np.float64}
+"""The ``run_stats()`` entries that become results columns (:mod:`fipwc_cli.results.schema`), with their types."""
+
+
+def solver_stats(controller, n: int) -> dict[str, np.ndarray]:
+    """Per run, the solver columns of the chunk from the controller's ``run_stats()`` (failures handed to its
+    fallback, IPOPT's status code, iterations, solve seconds); 0 for a controller that has none of them."""
     stats = controller.run_stats()
-    return np.asarray(stats.get("solver_failures", np.zeros(n)), dtype=np.int64).reshape(n)
+    return {k: np.asarray(stats.get(k, np.zeros(n)), dtype=t).reshape(n) for k, t in SOLVER_STATS.items()}
 
 
 def _step_by_step(controller: Controller, ch, steps: int, record: bool, on_step) -> dict | None:
