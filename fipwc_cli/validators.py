@@ -58,3 +58,14 @@ def choice(v: Any, key: str, choices, *, where: str = "controller", error: type[
     if v not in choices:
         raise error(f"{name} must be one of {list(choices)}, got {v!r}")
     return v
+
+
+def plant_input(v: Any, label: Any, choices, *, oracle_label: str, where: str = "controller") -> str:
+    """A controller's ``plant`` input, one of ``choices``; YAML's unquoted ``true`` is the oracle (it knows each
+    run's drawn plant), whose ``label`` must say so (``oracle_label``: an example of such a label)."""
+    plant = "true" if v is True or v == "True" else v  # YAML's `true` (a boolean, or the schema's string of it)
+    plant = choice(plant, "plant", choices, where=where)
+    if plant == "true" and "oracle" not in str(label or "").lower():
+        raise ControllerError(f"{where}.plant=true is an oracle (it knows each run's drawn plant), so its label "
+                              f"must say so: set {where}.label to e.g. {oracle_label!r}")
+    return plant

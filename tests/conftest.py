@@ -15,9 +15,9 @@ REPO = Path(__file__).resolve().parents[1]
 # runs, the wheel, other libraries' readers. Every file under tests/cli/ is in it, and these. `pytest -n 2` (the
 # quick loop) leaves them out; the README's test command and CI (`-m 'not slow'`) run them.
 E2E_FILES = frozenset({
-    "test_es.py", "test_faults_train.py", "test_faults_tune.py", "test_foreign_files.py", "test_interop.py",
-    "test_paper_setting.py", "test_study_ray.py", "test_tensorboard.py", "test_train.py", "test_tune.py",
-    "test_tune_out.py", "test_tune_postgres.py", "test_unbounded.py", "test_workers.py", "test_zoo.py",
+    "test_ce_planner.py", "test_es.py", "test_faults_train.py", "test_faults_tune.py", "test_foreign_files.py",
+    "test_interop.py", "test_paper_setting.py", "test_study_ray.py", "test_tensorboard.py", "test_train.py",
+    "test_tune.py", "test_tune_out.py", "test_tune_postgres.py", "test_unbounded.py", "test_workers.py", "test_zoo.py",
 })
 
 

@@ -24,7 +24,7 @@ from fipwc_cli.controllers.nonlinear import handover_law
 from fipwc_cli.errors import ControllerError
 from fipwc_cli.model.dynamics import plant_constants
 from fipwc_cli.model.params import UNCERTAIN
-from fipwc_cli.validators import choice, flag, integer, number
+from fipwc_cli.validators import choice, flag, integer, number, plant_input
 
 PLANTS = ("nominal", "adaptive", "true")
 MODELS = ("nonlinear", "linear")
@@ -128,19 +128,6 @@ def _steps(c: dict[str, Any]) -> tuple[int, int, int]:
     return horizon, hold, replan
 
 
-def _plant(c: dict[str, Any]) -> str:
-    """``plant``, checked; YAML's unquoted ``true`` is the oracle, whose label must say so."""
-    plant = c["plant"]
-    if plant is True or plant == "True":  # YAML's unquoted `true` (a boolean, or the schema's string of it)
-        plant = "true"
-    plant = choice(plant, "plant", PLANTS)
-    if plant == "true" and "oracle" not in str(c["label"] or "").lower():
-        raise ControllerError("controller.plant=true is an oracle (it knows each run's drawn plant), so its label "
-                              "must say so: use controller=mpc_oracle, or set controller.label to e.g. "
-                              "'MPC (true plant, oracle)'")
-    return plant
-
-
 def _numbers(c: dict[str, Any], base: str) -> dict[str, float | None]:
     """The numeric keys, checked (null where allowed): angle_limit, angle_weight, drift_handover, delta_max,
     max_solve_time."""
@@ -228,7 +215,7 @@ def build_mpc(conf: dict[str, Any], sc) -> MPCController:
     """
     c = _settings(conf)
     horizon, hold, replan = _steps(c)
-    plant = _plant(c)
+    plant = plant_input(c["plant"], c["label"], PLANTS, oracle_label="MPC (true plant, oracle)")
     model, forecast, terminal, base = (choice(c[k], k, ch) for k, ch in (
         ("model", MODELS), ("forecast", FORECASTS), ("terminal", TERMINALS), ("base", BASES)))
     for key in ("warm_start", "jit"):

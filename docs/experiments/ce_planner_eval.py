@@ -1,0 +1,61 @@
+"""The CE iLQR planner's row on seed 0 with d_ż, paired with the drift law and the nonlinear law, against the bound.
+
+Reads the planner's study (its runs 0..N-1 of seed 0) and the 10,000-run drift-law and nonlinear-law studies of
+seed 0 (run i draws the same plant and disturbances in every study, so rows pair by run):
+
+    fipwc mc -c ce_ilqr --runs 1000 --workers 1 --chunk-size 25 disturbance=paper --out outputs/ce
+    python docs/experiments/ce_planner_eval.py outputs/ce/studies outputs/esdrift/studies
+    (log: ce_planner_eval.log; the esdrift studies: es_residual_eval.py's first command)
+
+The bound's per-run rewards are not stored; its mean on runs 0-999 of seed 0 with d_ż, −171.93, is its 1,000-run
+study's (clairvoyant_bound.md), so its share and gap below are of means on the same runs, not paired intervals.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+from es_residual_eval import boot, rewards
+
+from fipwc_cli.results.store import read_results
+
+BOUND_0_999 = -171.93  # the clairvoyant bound's mean on runs 0-999 of seed 0 with d_ż (its 1,000-run study)
+
+
+def main(plan_dir: Path, base_dir: Path) -> None:
+    [p] = [p for p in plan_dir.iterdir() if p.name.startswith("ce_ilqr-paper-")]
+    df = read_results(p).sort_values("run")
+    runs = df.run.to_numpy()
+    plan = df.reward.to_numpy()
+    drift = rewards(base_dir, "drift_law-paper-")[runs]
+    nl = rewards(base_dir, "nonlinear-paper-")[runs]
+    n = len(runs)
+    print(f"### ce_ilqr with d_ż, runs {runs[0]}-{runs[-1]} of seed 0 ({n} runs; 95% bootstrap intervals)\n")
+    print("| row | mean | 95% CI | median |")
+    print("|---|---:|---:|---:|")
+    for name, w in (("ce_ilqr", plan), ("drift law", drift), ("nonlinear law", nl)):
+        print(f"| {name} | {w.mean():.2f} | [{boot(w)[0]:.2f}, {boot(w)[1]:.2f}] | {np.median(w):.2f} |")
+    print("\n| paired | mean | 95% CI | median | better / worse |")
+    print("|---|---:|---:|---:|---:|")
+    for name, b in (("ce_ilqr − drift law", drift), ("ce_ilqr − nonlinear law", nl)):
+        d = plan - b
+        print(f"| {name} | {d.mean():+.2f} | [{boot(d)[0]:+.2f}, {boot(d)[1]:+.2f}] | {np.median(d):+.2f} | "
+              f"{int((d > 0).sum())} / {int((d < 0).sum())} |")
+    if n == 1000 and runs[0] == 0:
+        share = (plan.mean() - nl.mean()) / (BOUND_0_999 - nl.mean())
+        share_d = (drift.mean() - nl.mean()) / (BOUND_0_999 - nl.mean())
+        print(f"\nshare of the bound's gain, (row − nonlinear) / (bound − nonlinear), bound {BOUND_0_999}: ce_ilqr "
+              f"{100 * share:.1f}%, drift law {100 * share_d:.1f}%; gap to the bound (means) "
+              f"{plan.mean() - BOUND_0_999:+.2f} per run")
+    print(f"\nsolver: {df.solver_iterations.mean():.0f} accepted iLQR iterations per run "
+          f"(min {df.solver_iterations.min()}, max {df.solver_iterations.max()}); planning "
+          f"{df.solve_time_s.mean():.2f} s per run (median {df.solve_time_s.median():.2f}, max "
+          f"{df.solve_time_s.max():.1f}; wall clock, one shared core); failures {int(df.solver_failures.sum())}; "
+          f"diverged {int(df.diverged.sum())}; saturated {100 * df.saturated_frac.mean():.2f}% of steps "
+          f"(drift law's study: see its summary)")
+
+
+if __name__ == "__main__":
+    main(Path(sys.argv[1]), Path(sys.argv[2]))
