@@ -98,6 +98,7 @@ nav:
       - Trained policies: controllers/policies.md
       - The clairvoyant bound (oracle): controllers/clairvoyant.md
       - "The drift law: nonlinear + drift observer": controllers/drift_law.md
+      - "A causal planner: CE iLQR": controllers/ce_ilqr.md
   - Training: training.md
   - Tuning: tuning.md
   - Reproducing the paper:
@@ -112,6 +113,7 @@ nav:
       - experiments/index.md
       - "The clairvoyant bound: the d_ż floor is not one": experiments/clairvoyant_bound.md
       - "The drift law: closing on the bound": experiments/drift_law.md
+      - "The CE iLQR planner: most of the way to the bound": experiments/ce_planner.md
       - MPC and the d_ż drift: experiments/mpc_floor.md
       - MPC report, 2,000 runs: results_mpc_2000/README.md
       - "MPC report: Table 1": results_mpc_2000/table1.md

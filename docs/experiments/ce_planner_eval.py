@@ -1,11 +1,11 @@
 """The CE iLQR planner's row on seed 0 with d_ż, paired with the drift law and the nonlinear law, against the bound.
 
-Reads the planner's study (its runs 0..N-1 of seed 0) and the 10,000-run drift-law and nonlinear-law studies of
-seed 0 (run i draws the same plant and disturbances in every study, so rows pair by run):
+Reads the planner's, the drift law's and the nonlinear law's studies of the same runs of seed 0 (run i draws the
+same plant and disturbances in every study, so rows pair by run):
 
     fipwc mc -c ce_ilqr --runs 1000 --workers 1 --chunk-size 25 disturbance=paper --out outputs/ce
-    python docs/experiments/ce_planner_eval.py outputs/ce/studies outputs/esdrift/studies
-    (log: ce_planner_eval.log; the esdrift studies: es_residual_eval.py's first command)
+    fipwc mc -c drift_law --runs 1000 disturbance=paper --out outputs/ce      (and -c nonlinear)
+    python docs/experiments/ce_planner_eval.py outputs/ce/studies > docs/experiments/ce_planner_eval.log
 
 The bound's per-run rewards are not stored; its mean on runs 0-999 of seed 0 with d_ż, −171.93, is its 1,000-run
 study's (clairvoyant_bound.md), so its share and gap below are of means on the same runs, not paired intervals.
@@ -24,13 +24,13 @@ from fipwc_cli.results.store import read_results
 BOUND_0_999 = -171.93  # the clairvoyant bound's mean on runs 0-999 of seed 0 with d_ż (its 1,000-run study)
 
 
-def main(plan_dir: Path, base_dir: Path) -> None:
-    [p] = [p for p in plan_dir.iterdir() if p.name.startswith("ce_ilqr-paper-")]
+def main(studies: Path) -> None:
+    [p] = [p for p in studies.iterdir() if p.name.startswith("ce_ilqr-paper-")]
     df = read_results(p).sort_values("run")
     runs = df.run.to_numpy()
     plan = df.reward.to_numpy()
-    drift = rewards(base_dir, "drift_law-paper-")[runs]
-    nl = rewards(base_dir, "nonlinear-paper-")[runs]
+    drift = rewards(studies, "drift_law-paper-")[runs]
+    nl = rewards(studies, "nonlinear-paper-")[runs]
     n = len(runs)
     print(f"### ce_ilqr with d_ż, runs {runs[0]}-{runs[-1]} of seed 0 ({n} runs; 95% bootstrap intervals)\n")
     print("| row | mean | 95% CI | median |")
@@ -58,4 +58,4 @@ def main(plan_dir: Path, base_dir: Path) -> None:
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1]), Path(sys.argv[2]))
+    main(Path(sys.argv[1]))

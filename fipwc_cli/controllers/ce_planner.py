@@ -17,15 +17,25 @@ then gets ``fresh_iterations`` instead of ``iterations``. Between re-plans the p
 ``F = clip(F̄_j + K_j (x_j − x̄_j))``.
 
 **Plant estimate** (``plant``): ``adaptive``, the adaptive law's iterated EKF over (k1, k2, b1, b2, b3)
-(:mod:`fipwc_cli.controllers.adaptive`, its defaults; fed the force applied): causal. ``true``, the run's drawn
-plant: an oracle, whose label must say so.
+(:mod:`fipwc_cli.controllers.adaptive`, its defaults; fed the force applied): causal. Each estimate is clipped to
+``m_j + n σ_j`` (``estimate_sigmas`` = n; the prior's folded-normal mean m_j and std σ_j, as the filter starts from):
+with d_ż the filter, designed without it, sometimes runs away (k1 estimated at 900 N/m where the prior's 4σ bound is
+about 6), and a plan on such a model spins the links. So each re-plan takes, per run, whichever of the (clipped)
+estimate and the prior mean m has predicted the measured link rates better lately: both models predict every step
+from the last state and force, and each keeps ``E ← λ E + |φ̇ − φ̇̂|² + |θ̇ − θ̇̂|²`` (λ = ``error_memory``, per step).
+Where even the better E exceeds ``model_error_max`` [(rad/s)²], neither model describes the run and the drift law
+acts instead of the plan (its force is computed every step anyway, for its observer). The threshold is ten times
+the noise floor: the φ̇, θ̇ OU samples (stationary std (1°/s)/√(2κ) = 0.0039 rad/s) alone give E ≈ 2 · 1.5e-5 /
+(1 − λ) = 6e-4 with a correct model; on tuning seed 1003 correct models gave 5e-4 to 2e-3 and a run-away one 10²–10³.
+``true``, the run's drawn plant: an oracle, whose label must say so.
 
 **Fallback.** A re-plan whose warm starts both leave the model's range (a non-finite cost) leaves the run without a
 plan until the next re-plan: the nonlinear law acts, and the run counts one ``solver_failures``.
 
 Per-run counts (:meth:`CEPlanner.run_stats`): ``solver_failures``, ``solver_iterations`` (accepted iLQR iterations,
-all re-plans), ``solve_time_s`` (wall clock of the planning), ``replans`` and ``fresh_starts``. Every run is planned
-on its own (fixed-order loops, no BLAS), so run i gives the same bits in any chunk.
+all re-plans), ``solve_time_s`` (wall clock of the planning), ``replans``, ``fresh_starts``, ``prior_plans`` (re-plans
+on the prior mean) and ``law_steps`` (steps the drift law acted). Every run is planned on its own (fixed-order loops,
+no BLAS), so run i gives the same bits in any chunk.
 """
 
 from __future__ import annotations
@@ -41,8 +51,10 @@ from fipwc_cli.controllers.ilqr import improve, law_rollout, plan_cost, track
 from fipwc_cli.controllers.nonlinear import NAMES, handover_law, shipped_params
 from fipwc_cli.errors import ControllerError
 from fipwc_cli.model.dynamics import plant_constants
+from fipwc_cli.model.integrators import rk4_step
 from fipwc_cli.model.params import UNCERTAIN
-from fipwc_cli.validators import integer, plant_input
+from fipwc_cli.transition import saturate
+from fipwc_cli.validators import integer, number, plant_input
 
 PLANTS = ("adaptive", "true")
 
@@ -58,14 +70,23 @@ class CEPlannerConf:
     horizon: int | None = None   # steps planned ahead (≥ 1); null: to the episode's end
     iterations: int = 3          # iLQR iterations per re-plan from the previous plan (≥ 1)
     fresh_iterations: int = 10   # from the law's run on the model (≥ 1)
+    estimate_sigmas: float | None = 4.0  # plant=adaptive: clip each estimate at the prior's mean + this many stds
+    error_memory: float = 0.95   # plant=adaptive: per-step decay of the models' prediction errors, in [0, 1)
+    model_error_max: float | None = 0.01  # plant=adaptive: (rad/s)²; above it the drift law acts; null: never
 
 
 class CEPlanner(Controller):
     """Shrinking-horizon certainty-equivalent iLQR (module docstring)."""
 
     def __init__(self, sc, observer, adaptive, plant: str, replan: int, horizon: int | None, iterations: int,
-                 fresh_iterations: int, name: str = "ce_ilqr") -> None:
+                 fresh_iterations: int, estimate_sigmas: float | None = 4.0, error_memory: float = 0.95,
+                 model_error_max: float | None = 0.01, name: str = "ce_ilqr") -> None:
         self.sc, self.obs, self.ad, self.plant = sc, observer, adaptive, plant
+        self.cap = None if adaptive is None or estimate_sigmas is None else (
+            np.asarray(adaptive.mean, dtype=float) + float(estimate_sigmas) * np.asarray(adaptive.sd, dtype=float))
+        self.prior = None if adaptive is None else np.asarray(adaptive.mean, dtype=float)
+        self.memory = float(error_memory)
+        self.emax = None if adaptive is None or model_error_max is None else float(model_error_max)
         self.replan, self.horizon = int(replan), horizon
         self.iterations, self.fresh_iterations = int(iterations), int(fresh_iterations)
         self.name = name
@@ -97,7 +118,10 @@ class CEPlanner(Controller):
         self.X = np.zeros((n, self.S + 1, 6))
         self.K = np.zeros((n, self.S, 6))
         self.end = np.zeros(n, dtype=np.int64)  # the plan covers steps [k0, end)
-        counts = ("solver_failures", "solver_iterations", "replans", "fresh_starts")
+        self.err = np.zeros((n, 2))  # prediction errors of the estimate's model and the prior mean's
+        self.xprev: np.ndarray | None = None
+        self.Fprev = np.zeros(n)
+        counts = ("solver_failures", "solver_iterations", "replans", "fresh_starts", "prior_plans", "law_steps")
         self.stats = {**{c: np.zeros(n, dtype=np.int64) for c in counts}, "solve_time_s": np.zeros(n)}
 
     def _theta(self) -> np.ndarray:
@@ -108,8 +132,25 @@ class CEPlanner(Controller):
                                       "call bind_plant(p) before the chunk (the engine does)")
             return np.stack([np.broadcast_to(np.asarray(getattr(self.p, nm), dtype=float), (self.n,))
                              for nm in UNCERTAIN], -1)
+        th = self._estimate()
+        use_prior = self.err[:, 1] < self.err[:, 0]
+        self.stats["prior_plans"] += use_prior
+        return np.where(use_prior[:, None], self.prior[None, :], th)
+
+    def _estimate(self) -> np.ndarray:
+        """The filter's estimates (n, 5), clipped at the prior's mean + ``estimate_sigmas`` stds."""
         est = self.ad.estimates()
-        return np.stack([est[nm][0] for nm in UNCERTAIN], -1)
+        th = np.stack([est[nm][0] for nm in UNCERTAIN], -1)
+        return th if self.cap is None else np.minimum(th, self.cap)
+
+    def _score_models(self, x: np.ndarray) -> None:
+        """Both models' one-step prediction of the link rates from the last state and force (module docstring)."""
+        dt = float(self.sc.sim.dt)
+        for c, th in enumerate((self._estimate(), np.broadcast_to(self.prior, (self.n, 5)))):
+            p = self.sc.plant.replace(**{nm: np.ascontiguousarray(th[:, j]) for j, nm in enumerate(UNCERTAIN)})
+            e = x[:, [3, 5]] - rk4_step(self.xprev, self.Fprev, p, dt)[:, [3, 5]]
+            err = np.where(np.isfinite(e), e, 1e6)
+            self.err[:, c] = self.memory * self.err[:, c] + (err ** 2).sum(1)
 
     def _replan(self, x: np.ndarray) -> None:
         k, S = self.k, self.S
@@ -158,9 +199,12 @@ class CEPlanner(Controller):
         if x.shape != (self.n, 6) or self.k >= self.S:
             raise ValueError(f"ce_ilqr was reset for {self.n} runs of {self.S} steps but got states of shape "
                              f"{x.shape} at step {self.k}; call reset(n) first")
-        self.obs(x)  # the drift observer's ŷ after this state (its own force is not used)
+        u_law = np.asarray(self.obs(x), dtype=float)  # the drift law: its observer's ŷ, and its force
         if self.ad is not None:
             self.ad(x)  # the filter's θ̂ after this state
+            if self.xprev is not None:
+                self._score_models(x)
+            self.xprev = x.copy()
         k = self.k
         if k % self.replan == 0 or np.any(self.end <= k):
             self._replan(x)
@@ -169,6 +213,10 @@ class CEPlanner(Controller):
         lost = ~np.isfinite(u)  # no plan (a failed re-plan), or a state far outside the plan's
         if lost.any():
             u[lost] = self.fallback(x[lost])
+        if self.emax is not None:
+            bad = self.err.min(1) > self.emax  # neither model predicts this run (module docstring)
+            u[bad] = u_law[bad]
+            self.stats["law_steps"] += bad
         u = np.clip(u, -self.Fmax, self.Fmax)
         self.applied(u)
         self.k += 1
@@ -176,6 +224,7 @@ class CEPlanner(Controller):
 
     def applied(self, u: np.ndarray) -> None:
         """The observers take the force really requested (a caller adding to this planner's force)."""
+        self.Fprev = saturate(np.asarray(u, dtype=float), None if np.isinf(self.Fmax) else self.Fmax)
         self.obs.applied(u)
         if self.ad is not None:
             self.ad.applied(u)
@@ -200,6 +249,13 @@ def build(conf: dict[str, Any], sc) -> CEPlanner:
     horizon = None if c["horizon"] is None else integer(c["horizon"], "horizon", example=300, unit="steps")
     its = integer(c["iterations"], "iterations", example=3)
     fresh = integer(c["fresh_iterations"], "fresh_iterations", example=10)
+    sig = number(c["estimate_sigmas"], "estimate_sigmas", positive=True, allow_none=True, example=4.0)
+    mem = number(c["error_memory"], "error_memory", nonneg=True, example=0.95)
+    emax = number(c["model_error_max"], "model_error_max", positive=True, allow_none=True, example=0.01)
+    if not mem < 1.0:
+        raise ControllerError(f"controller.error_memory must be in [0, 1), got {mem!r}; "
+                              "e.g. controller.error_memory=0.95")
     obs = drift_law.build(controller_preset("drift_law"), sc)
     ad = build_adaptive(controller_preset("adaptive"), sc) if plant == "adaptive" else None
-    return CEPlanner(sc, obs, ad, plant, replan, horizon, its, fresh, name=str(c["label"] or "ce_ilqr"))
+    return CEPlanner(sc, obs, ad, plant, replan, horizon, its, fresh, sig, mem, emax,
+                     name=str(c["label"] or "ce_ilqr"))

@@ -132,6 +132,11 @@ CASES = [
     # a mapping's message says mapping, with an example that is itself a valid override
     (["mc", "controller=pd", "controller.gains=[1,2]"], "controller.gains must be a mapping {key:value,...}, got "
                                                        "'[1,2]'; pass e.g. controller.gains={kp_phi:"),
+    # controller=ce_ilqr: a horizon ≤ 0, and the true plant without an oracle's label
+    (["mc", "controller=ce_ilqr", "controller.horizon=0"], "controller.horizon must be an integer ≥ 1 (steps), got 0; "
+     "e.g. controller.horizon=300"),
+    (["mc", "controller=ce_ilqr_oracle", "controller.label=best"], "controller.plant=true is an oracle (it knows each "
+     "run's drawn plant), so its label must say so: set controller.label to e.g. 'CE iLQR (true plant, oracle)'"),
     # controller=clairvoyant: an oracle must be labelled as one; its warm-start laws and IPOPT limits are checked
     (["mc", "controller=clairvoyant", "controller.label=best"], "controller=clairvoyant is an oracle (it knows each "
      "run's plant and whole disturbance path), so its label must say so, got controller.label='best'; e.g. "
