@@ -36,9 +36,9 @@ def test_it_beats_the_drift_law_with_the_drift_on_tuning_runs():
 
 def test_a_run_whose_filter_runs_away_is_handed_to_the_drift_law_instead_of_spun():
     """Tuning seed 1003, run 294 (k2 = 0.06 N/m): the adaptive filter's estimate runs away (k1 ≈ 900 N/m), so
-    neither it nor the prior mean predicts the link rates. With the model-error guard the drift law acts and the
-    run scores as the drift law does (measured −268.2 against −267.8); without the guard (and without the prior's
-    fallback) the plan spins the links (measured −4,210 with only the clipping, −45,856 with nothing)."""
+    neither it nor the prior mean predicts the link rates. With the model-error guard the drift law takes the run
+    and it scores as the drift law does (measured −266.0 against −267.8); without the guard the plan spins the
+    links (measured −1,406; −4,210 with only the clipping, −45,856 with nothing)."""
     runs = np.array([294])
     guarded, ctrl = _run("ce_ilqr", runs, seed=1003)
     law, _ = _run("drift_law", runs, seed=1003)
@@ -49,7 +49,8 @@ def test_a_run_whose_filter_runs_away_is_handed_to_the_drift_law_instead_of_spun
 
 
 def test_the_guard_acts_only_where_both_models_predict_badly():
-    """With an impossible threshold the drift law acts from step 1 on (step 0 has no error yet); with none, never."""
+    """With an impossible threshold the drift law takes the run at step 1 (step 0 has no error yet); with none,
+    never."""
     runs = np.arange(2)
     _, always = _run("ce_ilqr", runs, "sim.duration=0.3", "controller.model_error_max=1e-12")
     _, never = _run("ce_ilqr", runs, "sim.duration=0.3", "controller.model_error_max=null")

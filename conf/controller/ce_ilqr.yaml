@@ -17,4 +17,4 @@ iterations: 3            # iLQR iterations per re-plan from the previous plan (�
 fresh_iterations: 10     # from the nonlinear law's run on the model (step 0, or when it beats the previous plan)
 estimate_sigmas: 4.0     # plant=adaptive: each estimate clipped at the prior's mean + 4 stds (null: not clipped)
 error_memory: 0.95       # plant=adaptive: per-step decay of the two models' one-step prediction errors (the lower one plans)
-model_error_max: 0.01    # plant=adaptive: (rad/s)²; where both models predict worse than this, the drift law acts (10x the noise floor)
+model_error_max: 1.0     # plant=adaptive: (rad/s)²; once both models predict worse than this, the drift law takes the run

@@ -3,9 +3,10 @@
 Reads the planner's, the drift law's and the nonlinear law's studies of the same runs of seed 0 (run i draws the
 same plant and disturbances in every study, so rows pair by run):
 
-    fipwc mc -c ce_ilqr --runs 1000 --workers 1 --chunk-size 25 disturbance=paper --out outputs/ce
-    fipwc mc -c drift_law --runs 1000 disturbance=paper --out outputs/ce      (and -c nonlinear)
-    python docs/experiments/ce_planner_eval.py outputs/ce/studies > docs/experiments/ce_planner_eval.log
+    fipwc mc -c ce_ilqr --runs 2000 --chunk-size 25 mc.shards=2 mc.shard=0 disturbance=paper --out outputs/ce2 &
+    fipwc mc -c ce_ilqr --runs 2000 --chunk-size 25 mc.shards=2 mc.shard=1 disturbance=paper --out outputs/ce2
+    fipwc mc -c drift_law --runs 2000 disturbance=paper --out outputs/ce2      (and -c nonlinear)
+    python docs/experiments/ce_planner_eval.py outputs/ce2/studies > docs/experiments/ce_planner_eval.log
 
 The bound's per-run rewards are not stored; its mean on runs 0-999 of seed 0 with d_ż, −171.93, is its 1,000-run
 study's (clairvoyant_bound.md), so its share and gap below are of means on the same runs, not paired intervals.
@@ -43,12 +44,13 @@ def main(studies: Path) -> None:
         d = plan - b
         print(f"| {name} | {d.mean():+.2f} | [{boot(d)[0]:+.2f}, {boot(d)[1]:+.2f}] | {np.median(d):+.2f} | "
               f"{int((d > 0).sum())} / {int((d < 0).sum())} |")
-    if n == 1000 and runs[0] == 0:
-        share = (plan.mean() - nl.mean()) / (BOUND_0_999 - nl.mean())
-        share_d = (drift.mean() - nl.mean()) / (BOUND_0_999 - nl.mean())
-        print(f"\nshare of the bound's gain, (row − nonlinear) / (bound − nonlinear), bound {BOUND_0_999}: ce_ilqr "
-              f"{100 * share:.1f}%, drift law {100 * share_d:.1f}%; gap to the bound (means) "
-              f"{plan.mean() - BOUND_0_999:+.2f} per run")
+    if n >= 1000 and runs[0] == 0:
+        a = runs < 1000  # the bound's runs
+        p0, d0, n0 = plan[a].mean(), drift[a].mean(), nl[a].mean()
+        print(f"\non runs 0-999 (the bound's): ce_ilqr {p0:.2f}, drift law {d0:.2f}, nonlinear law {n0:.2f}, "
+              f"bound {BOUND_0_999}; share of the bound's gain, (row − nonlinear) / (bound − nonlinear): ce_ilqr "
+              f"{100 * (p0 - n0) / (BOUND_0_999 - n0):.1f}%, drift law {100 * (d0 - n0) / (BOUND_0_999 - n0):.1f}%; "
+              f"gap to the bound (means) {p0 - BOUND_0_999:+.2f} per run")
     print(f"\nsolver: {df.solver_iterations.mean():.0f} accepted iLQR iterations per run "
           f"(min {df.solver_iterations.min()}, max {df.solver_iterations.max()}); planning "
           f"{df.solve_time_s.mean():.2f} s per run (median {df.solve_time_s.median():.2f}, max "

@@ -23,10 +23,13 @@ with d_ż the filter, designed without it, sometimes runs away (k1 estimated at 
 about 6), and a plan on such a model spins the links. So each re-plan takes, per run, whichever of the (clipped)
 estimate and the prior mean m has predicted the measured link rates better lately: both models predict every step
 from the last state and force, and each keeps ``E ← λ E + |φ̇ − φ̇̂|² + |θ̇ − θ̇̂|²`` (λ = ``error_memory``, per step).
-Where even the better E exceeds ``model_error_max`` [(rad/s)²], neither model describes the run and the drift law
-acts instead of the plan (its force is computed every step anyway, for its observer). The threshold is ten times
-the noise floor: the φ̇, θ̇ OU samples (stationary std (1°/s)/√(2κ) = 0.0039 rad/s) alone give E ≈ 2 · 1.5e-5 /
-(1 − λ) = 6e-4 with a correct model; on tuning seed 1003 correct models gave 5e-4 to 2e-3 and a run-away one 10²–10³.
+Once even the better E exceeds ``model_error_max`` [(rad/s)²], neither model describes the run and the drift law
+takes it for good (its force is computed every step anyway, for its observer). The noise floor is far below: the
+φ̇, θ̇ OU samples (stationary std (1°/s)/√(2κ) = 0.0039 rad/s) alone give E ≈ 2 · 1.5e-5 / (1 − λ) = 6e-4 with a
+correct model; on tuning seed 1003 correct models gave 5e-4 to 2e-3 and a run-away one 10²–10³; a correct model
+under saturated forces on a low-friction cart reached 6e-3. The threshold, 1, lies between, and the handover is
+latched: a handover and back, at a threshold of 0.01, spun the links of a run whose model was right (seed 0,
+run 46: the planner and the drift law fought over the posture).
 ``true``, the run's drawn plant: an oracle, whose label must say so.
 
 **Fallback.** A re-plan whose warm starts both leave the model's range (a non-finite cost) leaves the run without a
@@ -72,7 +75,7 @@ class CEPlannerConf:
     fresh_iterations: int = 10   # from the law's run on the model (≥ 1)
     estimate_sigmas: float | None = 4.0  # plant=adaptive: clip each estimate at the prior's mean + this many stds
     error_memory: float = 0.95   # plant=adaptive: per-step decay of the models' prediction errors, in [0, 1)
-    model_error_max: float | None = 0.01  # plant=adaptive: (rad/s)²; above it the drift law acts; null: never
+    model_error_max: float | None = 1.0  # plant=adaptive: (rad/s)²; above it the drift law takes the run; null: never
 
 
 class CEPlanner(Controller):
@@ -80,7 +83,7 @@ class CEPlanner(Controller):
 
     def __init__(self, sc, observer, adaptive, plant: str, replan: int, horizon: int | None, iterations: int,
                  fresh_iterations: int, estimate_sigmas: float | None = 4.0, error_memory: float = 0.95,
-                 model_error_max: float | None = 0.01, name: str = "ce_ilqr") -> None:
+                 model_error_max: float | None = 1.0, name: str = "ce_ilqr") -> None:
         self.sc, self.obs, self.ad, self.plant = sc, observer, adaptive, plant
         self.cap = None if adaptive is None or estimate_sigmas is None else (
             np.asarray(adaptive.mean, dtype=float) + float(estimate_sigmas) * np.asarray(adaptive.sd, dtype=float))
@@ -119,6 +122,7 @@ class CEPlanner(Controller):
         self.K = np.zeros((n, self.S, 6))
         self.end = np.zeros(n, dtype=np.int64)  # the plan covers steps [k0, end)
         self.err = np.zeros((n, 2))  # prediction errors of the estimate's model and the prior mean's
+        self.handed = np.zeros(n, dtype=bool)  # the drift law has the run for good
         self.xprev: np.ndarray | None = None
         self.Fprev = np.zeros(n)
         counts = ("solver_failures", "solver_iterations", "replans", "fresh_starts", "prior_plans", "law_steps")
@@ -214,9 +218,9 @@ class CEPlanner(Controller):
         if lost.any():
             u[lost] = self.fallback(x[lost])
         if self.emax is not None:
-            bad = self.err.min(1) > self.emax  # neither model predicts this run (module docstring)
-            u[bad] = u_law[bad]
-            self.stats["law_steps"] += bad
+            self.handed |= self.err.min(1) > self.emax  # neither model predicts this run (module docstring)
+            u[self.handed] = u_law[self.handed]
+            self.stats["law_steps"] += self.handed
         u = np.clip(u, -self.Fmax, self.Fmax)
         self.applied(u)
         self.k += 1
@@ -251,7 +255,7 @@ def build(conf: dict[str, Any], sc) -> CEPlanner:
     fresh = integer(c["fresh_iterations"], "fresh_iterations", example=10)
     sig = number(c["estimate_sigmas"], "estimate_sigmas", positive=True, allow_none=True, example=4.0)
     mem = number(c["error_memory"], "error_memory", nonneg=True, example=0.95)
-    emax = number(c["model_error_max"], "model_error_max", positive=True, allow_none=True, example=0.01)
+    emax = number(c["model_error_max"], "model_error_max", positive=True, allow_none=True, example=1.0)
     if not mem < 1.0:
         raise ControllerError(f"controller.error_memory must be in [0, 1), got {mem!r}; "
                               "e.g. controller.error_memory=0.95")
