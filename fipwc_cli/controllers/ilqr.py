@@ -94,98 +94,114 @@ def track(x0, U, X, K, th, pc, y, Fmax):  # pragma: no cover - jit
 
 
 @njit(cache=True)
+def jacobians(U, X, th, pc, y, A, B):  # pragma: no cover - jit
+    """The model step's Jacobians along the plan by central differences (h = 1e-6): A (H, 6, 6), B (H, 6)."""
+    h = 1e-6
+    xa, xb, xt = np.empty(6), np.empty(6), np.empty(6)
+    for k in range(U.shape[0]):
+        for j in range(6):
+            for i in range(6):
+                xt[i] = X[k, i]
+            xt[j] += h
+            model_step(xt, U[k], th, pc, y, xa)
+            xt[j] -= 2.0 * h
+            model_step(xt, U[k], th, pc, y, xb)
+            for i in range(6):
+                A[k, i, j] = (xa[i] - xb[i]) / (2.0 * h)
+        model_step(X[k], U[k] + h, th, pc, y, xa)
+        model_step(X[k], U[k] - h, th, pc, y, xb)
+        for i in range(6):
+            B[k, i] = (xa[i] - xb[i]) / (2.0 * h)
+
+
+@njit(cache=True)
+def backward(U, X, A, B, w, fw, dt, Fmax, mu, kff, Kn):  # pragma: no cover - jit
+    """The backward pass (module docstring): the feed-forward kff (H,) and gains Kn (H, 6) for damping μ."""
+    g, HB, Qx, Qux, KK, Vx = np.empty(6), np.empty(6), np.empty(6), np.empty(6), np.empty(6), np.zeros(6)
+    Hm, HA, Vxx = np.empty((6, 6)), np.empty((6, 6)), np.zeros((6, 6))
+    for k in range(U.shape[0] - 1, -1, -1):
+        for i in range(6):
+            g[i] = 2.0 * dt * w[i] * X[k + 1, i] + Vx[i]
+            for j in range(6):
+                Hm[i, j] = Vxx[i, j]
+            Hm[i, i] += 2.0 * dt * w[i]
+        for i in range(6):  # HB = H B_k, HA = H A_k
+            s = 0.0
+            for m in range(6):
+                s += Hm[i, m] * B[k, m]
+            HB[i] = s
+            for j in range(6):
+                s = 0.0
+                for m in range(6):
+                    s += Hm[i, m] * A[k, m, j]
+                HA[i, j] = s
+        Qu = 2.0 * dt * fw * U[k]
+        Quu = 2.0 * dt * fw
+        for i in range(6):
+            Qu += B[k, i] * g[i]
+            Quu += B[k, i] * HB[i]
+        for j in range(6):
+            s, s2 = 0.0, 0.0
+            for m in range(6):
+                s += A[k, m, j] * g[m]
+                s2 += HB[m] * A[k, m, j]
+            Qx[j], Qux[j] = s, s2
+        Qr = Quu + mu
+        kk = -Qu / Qr
+        for j in range(6):
+            KK[j] = -Qux[j] / Qr
+        un = U[k] + kk
+        if un > Fmax or un < -Fmax:
+            kk = (Fmax if un > Fmax else -Fmax) - U[k]
+            KK[:] = 0.0
+        kff[k] = kk
+        for j in range(6):
+            Kn[k, j] = KK[j]
+            Vx[j] = Qx[j] + KK[j] * Quu * kk + KK[j] * Qu + Qux[j] * kk
+        for i in range(6):  # Vxx = A_kᵀ H A_k + Quu KKᵀKK + KKᵀ Qux + Quxᵀ KK, symmetric
+            for j in range(i, 6):
+                s = 0.0
+                for m in range(6):
+                    s += A[k, m, i] * HA[m, j]
+                v = s + Quu * KK[i] * KK[j] + KK[i] * Qux[j] + Qux[i] * KK[j]
+                Vxx[i, j] = v
+                Vxx[j, i] = v
+
+
+@njit(cache=True)
+def forward(x0, U, X, kff, Kn, a, th, pc, y, w, fw, Fmax, Un, Xn):  # pragma: no cover - jit
+    """The closed-loop forward pass with step length a on the model: fills Un, Xn; returns their cost."""
+    dt = pc[6]
+    Xn[0] = x0
+    Jn = 0.0
+    for k in range(U.shape[0]):
+        u = U[k] + a * kff[k]
+        for i in range(6):
+            u += Kn[k, i] * (Xn[k, i] - X[k, i])
+        u = min(max(u, -Fmax), Fmax)
+        Un[k] = u
+        model_step(Xn[k], u, th, pc, y, Xn[k + 1])
+        Jn += stage_cost(Xn[k + 1], u, w, fw, dt)
+    return Jn
+
+
+@njit(cache=True)
 def improve(x0, U, X, K, th, pc, y, w, fw, Fmax, iters):  # pragma: no cover - jit
     """``iters`` iLQR iterations on the plan (U (H,), X (H+1, 6) from x0, K (H, 6)), in place (module docstring).
     Returns (J, iterations that lowered J)."""
     H = U.shape[0]
-    dt = pc[6]
-    A = np.empty((H, 6, 6))
-    B = np.empty((H, 6))
-    kff = np.empty(H)
-    Kn = np.empty((H, 6))
-    xa, xb, xt = np.empty(6), np.empty(6), np.empty(6)
+    A, B = np.empty((H, 6, 6)), np.empty((H, 6))
+    kff, Kn = np.empty(H), np.empty((H, 6))
     Xn, Un = np.empty((H + 1, 6)), np.empty(H)
-    g, HB, Qx, Qux, KK, Vx = np.empty(6), np.empty(6), np.empty(6), np.empty(6), np.empty(6), np.empty(6)
-    Hm, HA, Vxx = np.empty((6, 6)), np.empty((6, 6)), np.empty((6, 6))
-    J = plan_cost(U, X, w, fw, dt)
-    mu, h, done = 1e-6, 1e-6, 0
+    J = plan_cost(U, X, w, fw, pc[6])
+    mu, done = 1e-6, 0
     for _ in range(iters):
-        for k in range(H):
-            for j in range(6):
-                for i in range(6):
-                    xt[i] = X[k, i]
-                xt[j] += h
-                model_step(xt, U[k], th, pc, y, xa)
-                xt[j] -= 2.0 * h
-                model_step(xt, U[k], th, pc, y, xb)
-                for i in range(6):
-                    A[k, i, j] = (xa[i] - xb[i]) / (2.0 * h)
-            model_step(X[k], U[k] + h, th, pc, y, xa)
-            model_step(X[k], U[k] - h, th, pc, y, xb)
-            for i in range(6):
-                B[k, i] = (xa[i] - xb[i]) / (2.0 * h)
+        jacobians(U, X, th, pc, y, A, B)
         accepted = False
         for _attempt in range(6):
-            Vx[:] = 0.0
-            Vxx[:] = 0.0
-            for k in range(H - 1, -1, -1):
-                for i in range(6):
-                    g[i] = 2.0 * dt * w[i] * X[k + 1, i] + Vx[i]
-                    for j in range(6):
-                        Hm[i, j] = Vxx[i, j]
-                    Hm[i, i] += 2.0 * dt * w[i]
-                for i in range(6):  # HB = H B_k, HA = H A_k
-                    s = 0.0
-                    for m in range(6):
-                        s += Hm[i, m] * B[k, m]
-                    HB[i] = s
-                    for j in range(6):
-                        s = 0.0
-                        for m in range(6):
-                            s += Hm[i, m] * A[k, m, j]
-                        HA[i, j] = s
-                Qu = 2.0 * dt * fw * U[k]
-                Quu = 2.0 * dt * fw
-                for i in range(6):
-                    Qu += B[k, i] * g[i]
-                    Quu += B[k, i] * HB[i]
-                for j in range(6):
-                    s, s2 = 0.0, 0.0
-                    for m in range(6):
-                        s += A[k, m, j] * g[m]
-                        s2 += HB[m] * A[k, m, j]
-                    Qx[j], Qux[j] = s, s2
-                Qr = Quu + mu
-                kk = -Qu / Qr
-                for j in range(6):
-                    KK[j] = -Qux[j] / Qr
-                un = U[k] + kk
-                if un > Fmax or un < -Fmax:
-                    kk = (Fmax if un > Fmax else -Fmax) - U[k]
-                    KK[:] = 0.0
-                kff[k] = kk
-                for j in range(6):
-                    Kn[k, j] = KK[j]
-                    Vx[j] = Qx[j] + KK[j] * Quu * kk + KK[j] * Qu + Qux[j] * kk
-                for i in range(6):  # Vxx = A_kᵀ H A_k + Quu KKᵀKK + KKᵀ Qux + Quxᵀ KK, symmetric
-                    for j in range(i, 6):
-                        s = 0.0
-                        for m in range(6):
-                            s += A[k, m, i] * HA[m, j]
-                        v = s + Quu * KK[i] * KK[j] + KK[i] * Qux[j] + Qux[i] * KK[j]
-                        Vxx[i, j] = v
-                        Vxx[j, i] = v
+            backward(U, X, A, B, w, fw, pc[6], Fmax, mu, kff, Kn)
             for a in ALPHAS:
-                Xn[0] = x0
-                Jn = 0.0
-                for k in range(H):
-                    u = U[k] + a * kff[k]
-                    for i in range(6):
-                        u += Kn[k, i] * (Xn[k, i] - X[k, i])
-                    u = min(max(u, -Fmax), Fmax)
-                    Un[k] = u
-                    model_step(Xn[k], u, th, pc, y, Xn[k + 1])
-                    Jn += stage_cost(Xn[k + 1], u, w, fw, dt)
+                Jn = forward(x0, U, X, kff, Kn, a, th, pc, y, w, fw, Fmax, Un, Xn)
                 if np.isfinite(Jn) and Jn < J:
                     J = Jn
                     U[:] = Un
