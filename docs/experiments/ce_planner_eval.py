@@ -55,8 +55,7 @@ def main(studies: Path) -> None:
           f"(min {df.solver_iterations.min()}, max {df.solver_iterations.max()}); planning "
           f"{df.solve_time_s.mean():.2f} s per run (median {df.solve_time_s.median():.2f}, max "
           f"{df.solve_time_s.max():.1f}; wall clock, one shared core); failures {int(df.solver_failures.sum())}; "
-          f"diverged {int(df.diverged.sum())}; saturated {100 * df.saturated_frac.mean():.2f}% of steps "
-          f"(drift law's study: see its summary)")
+          f"diverged {int(df.diverged.sum())}; saturated {100 * df.saturated_frac.mean():.2f}% of steps")
 
 
 if __name__ == "__main__":

@@ -51,7 +51,7 @@ import numpy as np
 
 from fipwc_cli.controllers.base import Controller
 from fipwc_cli.controllers.ilqr import improve, law_rollout, plan_cost, track
-from fipwc_cli.controllers.nonlinear import NAMES, handover_law, shipped_params
+from fipwc_cli.controllers.nonlinear import handover_law
 from fipwc_cli.errors import ControllerError
 from fipwc_cli.model.dynamics import plant_constants
 from fipwc_cli.model.integrators import rk4_step
@@ -98,9 +98,8 @@ class CEPlanner(Controller):
         self.Fmax = float(sc.sim.F_max) if sc.sim.F_max is not None else np.inf
         self.pc = plant_constants(sc.plant, sc.sim.dt)
         self.S = int(sc.sim.steps)
-        law = shipped_params()
-        self.law = np.array([law[k] for k in NAMES], dtype=np.float64)
-        self.fallback = handover_law(None)  # the same law, acting where there is no plan
+        self.fallback = handover_law(None)  # the shipped nonlinear law: where there is no plan, and the warm start
+        self.law = np.ascontiguousarray(self.fallback.params, dtype=np.float64)  # its coefficients, for ilqr
         self.p = None
         self.reset(0)
 
