@@ -51,11 +51,31 @@ def main(studies: Path) -> None:
               f"bound {BOUND_0_999}; share of the bound's gain, (row − nonlinear) / (bound − nonlinear): ce_ilqr "
               f"{100 * (p0 - n0) / (BOUND_0_999 - n0):.1f}%, drift law {100 * (d0 - n0) / (BOUND_0_999 - n0):.1f}%; "
               f"gap to the bound (means) {p0 - BOUND_0_999:+.2f} per run")
+    if n > 2000 and runs[0] == 0:
+        fresh(df, studies, runs, plan, drift)
     print(f"\nsolver: {df.solver_iterations.mean():.0f} accepted iLQR iterations per run "
           f"(min {df.solver_iterations.min()}, max {df.solver_iterations.max()}); planning "
           f"{df.solve_time_s.mean():.2f} s per run (median {df.solve_time_s.median():.2f}, max "
           f"{df.solve_time_s.max():.1f}; wall clock, one shared core); failures {int(df.solver_failures.sum())}; "
           f"diverged {int(df.diverged.sum())}; saturated {100 * df.saturated_frac.mean():.2f}% of steps")
+
+
+def fresh(df, studies: Path, runs: np.ndarray, plan: np.ndarray, drift: np.ndarray) -> None:
+    """Runs 2,000 on, which no earlier study of the planner ran, and the force term of every row."""
+    b = runs >= 2000
+    d = plan[b] - drift[b]
+    print(f"\nruns 2000-{runs[-1]} (never run by the planner's earlier studies, {int(b.sum())} runs): ce_ilqr "
+          f"{plan[b].mean():.2f} [{boot(plan[b])[0]:.2f}, {boot(plan[b])[1]:.2f}], drift law {drift[b].mean():.2f}; "
+          f"paired {d.mean():+.2f} [{boot(d)[0]:+.2f}, {boot(d)[1]:+.2f}]")
+    # The force term of the reward is dt · 0.1 · Σ F² = 0.1 · 10 s · rms² = rms_force² per run.
+    terms = {"ce_ilqr": df.rms_force.to_numpy() ** 2}
+    for name, prefix in (("drift law", "drift_law-paper-"), ("nonlinear law", "nonlinear-paper-")):
+        [p] = [p for p in studies.iterdir() if p.name.startswith(prefix)]
+        terms[name] = read_results(p).sort_values("run").rms_force.to_numpy()[runs] ** 2
+    print("force term per run (0.1 · dt · Σ F² = rms_force²): "
+          + ", ".join(f"{k} {v.mean():.2f}" for k, v in terms.items()))
+    worst = np.argsort(plan)[:3]
+    print("worst runs: " + ", ".join(f"run {runs[j]} {plan[j]:.1f} (drift law {drift[j]:.1f})" for j in worst))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,222 @@
+"""Can the CE iLQR planner be distilled into a network that runs at the engine's speed? (DAgger, with d_ż)
+
+The student keeps everything of ``controller=ce_ilqr`` but the planning: the drift law's observer (ŷ, β̂), the
+adaptive filter with the planner's clip and model choice, and its latched handover to the drift law. In place of
+the iLQR, an MLP maps the inputs below to the force, F = F_max · tanh(net(f)). The teacher's label at a state is the
+planner's force there: its plan's feed-forward plus its time-varying feedback, re-planned every 10 steps from the
+state the run is really in (the student's, in DAgger rounds), so the labels are the planner's own decisions in
+the states the student visits.
+
+Inputs f (standardised on the training rows): z, ż, φ, φ̇, θ, θ̇ (raw angles: the reward is on raw angles), sin and
+cos of both angles, ŷ [m/s], β̂ [N·s/m], the plant estimate the planner would use (k1, k2, b1, b2, b3), k / steps,
+the force applied last step [N] and the drift law's force now [N].
+
+Seeds: rows are collected on tuning seeds 1004 and 1005; the student is scored on validation seed 10000 against
+the drift law and the planner on the same runs. Seed 0 is not used here.
+
+    python docs/experiments/distil_ce.py collect 1004 0:300 1.0 rows_r0.npz          (the teacher drives)
+    python docs/experiments/distil_ce.py train net_r0.pt rows_r0.npz
+    python docs/experiments/distil_ce.py collect 1005 0:200 0.3 rows_r1.npz net_r0.pt (DAgger: student drives 70%)
+    python docs/experiments/distil_ce.py train net_r1.pt rows_r0.npz rows_r1.npz
+    python docs/experiments/distil_ce.py score 10000 0:300 net_r1.pt
+    python docs/experiments/distil_ce.py fit net_r1.pt rows_r1.npz          (the fit, by time in the episode)
+
+The log of the run reported in ce_planner.md is distil_ce.log (rounds 0, 1, 2 with beta 1, 0.5, 0.2).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+import torch
+
+from fipwc_cli.builders import controller_from_cfg, scenario_from_cfg
+from fipwc_cli.config import register_configs
+from fipwc_cli.controllers.ce_planner import CEPlanner
+from fipwc_cli.sim.batch import rollout
+from fipwc_cli.validate import compose
+
+torch.set_num_threads(1)
+
+
+def scenario(seed: int, controller: str = "ce_ilqr"):
+    register_configs()
+    cfg = compose([f"controller={controller}", "disturbance=paper", f"seed={seed}"])
+    sc = scenario_from_cfg(cfg)
+    return cfg, sc
+
+
+class Net(torch.nn.Module):
+    def __init__(self, d: int, mu: np.ndarray, sd: np.ndarray, hidden: int = 256) -> None:
+        super().__init__()
+        self.register_buffer("mu", torch.as_tensor(mu, dtype=torch.float32))
+        self.register_buffer("sd", torch.as_tensor(sd, dtype=torch.float32))
+        self.f = torch.nn.Sequential(torch.nn.Linear(d, hidden), torch.nn.Tanh(), torch.nn.Linear(hidden, hidden),
+                                     torch.nn.Tanh(), torch.nn.Linear(hidden, 1))
+
+    def forward(self, f: torch.Tensor) -> torch.Tensor:  # normalised force in (−1, 1)
+        return torch.tanh(self.f((f - self.mu) / self.sd)).squeeze(-1)
+
+
+class Distil(CEPlanner):
+    """The planner's observers and guard; the teacher's plan labels every step; ``net`` (if any) drives a share
+    1 − beta of the steps, drawn per run and step."""
+
+    net: Net | None = None
+    beta: float = 1.0
+    plan: bool = True
+    rng = np.random.default_rng(0)
+
+    def reset(self, n: int) -> None:
+        super().reset(n)
+        self.rows_f, self.rows_u, self.rows_alive = [], [], []
+
+    def features(self, x: np.ndarray, u_law: np.ndarray) -> np.ndarray:
+        est = self.obs.estimates()
+        th = self._estimate()
+        th = np.where((self.err[:, 1] < self.err[:, 0])[:, None], self.prior[None, :], th)
+        xs = np.where(np.isfinite(x), x, 0.0)
+        return np.column_stack([xs, np.sin(xs[:, 2]), np.cos(xs[:, 2]), np.sin(xs[:, 4]), np.cos(xs[:, 4]),
+                                est["y_zdot"][0], est["b1+b2+b3"][0], th, np.full(self.n, self.k / self.S),
+                                self.Fprev, u_law]).astype(np.float32)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        u_law = np.asarray(self.obs(x), dtype=float)
+        self.ad(x)
+        if self.xprev is not None:
+            self._score_models(x)
+        self.xprev = x.copy()
+        k = self.k
+        f = self.features(x, u_law)
+        self.handed |= self.err.min(1) > self.emax
+        u_exp = None
+        if self.plan:
+            if k % self.replan == 0 or np.any(self.end <= k):
+                self._replan(x)
+            u_exp = self.U[:, k] + np.einsum("ij,ij->i", self.K[:, k], x - self.X[:, k])
+            lost = ~np.isfinite(u_exp)
+            if lost.any():
+                u_exp[lost] = self.fallback(x[lost])
+            u_exp[self.handed] = u_law[self.handed]
+            u_exp = np.clip(u_exp, -self.Fmax, self.Fmax)
+            self.rows_f.append(f)
+            self.rows_u.append(u_exp.astype(np.float32))
+            self.rows_alive.append(~self.handed & np.all(np.isfinite(x), 1))
+        u = u_exp
+        if self.net is not None:
+            with torch.no_grad():
+                u_net = self.Fmax * self.net(torch.from_numpy(f)).numpy().astype(float)
+            u_net[self.handed] = u_law[self.handed]
+            u = u_net if u_exp is None else np.where(self.rng.random(self.n) < self.beta, u_exp, u_net)
+        self.applied(u)
+        self.k += 1
+        return u
+
+
+def ctrl(seed: int, net=None, beta=1.0, plan=True) -> tuple[Distil, object]:
+    cfg, sc = scenario(seed)
+    base = controller_from_cfg(cfg, sc)
+    d = Distil.__new__(Distil)
+    d.__dict__.update(base.__dict__)
+    d.net, d.beta, d.plan, d.rng = net, beta, plan, np.random.default_rng(seed)
+    return d, sc
+
+
+def runs_of(s: str) -> np.ndarray:
+    a, b = s.split(":")
+    return np.arange(int(a), int(b))
+
+
+def collect(seed: int, runs: np.ndarray, beta: float, out: str, net_path: str | None = None) -> None:
+    net = torch.load(net_path, weights_only=False) if net_path else None
+    d, sc = ctrl(seed, net, beta)
+    t0 = time.process_time()
+    r = rollout(d, sc, seed, runs)
+    F, U, A = np.stack(d.rows_f, 1), np.stack(d.rows_u, 1), np.stack(d.rows_alive, 1)
+    np.savez_compressed(out, f=F[A], u=U[A])
+    print(f"collect seed {seed} runs {runs[0]}-{runs[-1]} beta {beta}: mean reward {r.reward.mean():.2f} "
+          f"(median {np.median(r.reward):.2f}), {A.sum()} rows, {time.process_time() - t0:.0f} s CPU", flush=True)
+
+
+def train(out: str, files: list[str], epochs: int = 40) -> None:
+    F = np.concatenate([np.load(f)["f"] for f in files])
+    U = np.concatenate([np.load(f)["u"] for f in files]) / 20.0
+    mu, sd = F.mean(0), F.std(0) + 1e-6
+    rng = np.random.default_rng(0)
+    idx = rng.permutation(len(F))
+    nval = len(F) // 20
+    val, tr = idx[:nval], idx[nval:]
+    Ft, Ut = torch.from_numpy(F), torch.from_numpy(U.astype(np.float32))
+    torch.manual_seed(0)
+    net = Net(F.shape[1], mu, sd)
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, epochs)
+    t0 = time.process_time()
+    for ep in range(epochs):
+        perm = torch.from_numpy(rng.permutation(tr))
+        for j in range(0, len(perm), 1024):
+            b = perm[j:j + 1024]
+            loss = torch.nn.functional.mse_loss(net(Ft[b]), Ut[b])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        sched.step()
+        if ep % 10 == 9 or ep == epochs - 1:
+            with torch.no_grad():
+                v = net(Ft[val]) - Ut[val]
+            print(f"epoch {ep + 1}: held-out rows' RMS force error {20 * v.pow(2).mean().sqrt():.3f} N "
+                  f"(labels' RMS {20 * Ut[val].pow(2).mean().sqrt():.3f} N), {time.process_time() - t0:.0f} s CPU",
+                  flush=True)
+    torch.save(net, out)
+
+
+def score(seed: int, runs: np.ndarray, net_path: str, teacher: bool = False) -> None:
+    net = torch.load(net_path, weights_only=False)
+    d, sc = ctrl(seed, net, 0.0, plan=False)
+    t0 = time.process_time()
+    s = rollout(d, sc, seed, runs).reward
+    cpu = time.process_time() - t0
+    cfg, sc2 = scenario(seed, "drift_law")
+    dl = rollout(controller_from_cfg(cfg, sc2), sc2, seed, runs).reward
+    print(f"seed {seed} runs {runs[0]}-{runs[-1]}: student {s.mean():.2f} (median {np.median(s):.2f}, worst "
+          f"{s.min():.1f}; {1000 * cpu / len(runs):.1f} ms CPU a run), drift law {dl.mean():.2f}; student − drift "
+          f"law {np.mean(s - dl):+.2f} ± {1.96 * np.std(s - dl) / np.sqrt(len(runs)):.2f}, better on "
+          f"{int((s > dl).sum())} of {len(runs)}; median of the paired difference {np.median(s - dl):+.2f}; runs below "
+          f"−1,000 (spun links): student {int((s < -1000).sum())}, drift law {int((dl < -1000).sum())}", flush=True)
+    if teacher:
+        d, sc = ctrl(seed)
+        p = rollout(d, sc, seed, runs).reward
+        print(f"  planner {p.mean():.2f} (median {np.median(p):.2f}); student − planner {np.mean(s - p):+.2f} ± "
+              f"{1.96 * np.std(s - p) / np.sqrt(len(runs)):.2f}; student / planner {s.mean() / p.mean():.3f}",
+              flush=True)
+
+
+def fit(net_path: str, rows: str) -> None:
+    """How well the net matches the teacher's labels on a file of rows, by time in the episode (column 17 = k/steps)."""
+    net = torch.load(net_path, weights_only=False)
+    d = np.load(rows)
+    f, u = d["f"], d["u"]
+    with torch.no_grad():
+        e = 20.0 * net(torch.from_numpy(f)).numpy() - u
+    t = f[:, 17]
+    print(f"{net_path} on {rows}: RMS error {np.sqrt((e ** 2).mean()):.2f} N, labels' RMS "
+          f"{np.sqrt((u ** 2).mean()):.2f} N")
+    for a, b in ((0.0, 0.1), (0.1, 0.3), (0.3, 0.6), (0.6, 1.01)):
+        m = (t >= a) & (t < b)
+        print(f"  t in [{10 * a:.0f}, {min(10 * b, 10):.0f}) s: error {np.sqrt((e[m] ** 2).mean()):.2f} N, labels "
+              f"{np.sqrt((u[m] ** 2).mean()):.2f} N, rows with |φ| > π/2 {np.mean(np.abs(f[m, 2]) > np.pi / 2):.2f}")
+
+
+if __name__ == "__main__":
+    cmd, *a = sys.argv[1:]
+    if cmd == "collect":
+        collect(int(a[0]), runs_of(a[1]), float(a[2]), a[3], a[4] if len(a) > 4 else None)
+    elif cmd == "train":
+        train(a[0], a[1:])
+    elif cmd == "fit":
+        fit(a[0], a[1])
+    else:
+        score(int(a[0]), runs_of(a[1]), a[2], teacher=len(a) > 3)
