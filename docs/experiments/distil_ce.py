@@ -12,16 +12,22 @@ cos of both angles, ŷ [m/s], β̂ [N·s/m], the plant estimate the planner woul
 the force applied last step [N] and the drift law's force now [N].
 
 Seeds: rows are collected on tuning seeds 1004 and 1005; the student is scored on validation seed 10000 against
-the drift law and the planner on the same runs. Seed 0 is not used here.
+the drift law on the same runs (and against the planner, given a fourth argument; not run for the log). Seed 0 is
+not used here.
 
-    python docs/experiments/distil_ce.py collect 1004 0:300 1.0 rows_r0.npz          (the teacher drives)
+    python docs/experiments/distil_ce.py collect 1004 0:300 1.0 rows_r0.npz            (round 0: the teacher drives)
     python docs/experiments/distil_ce.py train net_r0.pt rows_r0.npz
-    python docs/experiments/distil_ce.py collect 1005 0:200 0.3 rows_r1.npz net_r0.pt (DAgger: student drives 70%)
-    python docs/experiments/distil_ce.py train net_r1.pt rows_r0.npz rows_r1.npz
-    python docs/experiments/distil_ce.py score 10000 0:300 net_r1.pt
-    python docs/experiments/distil_ce.py fit net_r1.pt rows_r1.npz          (the fit, by time in the episode)
+    python docs/experiments/distil_ce.py collect 1005 0:200 0.5 rows_r1.npz net_r0.pt  (round 1: the student drives
+    python docs/experiments/distil_ce.py train net_r1.pt rows_r0.npz rows_r1.npz         half the steps)
+    python docs/experiments/distil_ce.py collect 1004 300:450 0.2 rows_r2.npz net_r1.pt (round 2: 80%)
+    python docs/experiments/distil_ce.py train net_r2.pt rows_r0.npz rows_r1.npz rows_r2.npz
+    python docs/experiments/distil_ce.py score 10000 0:300 net_r2.pt                    (and net_r0.pt, net_r1.pt)
+    python docs/experiments/distil_ce.py fit net_r2.pt rows_r2.npz                      (the fit, by time)
+    python docs/experiments/distil_ce.py train-phase net_r2p.pt rows_r0.npz rows_r1.npz rows_r2.npz
+    python docs/experiments/distil_ce.py fit net_r2p.pt rows_r2.npz    (a check: the inputs and k mod 10)
 
-The log of the run reported in ce_planner.md is distil_ce.log (rounds 0, 1, 2 with beta 1, 0.5, 0.2).
+distil_ce.log has these runs' output, in this order (the collections' lines, then each net's score after its
+round's collection, then three fits); ce_planner.md discusses it. The rows and nets are not stored.
 """
 
 from __future__ import annotations
@@ -141,8 +147,16 @@ def collect(seed: int, runs: np.ndarray, beta: float, out: str, net_path: str | 
           f"(median {np.median(r.reward):.2f}), {A.sum()} rows, {time.process_time() - t0:.0f} s CPU", flush=True)
 
 
-def train(out: str, files: list[str], epochs: int = 40) -> None:
+def with_phase(F: np.ndarray) -> np.ndarray:
+    """``F`` with 10 one-hot columns of the steps since the teacher's last re-plan, k mod 10 (k from column 17)."""
+    k = np.rint(F[:, 17] * 1000).astype(np.int64)
+    return np.column_stack([F, np.eye(10, dtype=np.float32)[k % 10]])
+
+
+def train(out: str, files: list[str], epochs: int = 40, phase: bool = False) -> None:
+    """Fit a net to the rows of ``files``; ``phase``: with :func:`with_phase`'s columns (a check, not scored)."""
     F = np.concatenate([np.load(f)["f"] for f in files])
+    F = with_phase(F) if phase else F
     U = np.concatenate([np.load(f)["u"] for f in files]) / 20.0
     mu, sd = F.mean(0), F.std(0) + 1e-6
     rng = np.random.default_rng(0)
@@ -200,7 +214,8 @@ def fit(net_path: str, rows: str) -> None:
     d = np.load(rows)
     f, u = d["f"], d["u"]
     with torch.no_grad():
-        e = 20.0 * net(torch.from_numpy(f)).numpy() - u
+        x = with_phase(f) if net.mu.shape[0] > f.shape[1] else f
+        e = 20.0 * net(torch.from_numpy(x)).numpy() - u
     t = f[:, 17]
     print(f"{net_path} on {rows}: RMS error {np.sqrt((e ** 2).mean()):.2f} N, labels' RMS "
           f"{np.sqrt((u ** 2).mean()):.2f} N")
@@ -216,6 +231,8 @@ if __name__ == "__main__":
         collect(int(a[0]), runs_of(a[1]), float(a[2]), a[3], a[4] if len(a) > 4 else None)
     elif cmd == "train":
         train(a[0], a[1:])
+    elif cmd == "train-phase":
+        train(a[0], a[1:], phase=True)
     elif cmd == "fit":
         fit(a[0], a[1])
     else:
