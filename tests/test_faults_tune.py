@@ -119,3 +119,38 @@ def test_an_unwritable_preset_is_refused_before_the_first_trial(tmp_path, tune):
     assert code == 2 and "pd_retuned.yaml could not be written after the trials" in err, err
     assert "tune.preset_dir=DIR" in err and "--out" not in err
     assert not (tmp_path / "outputs" / "tune" / "pd.db").exists() and len(err.strip().splitlines()) == 1
+
+
+def _take_waiting_trials(url: str, barrier, out) -> None:
+    """A spawned process: open the storage as ``fipwc tune`` does and take waiting trials until none is left."""
+    from fipwc_cli.tune.storage import open_storage
+
+    optuna.logging.set_verbosity(optuna.logging.ERROR)
+    study = optuna.load_study(study_name="s", storage=open_storage(url))
+    barrier.wait()  # all start taking at once, as two tuning workers spawned together do
+    got = []
+    while (tid := study._pop_waiting_trial_id()) is not None:
+        got.append(tid)
+    out.put(got)
+
+
+def test_processes_sharing_a_sqlite_study_never_take_the_same_waiting_trial(tmp_path):
+    """Each enqueued trial (the baseline, a re-queued stale trial) goes to exactly one process. Before the
+    storage began its SQLite transactions IMMEDIATE, four processes took 73 of 60 such trials (the same trial
+    twice), and the second to finish one died with "Cannot tell a COMPLETE trial"."""
+    import multiprocessing as mp
+
+    url = f"sqlite:///{tmp_path}/s.db"
+    study = optuna.create_study(study_name="s", storage=storage.open_storage(url))
+    for i in range(60):
+        study.enqueue_trial({"x": float(i)})
+    ctx = mp.get_context("spawn")
+    barrier, out = ctx.Barrier(4), ctx.Queue()
+    procs = [ctx.Process(target=_take_waiting_trials, args=(url, barrier, out)) for _ in range(4)]
+    for p in procs:
+        p.start()
+    taken = [t for _ in procs for t in out.get(timeout=120)]
+    for p in procs:
+        p.join(60)
+    assert sorted(taken) == sorted(t._trial_id for t in study.get_trials()), "a trial taken twice, or not at all"
+    assert all(t.state == optuna.trial.TrialState.RUNNING for t in study.get_trials())

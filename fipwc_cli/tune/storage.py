@@ -150,7 +150,10 @@ def open_storage(url: str):
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-                return optuna.storages.RDBStorage(url, engine_kwargs=kw, **beat)
+                storage = optuna.storages.RDBStorage(url, engine_kwargs=kw, **beat)
+            if p is not None:
+                _immediate_transactions(storage.engine)
+            return storage
         except SQLAlchemyError:
             # Two processes opening a new file at once both create the schema; the loser's insert of the
             # schema version fails (UNIQUE constraint, seen in CI). The winner's schema is then there.
@@ -158,6 +161,30 @@ def open_storage(url: str):
                 raise
             time.sleep(0.2 * (attempt + 1))
     raise AssertionError("unreachable")
+
+
+def _immediate_transactions(engine) -> None:
+    """Make every transaction on the SQLite ``engine`` take the database's write lock as it begins.
+
+    Optuna takes a waiting trial (an enqueued one, such as the baseline or a re-queued stale trial) by reading
+    its state and then writing RUNNING in one transaction, with ``SELECT ... FOR UPDATE``. SQLite ignores
+    ``FOR UPDATE``, and Python's sqlite3 driver begins a transaction only at the first write, so two processes
+    could both read WAITING and both take the trial: the second to finish it then died with "Cannot tell a
+    COMPLETE trial" (seen in CI with ``tune.n_jobs=2``; Optuna's issue 4621). ``BEGIN IMMEDIATE`` makes the
+    read and the write one locked step (SQLAlchemy's recipe for pysqlite transactions); the others wait
+    on the lock for up to :data:`SQLITE_TIMEOUT_S`.
+    """
+    from sqlalchemy import event
+
+    @event.listens_for(engine, "connect")
+    def _no_driver_transactions(dbapi_connection, record) -> None:
+        dbapi_connection.isolation_level = None  # the driver's own implicit BEGIN is off: ours below is the one
+
+    @event.listens_for(engine, "begin")
+    def _begin_immediate(conn) -> None:
+        conn.exec_driver_sql("BEGIN IMMEDIATE")
+
+    engine.dispose()  # the connections opened while the schema was checked predate the listeners
 
 
 def fail_stale_trials(study) -> list[int]:
