@@ -81,33 +81,18 @@ class Distil(CEPlanner):
 
     def features(self, x: np.ndarray, u_law: np.ndarray) -> np.ndarray:
         est = self.obs.estimates()
-        th = self._estimate()
-        th = np.where((self.err[:, 1] < self.err[:, 0])[:, None], self.prior[None, :], th)
         xs = np.where(np.isfinite(x), x, 0.0)
         return np.column_stack([xs, np.sin(xs[:, 2]), np.cos(xs[:, 2]), np.sin(xs[:, 4]), np.cos(xs[:, 4]),
-                                est["y_zdot"][0], est["b1+b2+b3"][0], th, np.full(self.n, self.k / self.S),
+                                est["y_zdot"][0], est["b1+b2+b3"][0], self.model(), np.full(self.n, self.k / self.S),
                                 self.Fprev, u_law]).astype(np.float32)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=float)
-        u_law = np.asarray(self.obs(x), dtype=float)
-        self.ad(x)
-        if self.xprev is not None:
-            self._score_models(x)
-        self.xprev = x.copy()
-        k = self.k
+        u_law = self.observe(x)  # the planner's observers and its latched handover
         f = self.features(x, u_law)
-        self.handed |= self.err.min(1) > self.emax
         u_exp = None
-        if self.plan:
-            if k % self.replan == 0 or np.any(self.end <= k):
-                self._replan(x)
-            u_exp = self.U[:, k] + np.einsum("ij,ij->i", self.K[:, k], x - self.X[:, k])
-            lost = ~np.isfinite(u_exp)
-            if lost.any():
-                u_exp[lost] = self.fallback(x[lost])
-            u_exp[self.handed] = u_law[self.handed]
-            u_exp = np.clip(u_exp, -self.Fmax, self.Fmax)
+        if self.plan:  # the teacher's label: the planner's own force here
+            u_exp = self.plan_force(x, u_law)
             self.rows_f.append(f)
             self.rows_u.append(u_exp.astype(np.float32))
             self.rows_alive.append(~self.handed & np.all(np.isfinite(x), 1))

@@ -35,6 +35,10 @@ run 46: the planner and the drift law fought over the posture).
 **Fallback.** A re-plan whose warm starts both leave the model's range (a non-finite cost) leaves the run without a
 plan until the next re-plan: the nonlinear law acts, and the run counts one ``solver_failures``.
 
+A step is :meth:`CEPlanner.observe` (the observers and the handover) then :meth:`CEPlanner.plan_force` (the plan's
+force): a controller that replaces the planning with something else (``docs/experiments/distil_ce.py``'s student)
+calls the first and keeps the planner's observers, model choice (:meth:`CEPlanner.model`) and guard.
+
 Per-run counts (:meth:`CEPlanner.run_stats`): ``solver_failures``, ``solver_iterations`` (accepted iLQR iterations,
 all re-plans), ``solve_time_s`` (wall clock of the planning), ``replans``, ``fresh_starts``, ``prior_plans`` (re-plans
 on the prior mean) and ``law_steps`` (steps the drift law acted). Every run is planned on its own (fixed-order loops,
@@ -127,18 +131,25 @@ class CEPlanner(Controller):
         counts = ("solver_failures", "solver_iterations", "replans", "fresh_starts", "prior_plans", "law_steps")
         self.stats = {**{c: np.zeros(n, dtype=np.int64) for c in counts}, "solve_time_s": np.zeros(n)}
 
-    def _theta(self) -> np.ndarray:
-        """(n, 5) plant estimates in UNCERTAIN order."""
+    def model(self) -> np.ndarray:
+        """(n, 5) the plant a re-plan now uses, in UNCERTAIN order: the drawn plant (``plant: true``), else per run
+        the clipped estimate or the prior mean, whichever has predicted the link rates better lately."""
         if self.plant == "true":
             if self.p is None:
                 raise ControllerError("controller=ce_ilqr with plant=true (an oracle) needs the chunk's drawn plant: "
                                       "call bind_plant(p) before the chunk (the engine does)")
             return np.stack([np.broadcast_to(np.asarray(getattr(self.p, nm), dtype=float), (self.n,))
                              for nm in UNCERTAIN], -1)
-        th = self._estimate()
-        use_prior = self.err[:, 1] < self.err[:, 0]
-        self.stats["prior_plans"] += use_prior
-        return np.where(use_prior[:, None], self.prior[None, :], th)
+        return np.where(self._prior_better()[:, None], self.prior[None, :], self._estimate())
+
+    def _prior_better(self) -> np.ndarray:
+        return self.err[:, 1] < self.err[:, 0]
+
+    def _theta(self) -> np.ndarray:
+        """:meth:`model`, counting the re-plans on the prior mean."""
+        if self.plant != "true":
+            self.stats["prior_plans"] += self._prior_better()
+        return self.model()
 
     def _estimate(self) -> np.ndarray:
         """The filter's estimates (n, 5), clipped at the prior's mean + ``estimate_sigmas`` stds."""
@@ -202,12 +213,28 @@ class CEPlanner(Controller):
         if x.shape != (self.n, 6) or self.k >= self.S:
             raise ValueError(f"ce_ilqr was reset for {self.n} runs of {self.S} steps but got states of shape "
                              f"{x.shape} at step {self.k}; call reset(n) first")
+        u = self.plan_force(x, self.observe(x))
+        self.applied(u)
+        self.k += 1
+        return u
+
+    def observe(self, x: np.ndarray) -> np.ndarray:
+        """Step ``x`` (n, 6) into the observers (the drift law's ŷ, β̂; the filter's θ̂ and both models' prediction
+        errors) and latch the handover; returns the drift law's force now [N]."""
         u_law = np.asarray(self.obs(x), dtype=float)  # the drift law: its observer's ŷ, and its force
         if self.ad is not None:
             self.ad(x)  # the filter's θ̂ after this state
             if self.xprev is not None:
                 self._score_models(x)
             self.xprev = x.copy()
+        if self.emax is not None:
+            self.handed |= self.err.min(1) > self.emax  # neither model predicts this run (module docstring)
+        return u_law
+
+    def plan_force(self, x: np.ndarray, u_law: np.ndarray) -> np.ndarray:
+        """The planner's force at step ``k`` [N] (after :meth:`observe`): re-plan if due, then the plan's
+        ``F̄_k + K_k (x − x̄_k)``, the nonlinear law where there is no plan, ``u_law`` on the handed-over runs,
+        clipped at ±F_max."""
         k = self.k
         if k % self.replan == 0 or np.any(self.end <= k):
             self._replan(x)
@@ -217,13 +244,9 @@ class CEPlanner(Controller):
         if lost.any():
             u[lost] = self.fallback(x[lost])
         if self.emax is not None:
-            self.handed |= self.err.min(1) > self.emax  # neither model predicts this run (module docstring)
             u[self.handed] = u_law[self.handed]
             self.stats["law_steps"] += self.handed
-        u = np.clip(u, -self.Fmax, self.Fmax)
-        self.applied(u)
-        self.k += 1
-        return u
+        return np.clip(u, -self.Fmax, self.Fmax)
 
     def applied(self, u: np.ndarray) -> None:
         """The observers take the force really requested (a caller adding to this planner's force)."""
