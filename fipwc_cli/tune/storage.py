@@ -6,7 +6,8 @@ Any SQLAlchemy URL that Optuna's ``RDBStorage`` accepts works (``postgresql://us
 dialect, installed by the ``dev`` extra as ``psycopg[binary]``; tested against a real server in
 ``tests/test_tune_postgres.py``). A server URL is connected to once before anything is written, so a server
 that is down or a wrong host, user, password or database is refused in one line. Several processes may share
-one storage: Optuna hands each trial a unique number and every write is a transaction. A password in the URL
+one storage: Optuna hands each trial a unique number and every write is a transaction (on SQLite an
+``IMMEDIATE`` one, so two processes never take the same queued trial: :func:`_immediate_transactions`). A password in the URL
 is never printed or written by fipwc (:func:`shown`), but Hydra's ``.hydra/`` files keep the command line:
 prefer libpq's ``~/.pgpass`` or ``PGPASSWORD`` to a password in the URL.
 """
