@@ -7,9 +7,9 @@ dialect, installed by the ``dev`` extra as ``psycopg[binary]``; tested against a
 ``tests/test_tune_postgres.py``). A server URL is connected to once before anything is written, so a server
 that is down or a wrong host, user, password or database is refused in one line. Several processes may share
 one storage: Optuna hands each trial a unique number and every write is a transaction (on SQLite an
-``IMMEDIATE`` one, so two processes never take the same queued trial: :func:`_immediate_transactions`). A password in the URL
-is never printed or written by fipwc (:func:`shown`), but Hydra's ``.hydra/`` files keep the command line:
-prefer libpq's ``~/.pgpass`` or ``PGPASSWORD`` to a password in the URL.
+``IMMEDIATE`` one, so two processes never take the same queued trial: :func:`_immediate_transactions`). A
+password in the URL is never printed or written by fipwc (:func:`shown`), but Hydra's ``.hydra/`` files keep the
+command line: prefer libpq's ``~/.pgpass`` or ``PGPASSWORD`` to a password in the URL.
 """
 
 from __future__ import annotations
@@ -171,9 +171,9 @@ def _immediate_transactions(engine) -> None:
     its state and then writing RUNNING in one transaction, with ``SELECT ... FOR UPDATE``. SQLite ignores
     ``FOR UPDATE``, and Python's sqlite3 driver begins a transaction only at the first write, so two processes
     could both read WAITING and both take the trial: the second to finish it then died with "Cannot tell a
-    COMPLETE trial" (seen in CI with ``tune.n_jobs=2``; Optuna's issue 4621). ``BEGIN IMMEDIATE`` makes the
-    read and the write one locked step (SQLAlchemy's recipe for pysqlite transactions); the others wait
-    on the lock for up to :data:`SQLITE_TIMEOUT_S`.
+    COMPLETE trial" (seen in CI with ``tune.n_jobs=2``; a known Optuna race with enqueued trials).
+    ``BEGIN IMMEDIATE`` makes the read and the write one locked step (SQLAlchemy's recipe for pysqlite
+    transactions); the others wait on the lock for up to :data:`SQLITE_TIMEOUT_S`.
     """
     from sqlalchemy import event
 
