@@ -73,11 +73,17 @@ class Distil(CEPlanner):
     net: Net | None = None
     beta: float = 1.0
     plan: bool = True
+    fresh_only: bool = False  # the Markov teacher: every re-plan from the law's run, none from the previous plan
     rng = np.random.default_rng(0)
 
     def reset(self, n: int) -> None:
         super().reset(n)
         self.rows_f, self.rows_u, self.rows_alive = [], [], []
+
+    def _replan(self, x: np.ndarray) -> None:
+        if self.fresh_only:  # the previous plan ends now, so no re-plan warm-starts from it
+            self.end[:] = np.minimum(self.end, self.k)
+        super()._replan(x)
 
     def features(self, x: np.ndarray, u_law: np.ndarray) -> np.ndarray:
         est = self.obs.estimates()
@@ -107,12 +113,15 @@ class Distil(CEPlanner):
         return u
 
 
-def ctrl(seed: int, net=None, beta=1.0, plan=True) -> tuple[Distil, object]:
+def ctrl(seed: int, net=None, beta=1.0, plan=True, fresh: int | None = None) -> tuple[Distil, object]:
+    """The student on ``seed``'s scenario; ``fresh``: the Markov teacher, with that many iLQR iterations a re-plan."""
     cfg, sc = scenario(seed)
     base = controller_from_cfg(cfg, sc)
     d = Distil.__new__(Distil)
     d.__dict__.update(base.__dict__)
     d.net, d.beta, d.plan, d.rng = net, beta, plan, np.random.default_rng(seed)
+    if fresh is not None:
+        d.fresh_only, d.fresh_iterations = True, int(fresh)
     return d, sc
 
 
@@ -121,14 +130,16 @@ def runs_of(s: str) -> np.ndarray:
     return np.arange(int(a), int(b))
 
 
-def collect(seed: int, runs: np.ndarray, beta: float, out: str, net_path: str | None = None) -> None:
+def collect(seed: int, runs: np.ndarray, beta: float, out: str, net_path: str | None = None,
+            fresh: int | None = None) -> None:
     net = torch.load(net_path, weights_only=False) if net_path else None
-    d, sc = ctrl(seed, net, beta)
+    d, sc = ctrl(seed, net, beta, fresh=fresh)
     t0 = time.process_time()
     r = rollout(d, sc, seed, runs)
     F, U, A = np.stack(d.rows_f, 1), np.stack(d.rows_u, 1), np.stack(d.rows_alive, 1)
     np.savez_compressed(out, f=F[A], u=U[A])
-    print(f"collect seed {seed} runs {runs[0]}-{runs[-1]} beta {beta}: mean reward {r.reward.mean():.2f} "
+    teacher = "" if fresh is None else f" (Markov teacher, {fresh} iterations)"
+    print(f"collect seed {seed} runs {runs[0]}-{runs[-1]} beta {beta}{teacher}: mean reward {r.reward.mean():.2f} "
           f"(median {np.median(r.reward):.2f}), {A.sum()} rows, {time.process_time() - t0:.0f} s CPU", flush=True)
 
 
@@ -212,8 +223,11 @@ def fit(net_path: str, rows: str) -> None:
 
 if __name__ == "__main__":
     cmd, *a = sys.argv[1:]
+    fresh_it = None
+    if a and a[-1].startswith("fresh="):  # collect ... fresh=N: the Markov teacher
+        fresh_it = int(a.pop()[len("fresh="):])
     if cmd == "collect":
-        collect(int(a[0]), runs_of(a[1]), float(a[2]), a[3], a[4] if len(a) > 4 else None)
+        collect(int(a[0]), runs_of(a[1]), float(a[2]), a[3], a[4] if len(a) > 4 else None, fresh_it)
     elif cmd == "train":
         train(a[0], a[1:])
     elif cmd == "train-phase":
