@@ -26,6 +26,11 @@ not used here.
     python docs/experiments/distil_ce.py train-phase net_r2p.pt rows_r0.npz rows_r1.npz rows_r2.npz
     python docs/experiments/distil_ce.py fit net_r2p.pt rows_r2.npz    (a check: the inputs and k mod 10)
 
+The Markov teacher (``fresh=N`` after a collect's arguments; distil_diag.py's e3): every re-plan starts from the
+law's run on the model with N iterations, never from the previous plan, so a label depends on the present state
+and the last re-plan's, not on older plans. distil_markov.log has the same three rounds with ``fresh=20`` (150 runs
+a round: seed 1004 runs 0:150, seed 1005 runs 0:150, seed 1004 runs 300:450).
+
 distil_ce.log has these runs' output, in this order (the collections' lines, then each net's score after its
 round's collection, then three fits); ce_planner.md discusses it. The rows and nets are not stored.
 """
