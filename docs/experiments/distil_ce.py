@@ -71,6 +71,12 @@ class Net(torch.nn.Module):
         return torch.tanh(self.f((f - self.mu) / self.sd)).squeeze(-1)
 
 
+def forget_plan(planner: CEPlanner) -> None:
+    """The Markov teacher's rule, before a re-plan: the previous plan ends now, so the re-plan cannot warm-start from
+    it and starts from the law's run on the model (``fresh_iterations``)."""
+    planner.end[:] = np.minimum(planner.end, planner.k)
+
+
 class Distil(CEPlanner):
     """The planner's observers and guard; the teacher's plan labels every step; ``net`` (if any) drives a share
     1 − beta of the steps, drawn per run and step."""
@@ -86,8 +92,8 @@ class Distil(CEPlanner):
         self.rows_f, self.rows_u, self.rows_alive = [], [], []
 
     def _replan(self, x: np.ndarray) -> None:
-        if self.fresh_only:  # the previous plan ends now, so no re-plan warm-starts from it
-            self.end[:] = np.minimum(self.end, self.k)
+        if self.fresh_only:
+            forget_plan(self)
         super()._replan(x)
 
     def features(self, x: np.ndarray, u_law: np.ndarray) -> np.ndarray:

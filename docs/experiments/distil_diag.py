@@ -26,8 +26,10 @@ outside the planner (copies of its arrays; nothing of it is written), and the no
 At a re-plan step the label is clip(U[k]) (the feedback term is 0 since X[k] = x). Prints RMS(warm − fresh) and
 the share of states with |warm − fresh| > 5 N, by time bin, against the labels' RMS, and the plans' costs J (the
 model's cost to the episode's end, :func:`fipwc_cli.controllers.ilqr.plan_cost`): which solve is lower and by how
-much. Checks: the normal re-plan's label equals the replicated one (warm 3 or fresh 10, whichever it chose) and,
-with ``--check``, the run's rewards equal those of the same runs without the diagnosis (bit for bit).
+much, and whether the two plans end in the same posture (each link's round(angle / π) at the plan's end; the
+second e2 run in the log, which added this, repeats the first's numbers). Checks: the normal re-plan's label
+equals the replicated one (warm 3 or fresh 10, whichever it chose) and, with ``--check``, the run's rewards equal
+those of the same runs without the diagnosis (bit for bit).
 
 ``e3 RUNS [--fresh 10,20]`` — a Markov teacher: the planner with no warm start from its previous plan (every
 re-plan is fresh from the law's run on the model, ``fresh_iterations`` = each value given), the teacher driving,
@@ -174,7 +176,8 @@ class Diag(distil_ce.Distil):
 
     def _solve(self, i: int, x: np.ndarray, th: np.ndarray, warm: bool, its: tuple[int, ...]):
         """The re-plan of run i at step k from the previous plan (warm) or the law's run (fresh), improved to each
-        count in ``its`` in turn: [(label, J, accepted iterations)], or None (no previous plan)."""
+        count in ``its`` in turn: [(label, J, accepted iterations, the plan's end φ, end θ)], or None (no previous
+        plan)."""
         k, S = self.k, self.S
         H = S - k
         dt = float(self.sc.sim.dt)
@@ -197,7 +200,7 @@ class Diag(distil_ce.Distil):
                 done += d
             n = m
             J = plan_cost(U, X, self.w, self.fw, dt)
-            out.append((float(np.clip(U[0], -self.Fmax, self.Fmax)), float(J), done))
+            out.append((float(np.clip(U[0], -self.Fmax, self.Fmax)), float(J), done, float(X[-1, 2]), float(X[-1, 4])))
         return J0, out
 
     def _replan(self, x: np.ndarray) -> None:
@@ -254,12 +257,12 @@ def e2(runs: np.ndarray, fresh: tuple[int, ...], warm: tuple[int, ...], check: b
             if not rec["ok"][i] or fr is None:
                 continue
             row = {"k": rec["k"], "normal": rec["normal"][i], "Jn": rec["J_normal"][i], "Jlaw0": fr[0]}
-            for m, (u, J, dn) in zip(fresh, fr[1], strict=True):
-                row[f"f{m}"], row[f"Jf{m}"], row[f"nf{m}"] = u, J, dn
+            for m, (u, J, dn, pe, te) in zip(fresh, fr[1], strict=True):
+                row[f"f{m}"], row[f"Jf{m}"], row[f"nf{m}"], row[f"pf{m}"], row[f"tf{m}"] = u, J, dn, pe, te
             if wa is not None:
                 row["Jwarm0"] = wa[0]
-                for m, (u, J, dn) in zip(warm, wa[1], strict=True):
-                    row[f"w{m}"], row[f"Jw{m}"], row[f"nw{m}"] = u, J, dn
+                for m, (u, J, dn, pe, te) in zip(warm, wa[1], strict=True):
+                    row[f"w{m}"], row[f"Jw{m}"], row[f"nw{m}"], row[f"pw{m}"], row[f"tw{m}"] = u, J, dn, pe, te
             rows.append(row)
     k = np.array([r["k"] for r in rows])
     has_w = np.array(["Jwarm0" in r for r in rows])
@@ -314,6 +317,21 @@ def e2(runs: np.ndarray, fresh: tuple[int, ...], warm: tuple[int, ...], check: b
         if big.any():
             print(f"      on the {int(big.sum())} states with |Δ label| > 5 N: J_a − J_b {q(dJ[big])}; relative "
                   f"{q(rel[big])}; {a} lower on {np.mean(dJ[big] < 0):.0%}", flush=True)
+    postures(col, m0, warm, fresh)
+
+
+def postures(col, m0, warm: tuple[int, ...], fresh: tuple[int, ...]) -> None:
+    """Do two solves that disagree plan different end postures? A link's posture is round(angle / π) at the plan's
+    end (0 upright, ±1 hanging on either side, ±2 upright after a full turn): the reward is on raw angles."""
+    print("  end postures of the two plans (round(φ_end / π), round(θ_end / π)), k in (0, 300]:")
+    for a, b in ((f"w{warm[0]}", f"f{fresh[0]}"), (f"w{warm[-1]}", f"f{fresh[-1]}")):
+        same = ((np.rint(col("p" + a) / np.pi) == np.rint(col("p" + b) / np.pi))
+                & (np.rint(col("t" + a) / np.pi) == np.rint(col("t" + b) / np.pi)))[m0]
+        big = np.abs(col(a) - col(b))[m0] > 5
+        up = ((np.rint(col("p" + b) / np.pi) == 0) & (np.rint(col("t" + b) / np.pi) == 0))[m0]
+        print(f"    {a} vs {b}: same end posture on {same.mean():.0%} of all states; on the {int(big.sum())} states "
+              f"with |Δ label| > 5 N: same posture on {same[big].mean() if big.any() else 0:.0%}; {b} ends with "
+              f"both links upright on {up.mean():.0%} of all states", flush=True)
 
 
 # ---------------------------------------------------------------- E3: a Markov (history-free) teacher
@@ -323,7 +341,7 @@ class Markov(CEPlanner):
     """ce_ilqr with no warm start from its previous plan: every re-plan from the law's run on the model."""
 
     def _replan(self, x: np.ndarray) -> None:
-        self.end[:] = np.minimum(self.end, self.k)
+        distil_ce.forget_plan(self)
         super()._replan(x)
 
 
