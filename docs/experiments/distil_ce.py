@@ -124,11 +124,12 @@ class Distil(CEPlanner):
         return u
 
 
-def ctrl(seed: int, net=None, beta=1.0, plan=True, fresh: int | None = None) -> tuple[Distil, object]:
-    """The student on ``seed``'s scenario; ``fresh``: the Markov teacher, with that many iLQR iterations a re-plan."""
+def ctrl(seed: int, net=None, beta=1.0, plan=True, fresh: int | None = None, cls=None) -> tuple[Distil, object]:
+    """The student on ``seed``'s scenario; ``fresh``: the Markov teacher, with that many iLQR iterations a re-plan;
+    ``cls``: a subclass of :class:`Distil` to build instead. With ``net=None`` the teacher drives every step."""
     cfg, sc = scenario(seed)
     base = controller_from_cfg(cfg, sc)
-    d = Distil.__new__(Distil)
+    d = (cls or Distil).__new__(cls or Distil)
     d.__dict__.update(base.__dict__)
     d.net, d.beta, d.plan, d.rng = net, beta, plan, np.random.default_rng(seed)
     if fresh is not None:

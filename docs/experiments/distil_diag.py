@@ -57,7 +57,6 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import distil_ce
 
 from fipwc_cli.builders import controller_from_cfg
-from fipwc_cli.controllers.ce_planner import CEPlanner
 from fipwc_cli.controllers.ilqr import improve, law_rollout, plan_cost, track
 from fipwc_cli.sim.batch import rollout
 
@@ -223,11 +222,7 @@ class Diag(distil_ce.Distil):
 
 
 def diag_ctrl(seed: int, net, diag: bool) -> tuple[Diag, object]:
-    cfg, sc = distil_ce.scenario(seed)
-    base = controller_from_cfg(cfg, sc)
-    d = Diag.__new__(Diag)
-    d.__dict__.update(base.__dict__)
-    d.net, d.beta, d.plan, d.rng = net, 0.0, True, np.random.default_rng(seed)
+    d, sc = distil_ce.ctrl(seed, net, 0.0, True, cls=Diag)
     d.diag, d.recs = diag, []
     return d, sc
 
@@ -337,24 +332,14 @@ def postures(col, m0, warm: tuple[int, ...], fresh: tuple[int, ...]) -> None:
 # ---------------------------------------------------------------- E3: a Markov (history-free) teacher
 
 
-class Markov(CEPlanner):
-    """ce_ilqr with no warm start from its previous plan: every re-plan from the law's run on the model."""
-
-    def _replan(self, x: np.ndarray) -> None:
-        distil_ce.forget_plan(self)
-        super()._replan(x)
-
-
 def e3(runs: np.ndarray, fresh: tuple[int, ...], seed: int = 1005) -> None:
     out = {}
     for name in ("drift_law", "ce_ilqr", *(f"markov{m}" for m in fresh)):
-        cfg, sc = distil_ce.scenario(seed, "drift_law" if name == "drift_law" else "ce_ilqr")
-        c = controller_from_cfg(cfg, sc)
-        if name.startswith("markov"):
-            m = Markov.__new__(Markov)
-            m.__dict__.update(c.__dict__)
-            m.fresh_iterations = int(name[6:])
-            c = m
+        if name.startswith("markov"):  # distil_ce's Markov teacher, driving every step
+            c, sc = distil_ce.ctrl(seed, fresh=int(name[6:]))
+        else:
+            cfg, sc = distil_ce.scenario(seed, name)
+            c = controller_from_cfg(cfg, sc)
         t0 = time.process_time()
         out[name] = rollout(c, sc, seed, runs).reward
         s = out[name]

@@ -6,7 +6,8 @@ loses a third of the planner's gain. A Markov student cannot fit that; a student
 script adds the past of the run to the inputs, taken from the stored rows themselves (rows are stored run after run,
 step after step from k = 0, so row i − L of the same run is step k − L; before the run's start the first row is
 repeated): the force applied L steps back (L = 1, 2, 3, 5, 8, 12, 17, 25, 35, 50), and φ, θ, φ̇, θ̇ L = 5, 10, 20, 40
-steps back. Every value is one the student has when it runs (its own forces and measured states). It trains
+steps back. Every value is one the student has when it runs (its own forces and measured states). L = 1 repeats
+the last-force input the net already has (kept so the logged run can be repeated as it was). It trains
 distil_diag's e1 net on rounds 0-2 with the same held-out runs and prints the same table, with and without the past.
 
     python docs/experiments/distil_history.py OUT [--layers 2 --width 256 --epochs 40]
