@@ -77,6 +77,15 @@ def forget_plan(planner: CEPlanner) -> None:
     planner.end[:] = np.minimum(planner.end, planner.k)
 
 
+def inputs(x: np.ndarray, est: dict, th: np.ndarray, t: float, Fprev: np.ndarray, u_law: np.ndarray) -> np.ndarray:
+    """The student's inputs (module docstring) at states ``x`` (n, 6): the drift observer's ``est``, the plant
+    ``th`` (n, 5) a re-plan would use, the episode's fraction ``t`` = k / steps, the last force and the law's now."""
+    n = x.shape[0]
+    xs = np.where(np.isfinite(x), x, 0.0)
+    return np.column_stack([xs, np.sin(xs[:, 2]), np.cos(xs[:, 2]), np.sin(xs[:, 4]), np.cos(xs[:, 4]),
+                            est["y_zdot"][0], est["b1+b2+b3"][0], th, np.full(n, t), Fprev, u_law]).astype(np.float32)
+
+
 class Distil(CEPlanner):
     """The planner's observers and guard; the teacher's plan labels every step; ``net`` (if any) drives a share
     1 − beta of the steps, drawn per run and step."""
@@ -85,6 +94,7 @@ class Distil(CEPlanner):
     beta: float = 1.0
     plan: bool = True
     fresh_only: bool = False  # the Markov teacher: every re-plan from the law's run, none from the previous plan
+    guard: float | None = None  # rad/s: a link rate above it hands the run to the drift law for good (distil_guard.py)
     rng = np.random.default_rng(0)
 
     def reset(self, n: int) -> None:
@@ -97,11 +107,7 @@ class Distil(CEPlanner):
         super()._replan(x)
 
     def features(self, x: np.ndarray, u_law: np.ndarray) -> np.ndarray:
-        est = self.obs.estimates()
-        xs = np.where(np.isfinite(x), x, 0.0)
-        return np.column_stack([xs, np.sin(xs[:, 2]), np.cos(xs[:, 2]), np.sin(xs[:, 4]), np.cos(xs[:, 4]),
-                                est["y_zdot"][0], est["b1+b2+b3"][0], self.model(), np.full(self.n, self.k / self.S),
-                                self.Fprev, u_law]).astype(np.float32)
+        return inputs(x, self.obs.estimates(), self.model(), self.k / self.S, self.Fprev, u_law)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=float)
@@ -117,6 +123,8 @@ class Distil(CEPlanner):
         if self.net is not None:
             with torch.no_grad():
                 u_net = self.Fmax * self.net(torch.from_numpy(f)).numpy().astype(float)
+            if self.guard is not None:
+                self.handed |= np.any(np.abs(np.nan_to_num(x[:, [3, 5]], nan=np.inf)) > self.guard, 1)
             u_net[self.handed] = u_law[self.handed]
             u = u_net if u_exp is None else np.where(self.rng.random(self.n) < self.beta, u_exp, u_net)
         self.applied(u)
@@ -138,6 +146,9 @@ def ctrl(seed: int, net=None, beta=1.0, plan=True, fresh: int | None = None, cls
 
 
 def runs_of(s: str) -> np.ndarray:
+    """Run indices from "a:b" (a to b − 1) or a comma-separated list."""
+    if ":" not in s:
+        return np.array([int(v) for v in s.split(",")], dtype=np.int64)
     a, b = s.split(":")
     return np.arange(int(a), int(b))
 
@@ -174,25 +185,36 @@ def train(out: str, files: list[str], epochs: int = 40, phase: bool = False) -> 
     Ft, Ut = torch.from_numpy(F), torch.from_numpy(U.astype(np.float32))
     torch.manual_seed(0)
     net = Net(F.shape[1], mu, sd)
-    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    fit_rows(net, Ft, Ut, tr, val, rng, epochs)
+    torch.save(net, out)
+
+
+def report_rows(ep: int, epochs: int, v: torch.Tensor, labels: torch.Tensor, cpu: float) -> None:
+    """:func:`fit_rows`'s default report: the held-out rows' RMS force error every 10 epochs and at the last."""
+    if ep % 10 == 9 or ep == epochs - 1:
+        print(f"epoch {ep + 1}: held-out rows' RMS force error {20 * v.pow(2).mean().sqrt():.3f} N "
+              f"(labels' RMS {20 * labels.pow(2).mean().sqrt():.3f} N), {cpu:.0f} s CPU", flush=True)
+
+
+def fit_rows(net: torch.nn.Module, Ft: torch.Tensor, Ut: torch.Tensor, tr: np.ndarray, val: np.ndarray,
+             rng: np.random.Generator, epochs: int, lr: float = 1e-3, batch: int = 1024, report=report_rows) -> None:
+    """Adam on the squared error of the normalised force over rows ``tr`` (a cosine schedule), then
+    ``report(epoch, epochs, held-out errors, held-out labels, CPU s)`` after every epoch (``val``: held-out rows)."""
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, epochs)
     t0 = time.process_time()
     for ep in range(epochs):
         perm = torch.from_numpy(rng.permutation(tr))
-        for j in range(0, len(perm), 1024):
-            b = perm[j:j + 1024]
+        for j in range(0, len(perm), batch):
+            b = perm[j:j + batch]
             loss = torch.nn.functional.mse_loss(net(Ft[b]), Ut[b])
             opt.zero_grad()
             loss.backward()
             opt.step()
         sched.step()
-        if ep % 10 == 9 or ep == epochs - 1:
-            with torch.no_grad():
-                v = net(Ft[val]) - Ut[val]
-            print(f"epoch {ep + 1}: held-out rows' RMS force error {20 * v.pow(2).mean().sqrt():.3f} N "
-                  f"(labels' RMS {20 * Ut[val].pow(2).mean().sqrt():.3f} N), {time.process_time() - t0:.0f} s CPU",
-                  flush=True)
-    torch.save(net, out)
+        with torch.no_grad():
+            v = net(Ft[val]) - Ut[val]
+        report(ep, epochs, v, Ut[val], time.process_time() - t0)
 
 
 def score(seed: int, runs: np.ndarray, net_path: str, teacher: bool = False) -> None:

@@ -139,23 +139,14 @@ def e1(out: str, layers: int, width: int, epochs: int, batch: int, lr: float, fe
     npar = sum(p.numel() for p in net.parameters())
     print(f"e1: {layers}×{width} tanh ({npar} parameters), {epochs} epochs, batch {batch}, lr {lr} cosine; "
           f"{len(tr)} training rows, {len(val)} held-out rows", flush=True)
-    opt = torch.optim.Adam(net.parameters(), lr=lr)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, epochs)
     t0 = time.process_time()
-    for ep in range(epochs):
-        perm = torch.from_numpy(rng.permutation(tr))
-        for j in range(0, len(perm), batch):
-            b = perm[j:j + batch]
-            loss = torch.nn.functional.mse_loss(net(Ft[b]), Ut[b])
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-        sched.step()
+
+    def report(ep, epochs, v, labels, cpu):
         if ep == 0 or ep % 10 == 9 or ep == epochs - 1:
-            with torch.no_grad():
-                v = net(Ft[val]) - Ut[val]
             print(f"epoch {ep + 1}: held-out runs' RMS force error {20 * v.pow(2).mean().sqrt():.3f} N, "
-                  f"{time.process_time() - t0:.0f} s CPU", flush=True)
+                  f"{cpu:.0f} s CPU", flush=True)
+
+    distil_ce.fit_rows(net, Ft, Ut, tr, val, rng, epochs, lr, batch, report)
     torch.save(net, out)
     print(f"{out}: training {time.process_time() - t0:.0f} s CPU", flush=True)
     table(net, F, U, src, held)

@@ -1,0 +1,107 @@
+"""A guard for the distilled student's spins: a link rate above R [rad/s] hands the run to another controller.
+
+The students of distil_ce.py and distil_anchor.py lose 3-13 of 300 runs to spun links (rewards of −1,000 to
+−600,000), which rule their means; and some more runs swing the links at 20-35 rad/s without a full turn. A fall
+from upright to hanging reaches about 10 rad/s, so a guard above that leaves the falls alone. This scans R on a
+tuning seed and prints, per R, the student's score paired with the drift law on the same runs; R is chosen here
+and then used on the validation seed. The handover is latched, like the planner's own. It goes to
+
+* ``law``: the drift law (distil_ce.Distil's ``guard``), or
+* ``planner``: the CE iLQR planner itself (:class:`Rescued`), which keeps the run's observers (the student is the
+  planner without its planning) and from then on re-plans that run, and only that run, from the state it is in.
+  The row is then a hybrid, the student with the planner as its fallback, not a learned row.
+
+    python docs/experiments/distil_guard.py law 1003 0:300 /tmp/anc/net_a2.pt 10 15 20 25 30 inf
+    python docs/experiments/distil_guard.py planner 1003 0:300 /tmp/anc/net_a3.pt 15 20 25 30
+    python docs/experiments/distil_guard.py planner 1003 0:2000 /tmp/anc/net_a5.pt 20 25,1.5     (and inf,1.5 25)
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import torch
+from distil_ce import Distil, Net, ctrl, runs_of, scenario
+
+from fipwc_cli.builders import controller_from_cfg
+from fipwc_cli.sim.batch import rollout
+
+torch.set_num_threads(1)
+__all__ = ["Net"]  # distil_ce's nets were pickled from its __main__: torch.load looks the class up here
+
+
+class Rescued(Distil):
+    """The student, and the planner on the runs whose link rates have passed ``rescue_rate`` (module docstring)."""
+
+    rescue_rate: float = 25.0
+    rescue_angle: float = np.inf  # rad: also flag a run once a link's raw angle leaves ±this (the reward's own)
+
+    def reset(self, n: int) -> None:
+        super().reset(n)
+        self.flag = np.zeros(n, dtype=bool)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        u_law = self.observe(x)
+        with torch.no_grad():
+            u = self.Fmax * self.net(torch.from_numpy(self.features(x, u_law))).numpy().astype(float)
+        a = np.abs(np.nan_to_num(x, nan=np.inf))
+        self.flag |= np.any(a[:, [3, 5]] > self.rescue_rate, 1) | np.any(a[:, [2, 4]] > self.rescue_angle, 1)
+        if self.flag.any():
+            u = np.where(self.flag, self.plan_force(x, u_law), u)
+        u[self.handed] = u_law[self.handed]
+        self.applied(u)
+        self.k += 1
+        return u
+
+    def _replan(self, x: np.ndarray) -> None:
+        """The planner's re-plan of the flagged runs that are due, run on those runs alone: the arrays it reads
+        and writes are swapped for their rows, and scattered back."""
+        due = np.flatnonzero(self.flag & ((self.k % self.replan == 0) | (self.end <= self.k)))
+        if due.size == 0:
+            return
+        th = self._theta()[due]
+        full = (self.n, self.U, self.X, self.K, self.end, self.stats, self.obs.y)
+        self.n, self.obs.y = due.size, self.obs.y[due]
+        self.U, self.X, self.K, self.end = (a[due] for a in full[1:5])
+        self.stats = {c: v[due] for c, v in full[5].items()}
+        self._theta = lambda: th  # the plant of each due run, as the full re-plan would choose it
+        try:
+            super()._replan(x[due])
+        finally:
+            for a, b in zip(full[1:5], (self.U, self.X, self.K, self.end), strict=True):
+                a[due] = b
+            for c, v in full[5].items():
+                v[due] = self.stats[c]
+            self.n, self.U, self.X, self.K, self.end, self.stats, self.obs.y = full
+            del self._theta
+
+
+def scan(fallback: str, seed: int, runs: np.ndarray, net_path: str, specs: list[str]) -> None:
+    """``specs``: "R" (a rate [rad/s], inf: none) or, for the planner, "R,A": also an angle A π [rad]."""
+    net = torch.load(net_path, weights_only=False)
+    cfg, sc = scenario(seed, "drift_law")
+    dl = rollout(controller_from_cfg(cfg, sc), sc, seed, runs).reward
+    print(f"{fallback} fallback; seed {seed} runs {runs[0]}-{runs[-1]}, {net_path}: drift law {dl.mean():.2f} "
+          f"(median {np.median(dl):.2f}, spun {int((dl < -1000).sum())})", flush=True)
+    print("  R [rad/s], A [π] | student mean | median | worst | spun (< −1,000) | runs handed over | − drift law: mean "
+          "± 95% | median | better on")
+    for spec in specs:
+        R, A = (float(v) for v in [*spec.split(","), "inf"][:2])
+        d, sc = ctrl(seed, net, 0.0, plan=False, cls=Rescued if fallback == "planner" else None)
+        if fallback == "planner":
+            d.rescue_rate, d.rescue_angle = R, A * np.pi
+        else:
+            d.guard = None if np.isinf(R) else R
+        s = rollout(d, sc, seed, runs).reward
+        taken = d.flag if fallback == "planner" else d.handed
+        g = s - dl
+        print(f"  {R:9g}, {A:5g} | {s.mean():12.2f} | {np.median(s):6.2f} | {s.min():9.1f} | "
+              f"{int((s < -1000).sum()):15d} | {int(taken.sum()):16d} | {g.mean():+8.2f} ± "
+              f"{1.96 * g.std() / np.sqrt(len(g)):6.2f} | {np.median(g):+6.2f} | "
+              f"{int((g > 0).sum())} / {len(g)}", flush=True)
+
+
+if __name__ == "__main__":
+    scan(sys.argv[1], int(sys.argv[2]), runs_of(sys.argv[3]), sys.argv[4], sys.argv[5:])
