@@ -32,8 +32,16 @@ anchored rows so far (``tune OUT NET ROWS...``: 20 epochs, lr 3e-4, 5% of rows h
     round 4: collect 1005 150:300 0.1 10 rows_a4.npz net_a3.pt;    tune net_a4.pt net_a3.pt rows_a1-a4
     round 5: collect 1004 450:600 0.0 10 rows_a5.npz net_a4.pt;    tune net_a5.pt net_a4.pt rows_a1-a5
 
-distil_anchor.log has the teach line and the five rounds' output; about 75 CPU-minutes in all. The rows and nets
-are not stored (``/tmp/anc``).
+A sixth round aims at the tail: the 16 runs of tuning seed 1003 (0-1999) that net_a5 leaves below −1,000 (listed
+by distil_guard.py's ``tail``; their rows count five times in the fine-tune) and 134 runs of seed 1005:
+
+    round 6: collect 1003 300,420,725,771,885,941,964,1120,1166,1177,1220,1227,1312,1472,1707,1937 0.0 10 rows_a6t.npz
+             net_a5.pt; collect 1005 300:434 0.0 10 rows_a6.npz net_a5.pt (two halves);
+             tune net_a6.pt net_a5.pt rows_a1-a5 rows_a6 "rows_a6t.npz*5"
+
+(its collect line prints the list's first and last run as a range). Rounds 5 and 6 were then compared on 2,000
+validation runs, ``distil_eval.py run NET 10000 0:2000 none OUT``. distil_anchor.log has the teach line, the six
+rounds' output and that comparison; about 90 CPU-minutes in all. The rows and nets are not stored (``/tmp/anc``).
 """
 
 from __future__ import annotations
@@ -44,7 +52,7 @@ import time
 
 import numpy as np
 import torch
-from distil_ce import Distil, Net, ctrl, fit_rows, inputs, runs_of, scenario
+from distil_ce import Distil, Net, ctrl, fit_rows, forward, inputs, runs_of, scenario
 
 from fipwc_cli.builders import controller_from_cfg
 from fipwc_cli.controllers.ilqr import improve, plan_cost, track
@@ -72,8 +80,7 @@ class Anchored(Distil):
         xc, Fprev, u_law = x.copy(), self.Fprev.copy(), self.u_law_now.copy()
         for j in range(H):
             f = inputs(xc, law.estimates(), th, (self.k + j) / self.S, Fprev, u_law)
-            with torch.no_grad():
-                u = self.Fmax * self.anchor(torch.from_numpy(f)).numpy().astype(float)
+            u = self.Fmax * forward(self.anchor, f)
             U[:, j] = u
             law.applied(u)
             Fprev = np.clip(u, -self.Fmax, self.Fmax)

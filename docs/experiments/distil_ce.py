@@ -46,6 +46,7 @@ import torch
 from fipwc_cli.builders import controller_from_cfg, scenario_from_cfg
 from fipwc_cli.config import register_configs
 from fipwc_cli.controllers.ce_planner import CEPlanner
+from fipwc_cli.controllers.mlp import MLP
 from fipwc_cli.sim.batch import rollout
 from fipwc_cli.validate import compose
 
@@ -69,6 +70,30 @@ class Net(torch.nn.Module):
 
     def forward(self, f: torch.Tensor) -> torch.Tensor:  # normalised force in (−1, 1)
         return torch.tanh(self.f((f - self.mu) / self.sd)).squeeze(-1)
+
+
+class EngineNet:
+    """A :class:`Net` evaluated as the engine evaluates trained policies (:class:`fipwc_cli.controllers.mlp.MLP`:
+    float64, in zero-padded blocks), so a run's force does not depend on how many runs share the call. torch's
+    float32 products are blocked by the batch's shape: with it, run 300 of seed 1003 scored −3,577 in a chunk of 500
+    runs and −9,144 in a chunk of 6 (a spun run, where the rounding grows)."""
+
+    def __init__(self, net: Net) -> None:
+        lin = [m for m in net.f if isinstance(m, torch.nn.Linear)]
+        self.mu, self.sd = net.mu.double().numpy(), net.sd.double().numpy()
+        self.mlp = MLP([(m.weight.detach().double().numpy().T[None], m.bias.detach().double().numpy()[None])
+                        for m in lin], "tanh")
+
+    def __call__(self, f: np.ndarray) -> np.ndarray:  # normalised force in (−1, 1)
+        return self.mlp.actions((f.astype(np.float64) - self.mu) / self.sd)
+
+
+def forward(net, f: np.ndarray) -> np.ndarray:
+    """The normalised force (n,) of ``net`` (a :class:`Net` or an :class:`EngineNet`) at inputs ``f`` (n, d)."""
+    if isinstance(net, EngineNet):
+        return net(f)
+    with torch.no_grad():
+        return net(torch.from_numpy(f)).numpy().astype(float)
 
 
 def forget_plan(planner: CEPlanner) -> None:
@@ -121,8 +146,7 @@ class Distil(CEPlanner):
             self.rows_alive.append(~self.handed & np.all(np.isfinite(x), 1))
         u = u_exp
         if self.net is not None:
-            with torch.no_grad():
-                u_net = self.Fmax * self.net(torch.from_numpy(f)).numpy().astype(float)
+            u_net = self.Fmax * forward(self.net, f)
             if self.guard is not None:
                 self.handed |= np.any(np.abs(np.nan_to_num(x[:, [3, 5]], nan=np.inf)) > self.guard, 1)
             u_net[self.handed] = u_law[self.handed]

@@ -7,8 +7,7 @@ reads them with the stored studies of ce_planner_eval.py (``outputs/ce10k/studie
 nonlinear law on the same runs; run i draws the same plant and disturbances in every study, checked here on
 runs 0-19 of the drift law, bitwise).
 
-    python docs/experiments/distil_eval.py run /tmp/anc/net_a5.pt 0:5000 none /tmp/anc/s0_a.npz      (and 5000:10000)
-    python docs/experiments/distil_eval.py run /tmp/anc/net_a5.pt 0:5000 20 /tmp/anc/s0r_a.npz
+    python docs/experiments/distil_eval.py run /tmp/anc/net_a5.pt 0 0:5000 none /tmp/anc/s0_a.npz    (and 5000:10000)
     python docs/experiments/distil_eval.py pair outputs/ce10k/studies /tmp/anc/s0_a.npz /tmp/anc/s0_b.npz
 """
 
@@ -21,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from ce_planner_eval import BOUND_0_999
-from distil_ce import Net, ctrl, runs_of, scenario
+from distil_ce import EngineNet, Net, ctrl, runs_of, scenario
 from distil_guard import Rescued
 from es_residual_eval import boot, rewards
 
@@ -34,21 +33,22 @@ __all__ = ["Net"]  # distil_ce's nets were pickled from its __main__: torch.load
 CHUNK = 500
 
 
-def run(net_path: str, runs: np.ndarray, rescue: str, out: str) -> None:
-    net = torch.load(net_path, weights_only=False)
+def run(net_path: str, seed: int, runs: np.ndarray, rescue: str, out: str) -> None:
+    net = EngineNet(torch.load(net_path, weights_only=False))  # the same force in any chunk
     got, flagged = [], 0
     t0 = time.process_time()
     for j in range(0, len(runs), CHUNK):
         part = runs[j:j + CHUNK]
-        d, sc = ctrl(0, net, 0.0, plan=False, cls=None if rescue == "none" else Rescued)
+        d, sc = ctrl(seed, net, 0.0, plan=False, cls=None if rescue == "none" else Rescued)
         if rescue != "none":
             d.rescue_rate = float(rescue)
-        got.append(rollout(d, sc, 0, part).reward)
+        got.append(rollout(d, sc, seed, part).reward)
         flagged += int(d.flag.sum()) if rescue != "none" else 0
     r = np.concatenate(got)
     np.savez(out, run=runs, reward=r, flagged=flagged)
-    print(f"{net_path}, fallback {rescue}: seed 0 runs {runs[0]}-{runs[-1]}: mean {r.mean():.2f}, runs handed to the "
-          f"planner {flagged}, {1000 * (time.process_time() - t0) / len(runs):.1f} ms CPU a run", flush=True)
+    print(f"{net_path}, fallback {rescue}: seed {seed} runs {runs[0]}-{runs[-1]}: mean {r.mean():.2f}, median "
+          f"{np.median(r):.2f}, runs below −1,000 {int((r < -1000).sum())}, runs handed to the planner {flagged}, "
+          f"{1000 * (time.process_time() - t0) / len(runs):.1f} ms CPU a run", flush=True)
 
 
 def pair(studies: Path, files: list[str]) -> None:
@@ -93,6 +93,6 @@ def pair(studies: Path, files: list[str]) -> None:
 if __name__ == "__main__":
     cmd, *a = sys.argv[1:]
     if cmd == "run":
-        run(a[0], runs_of(a[1]), a[2], a[3])
+        run(a[0], int(a[1]), runs_of(a[2]), a[3], a[4])
     else:
         pair(Path(a[0]), a[1:])

@@ -13,7 +13,8 @@ and then used on the validation seed. The handover is latched, like the planner'
 
     python docs/experiments/distil_guard.py law 1003 0:300 /tmp/anc/net_a2.pt 10 15 20 25 30 inf
     python docs/experiments/distil_guard.py planner 1003 0:300 /tmp/anc/net_a3.pt 15 20 25 30
-    python docs/experiments/distil_guard.py planner 1003 0:2000 /tmp/anc/net_a5.pt 20 25,1.5     (and inf,1.5 25)
+    python docs/experiments/distil_guard.py planner 1003 0:2000 /tmp/anc/net_a5.pt 20 25,1.5     (and inf,1.5; inf)
+    python docs/experiments/distil_guard.py tail 1003 0:2000 /tmp/anc/net_a5.pt   (the student's runs below −1,000)
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import sys
 
 import numpy as np
 import torch
-from distil_ce import Distil, Net, ctrl, runs_of, scenario
+from distil_ce import Distil, Net, ctrl, forward, runs_of, scenario
 
 from fipwc_cli.builders import controller_from_cfg
 from fipwc_cli.sim.batch import rollout
@@ -44,8 +45,7 @@ class Rescued(Distil):
     def __call__(self, x: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=float)
         u_law = self.observe(x)
-        with torch.no_grad():
-            u = self.Fmax * self.net(torch.from_numpy(self.features(x, u_law))).numpy().astype(float)
+        u = self.Fmax * forward(self.net, self.features(x, u_law))
         a = np.abs(np.nan_to_num(x, nan=np.inf))
         self.flag |= np.any(a[:, [3, 5]] > self.rescue_rate, 1) | np.any(a[:, [2, 4]] > self.rescue_angle, 1)
         if self.flag.any():
@@ -103,5 +103,37 @@ def scan(fallback: str, seed: int, runs: np.ndarray, net_path: str, specs: list[
               f"{int((g > 0).sum())} / {len(g)}", flush=True)
 
 
+def tail(seed: int, runs: np.ndarray, net_path: str) -> None:
+    """The student alone: when each of its runs below −1,000 first passed 15, 20, 25 rad/s and ±1.5π, and how fast the
+    links of its other runs get (chunks of 500 runs, trajectories recorded)."""
+    net = torch.load(net_path, weights_only=False)
+    peak = []
+    for j in range(0, len(runs), 500):
+        part = runs[j:j + 500]
+        d, sc = ctrl(seed, net, 0.0, plan=False)
+        r = rollout(d, sc, seed, part, record=True)
+        x = r.trajectory["x"]
+        rate = np.maximum(np.abs(x[:, :, 3]), np.abs(x[:, :, 5]))
+        ang = np.maximum(np.abs(x[:, :, 2]), np.abs(x[:, :, 4]))
+        peak.append(rate.max(1)[r.reward >= -1000])
+
+        def first(v: np.ndarray) -> str:
+            return f"{0.01 * np.argmax(v):.2f} s" if v.any() else "never"
+
+        for i in np.flatnonzero(r.reward < -1000):
+            end = x[i, -1] / np.pi
+            print(f"run {part[i]}: {r.reward[i]:.0f}; rate > 15 at {first(rate[i] > 15)}, > 20 at "
+                  f"{first(rate[i] > 20)}, > 25 at {first(rate[i] > 25)}; angle > 1.5π at "
+                  f"{first(ang[i] > 1.5 * np.pi)}; peak rate {rate[i].max():.1f} rad/s; final φ {end[2]:+.2f}π, "
+                  f"θ {end[4]:+.2f}π; cart max |z| {r.max_abs_z[i]:.1f} m", flush=True)
+    p = np.concatenate(peak)
+    print(f"the other {len(p)} runs: peak link rate median {np.median(p):.1f}, 99th percentile "
+          f"{np.percentile(p, 99):.1f}, max {p.max():.1f} rad/s; {np.mean(p > 20):.1%} of them pass 20 rad/s",
+          flush=True)
+
+
 if __name__ == "__main__":
+    if sys.argv[1] == "tail":
+        tail(int(sys.argv[2]), runs_of(sys.argv[3]), sys.argv[4])
+        sys.exit()
     scan(sys.argv[1], int(sys.argv[2]), runs_of(sys.argv[3]), sys.argv[4], sys.argv[5:])
