@@ -40,8 +40,15 @@ by distil_guard.py's ``tail``; their rows count five times in the fine-tune) and
              tune net_a6.pt net_a5.pt rows_a1-a5 rows_a6 "rows_a6t.npz*5"
 
 (its collect line prints the list's first and last run as a range). Rounds 5 and 6 were then compared on 2,000
-validation runs, ``distil_eval.py run NET 10000 0:2000 none OUT``. distil_anchor.log has the teach line, the six
-rounds' output and that comparison; about 90 CPU-minutes in all. The rows and nets are not stored (``/tmp/anc``).
+validation runs, ``distil_eval.py run NET 10000 0:2000 none OUT``. Round 7 aims at round 6's tail the same way:
+
+    round 7: collect 1002 150,182,222,230,867,1732,1768,1920 0.0 10 rows_a7t.npz net_a6.pt (distil_guard.py's tail
+             of net_a6 on seed 1002, 0-1999); collect 1004 600:740 0.0 10 rows_a7.npz net_a6.pt (two halves);
+             tune net_a7.pt net_a6.pt rows_a1-a6 "rows_a6t.npz*5" rows_a7 "rows_a7t.npz*5";
+             distil_eval.py run net_a7.pt 10000 0:1000 (and 1000:2000) none OUT
+
+distil_anchor.log has the teach line, the seven rounds' output and the 2,000-run validations; about 115 CPU-minutes
+in all. The rows and nets are not stored (``/tmp/anc``).
 """
 
 from __future__ import annotations
