@@ -66,6 +66,7 @@ from fipwc_cli.controllers.ilqr import improve, plan_cost, track
 from fipwc_cli.model.integrators import rk4_step
 from fipwc_cli.model.params import UNCERTAIN
 from fipwc_cli.sim.batch import rollout
+from fipwc_cli.transition import saturate
 
 torch.set_num_threads(1)
 __all__ = ["Net"]  # distil_ce's nets were pickled from its __main__: torch.load looks the class up here
@@ -90,7 +91,7 @@ class Anchored(Distil):
             u = self.Fmax * forward(self.anchor, f)
             U[:, j] = u
             law.applied(u)
-            Fprev = np.clip(u, -self.Fmax, self.Fmax)
+            Fprev = saturate(u, None if np.isinf(self.Fmax) else self.Fmax)  # as CEPlanner.applied
             xc = rk4_step(xc, Fprev, p, dt)
             xc[:, 1] += y
             if j + 1 < H:
@@ -112,8 +113,10 @@ class Anchored(Distil):
             t0 = time.perf_counter()
             y = np.array([float(self.obs.y[i]), 0.0, 0.0])
             xi = np.ascontiguousarray(x[i], dtype=np.float64)
-            U, X, K = np.ascontiguousarray(Us[i]), np.empty((H + 1, 6)), np.zeros((H, 6))
-            track(xi, U, X, K, th[i], self.pc, y, self.Fmax)  # the open-loop re-roll on the exact model step
+            # The open-loop re-roll on the exact model step. track reads X before it writes it (K (x − X) with
+            # K = 0), so X must start finite: from np.empty, garbage inf or NaN failed the re-plan at random.
+            U, X, K = np.ascontiguousarray(Us[i]), np.zeros((H + 1, 6)), np.zeros((H, 6))
+            track(xi, U, X, K, th[i], self.pc, y, self.Fmax)
             J, done = plan_cost(U, X, self.w, self.fw, dt), 0
             if np.isfinite(J):
                 J, done = improve(xi, U, X, K, th[i], self.pc, y, self.w, self.fw, self.Fmax, self.anchor_iterations)

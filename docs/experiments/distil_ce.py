@@ -102,6 +102,13 @@ def forget_plan(planner: CEPlanner) -> None:
     planner.end[:] = np.minimum(planner.end, planner.k)
 
 
+def past(x: np.ndarray, rate: float, angle: float = np.inf) -> np.ndarray:
+    """(n,) the runs at states ``x`` (n, 6) whose link rate exceeds ``rate`` [rad/s] or whose raw link angle leaves
+    ±``angle`` [rad]; a non-finite state counts as past both: the guards' one rule (distil_guard.py)."""
+    a = np.abs(np.nan_to_num(x, nan=np.inf))
+    return np.any(a[:, [3, 5]] > rate, 1) | np.any(a[:, [2, 4]] > angle, 1)
+
+
 def inputs(x: np.ndarray, est: dict, th: np.ndarray, t: float, Fprev: np.ndarray, u_law: np.ndarray) -> np.ndarray:
     """The student's inputs (module docstring) at states ``x`` (n, 6): the drift observer's ``est``, the plant
     ``th`` (n, 5) a re-plan would use, the episode's fraction ``t`` = k / steps, the last force and the law's now."""
@@ -148,7 +155,7 @@ class Distil(CEPlanner):
         if self.net is not None:
             u_net = self.Fmax * forward(self.net, f)
             if self.guard is not None:
-                self.handed |= np.any(np.abs(np.nan_to_num(x[:, [3, 5]], nan=np.inf)) > self.guard, 1)
+                self.handed |= past(x, self.guard)
             u_net[self.handed] = u_law[self.handed]
             u = u_net if u_exp is None else np.where(self.rng.random(self.n) < self.beta, u_exp, u_net)
         self.applied(u)

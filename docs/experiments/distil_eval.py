@@ -1,14 +1,15 @@
-"""The anchored DAgger student on seed 0 with d_ż (10,000 runs), alone and with the planner as its fallback.
+"""The anchored DAgger student on seed 0 with d_ż (10,000 runs).
 
-The net is the one distil_anchor.py's rounds chose on validation seed 10000; the fallback's rate R was chosen on
-tuning seed 1003 (distil_guard.py). Seed 0 was not used for either. Runs are simulated in chunks of 500 (the
+The nets are distil_anchor.py's, chosen on validation seed 10000 (distil_eval.log says which). ``run`` also takes
+a rate R [rad/s] in place of ``none``: the planner then takes over each run past it (distil_guard.Rescued, a hybrid);
+that was tuned on seed 1003 and not run on seed 0 beyond a 20-run smoke test. Runs are simulated in chunks of 500 (the
 student keeps the planner's plan arrays) and their rewards stored (``out``, an .npz of run and reward); ``pair``
 reads them with the stored studies of ce_planner_eval.py (``outputs/ce10k/studies``: ce_ilqr, the drift law and the
 nonlinear law on the same runs; run i draws the same plant and disturbances in every study, checked here on
 runs 0-19 of the drift law, bitwise).
 
-    python docs/experiments/distil_eval.py run /tmp/anc/net_a5.pt 0 0:5000 none /tmp/anc/s0_a.npz    (and 5000:10000)
-    python docs/experiments/distil_eval.py pair outputs/ce10k/studies /tmp/anc/s0_a.npz /tmp/anc/s0_b.npz
+    python docs/experiments/distil_eval.py run /tmp/anc/net_a6.pt 0 0:5000 none /tmp/anc/f0_a.npz    (and 5000:10000)
+    python docs/experiments/distil_eval.py pair outputs/ce10k/studies /tmp/anc/f0_a.npz /tmp/anc/f0_b.npz
 """
 
 from __future__ import annotations

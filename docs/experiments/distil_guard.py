@@ -23,7 +23,7 @@ import sys
 
 import numpy as np
 import torch
-from distil_ce import Distil, Net, ctrl, forward, runs_of, scenario
+from distil_ce import Distil, Net, ctrl, forward, past, runs_of, scenario
 
 from fipwc_cli.builders import controller_from_cfg
 from fipwc_cli.sim.batch import rollout
@@ -46,8 +46,7 @@ class Rescued(Distil):
         x = np.asarray(x, dtype=float)
         u_law = self.observe(x)
         u = self.Fmax * forward(self.net, self.features(x, u_law))
-        a = np.abs(np.nan_to_num(x, nan=np.inf))
-        self.flag |= np.any(a[:, [3, 5]] > self.rescue_rate, 1) | np.any(a[:, [2, 4]] > self.rescue_angle, 1)
+        self.flag |= past(x, self.rescue_rate, self.rescue_angle)
         if self.flag.any():
             u = np.where(self.flag, self.plan_force(x, u_law), u)
         u[self.handed] = u_law[self.handed]
@@ -108,6 +107,10 @@ def tail(seed: int, runs: np.ndarray, net_path: str) -> None:
     links of its other runs get (chunks of 500 runs, trajectories recorded)."""
     net = torch.load(net_path, weights_only=False)
     peak = []
+
+    def first(v: np.ndarray) -> str:
+        return f"{0.01 * np.argmax(v):.2f} s" if v.any() else "never"
+
     for j in range(0, len(runs), 500):
         part = runs[j:j + 500]
         d, sc = ctrl(seed, net, 0.0, plan=False)
@@ -116,10 +119,6 @@ def tail(seed: int, runs: np.ndarray, net_path: str) -> None:
         rate = np.maximum(np.abs(x[:, :, 3]), np.abs(x[:, :, 5]))
         ang = np.maximum(np.abs(x[:, :, 2]), np.abs(x[:, :, 4]))
         peak.append(rate.max(1)[r.reward >= -1000])
-
-        def first(v: np.ndarray) -> str:
-            return f"{0.01 * np.argmax(v):.2f} s" if v.any() else "never"
-
         for i in np.flatnonzero(r.reward < -1000):
             end = x[i, -1] / np.pi
             print(f"run {part[i]}: {r.reward[i]:.0f}; rate > 15 at {first(rate[i] > 15)}, > 20 at "
