@@ -69,7 +69,21 @@ class Net(torch.nn.Module):
                                      torch.nn.Tanh(), torch.nn.Linear(hidden, 1))
 
     def forward(self, f: torch.Tensor) -> torch.Tensor:  # normalised force in (−1, 1)
-        return torch.tanh(self.f((f - self.mu) / self.sd)).squeeze(-1)
+        return torch.tanh(self.f((squash(f, self) - self.mu) / self.sd)).squeeze(-1)
+
+
+def squash(f, net):
+    """``f`` with the columns of ``net.scale`` > 0 compressed, s·asinh(f / s): linear within ±s, logarithmic past
+    it (distil_refit.py), so a cart 50 m out or a link 10 rad off is not 30 standard deviations from the rows'
+    mean. Nets without ``scale`` (distil_ce.py's and distil_anchor.py's) see ``f`` unchanged. Torch or NumPy."""
+    s = getattr(net, "scale", None)
+    if s is None:
+        return f
+    lib = torch if isinstance(f, torch.Tensor) else np
+    s = s if lib is torch else s.double().numpy()
+    on = s > 0
+    safe = lib.where(on, s, lib.ones_like(s))
+    return lib.where(on, safe * lib.arcsinh(f / safe), f)
 
 
 class EngineNet:
@@ -80,17 +94,37 @@ class EngineNet:
 
     def __init__(self, net: Net) -> None:
         lin = [m for m in net.f if isinstance(m, torch.nn.Linear)]
+        self.net = net  # for :func:`squash`'s scale
         self.mu, self.sd = net.mu.double().numpy(), net.sd.double().numpy()
         self.mlp = MLP([(m.weight.detach().double().numpy().T[None], m.bias.detach().double().numpy()[None])
                         for m in lin], "tanh")
 
     def __call__(self, f: np.ndarray) -> np.ndarray:  # normalised force in (−1, 1)
-        return self.mlp.actions((f.astype(np.float64) - self.mu) / self.sd)
+        return self.mlp.actions((squash(f.astype(np.float64), self.net) - self.mu) / self.sd)
+
+
+class Ensemble:
+    """Several :class:`EngineNet` s as one student: the mean of their normalised forces, F = F_max · mean_i
+    tanh(net_i(f)) (distil_ensemble.py). Each member is evaluated as the engine would, so the mean is chunk-invariant
+    too."""
+
+    def __init__(self, nets: list[EngineNet]) -> None:
+        self.nets = nets
+
+    def __call__(self, f: np.ndarray) -> np.ndarray:
+        return np.mean([m(f) for m in self.nets], axis=0)
+
+
+def engine(spec: str) -> EngineNet | Ensemble:
+    """The student of ``spec``: one net's path, or several joined by "+" (an :class:`Ensemble`)."""
+    nets = [EngineNet(torch.load(p, weights_only=False)) for p in spec.split("+")]
+    return nets[0] if len(nets) == 1 else Ensemble(nets)
 
 
 def forward(net, f: np.ndarray) -> np.ndarray:
-    """The normalised force (n,) of ``net`` (a :class:`Net` or an :class:`EngineNet`) at inputs ``f`` (n, d)."""
-    if isinstance(net, EngineNet):
+    """The normalised force (n,) of ``net`` (a :class:`Net`, an :class:`EngineNet` or an :class:`Ensemble`) at
+    inputs ``f`` (n, d)."""
+    if isinstance(net, (EngineNet, Ensemble)):
         return net(f)
     with torch.no_grad():
         return net(torch.from_numpy(f)).numpy().astype(float)

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from ce_planner_eval import BOUND_0_999
-from distil_ce import EngineNet, Net, ctrl, runs_of, scenario
+from distil_ce import Net, ctrl, engine, runs_of, scenario
 from distil_guard import Rescued
 from es_residual_eval import boot, rewards
 
@@ -35,7 +35,7 @@ CHUNK = 500
 
 
 def run(net_path: str, seed: int, runs: np.ndarray, rescue: str, out: str) -> None:
-    net = EngineNet(torch.load(net_path, weights_only=False))  # the same force in any chunk
+    net = engine(net_path)  # the same force in any chunk; "a.pt+b.pt": an ensemble
     got, flagged = [], 0
     t0 = time.process_time()
     for j in range(0, len(runs), CHUNK):
