@@ -47,8 +47,24 @@ validation runs, ``distil_eval.py run NET 10000 0:2000 none OUT``. Round 7 aims 
              tune net_a7.pt net_a6.pt rows_a1-a6 "rows_a6t.npz*5" rows_a7 "rows_a7t.npz*5";
              distil_eval.py run net_a7.pt 10000 0:1000 (and 1000:2000) none OUT
 
-distil_anchor.log has the teach line, the seven rounds' output and the 2,000-run validations; about 115 CPU-minutes
-in all. The rows and nets are not stored (``/tmp/anc``).
+Round 8 aims wider: net_a7 is run on 10,000 tuning runs (``distil_eval.py run net_a7.pt 1000 0:5000 none OUT``, and
+seed 1001), and the teacher collects on the 24 runs below −1,000 (rows ×5), the 75 in [−1,000, −500) (rows ×2) and 80
+runs of seed 1005 (434:514); net_a8 is fine-tuned from net_a7 on all rows so far, tails ×5 (net_a8w: ×10 and ×4).
+The collections came after the mend of ``track`` (above), so they reproduce bit for bit.
+
+    round 8: collect 1000 26,244,...,4716 0.0 10 rows_a8t0.npz net_a7.pt (and seed 1001: rows_a8t1; the near runs:
+             rows_a8n0, rows_a8n1); collect 1005 434:514 0.0 10 rows_a8.npz net_a7.pt (two halves);
+             tune net_a8.pt net_a7.pt rows_a1-a8 "rows_a6t.npz*5" "rows_a7t.npz*5" "rows_a8t*.npz*5" "rows_a8n*.npz*2"
+
+Rounds 9 and 10 repeat round 8 from the last net: round 9 on net_a8's tail of seeds 1000 and 1001 (runs 5000-9999)
+with 80 runs of seed 1004 (740:820), round 10 on net_a9's tail of seeds 1002 and 1003 (runs 2000-6999) with 80 runs
+of seed 1005 (514:594), each fine-tuned on all rows so far (tails ×5, near ×2). The log lists every round's runs.
+Rounds 8-10 (and the ensemble of 8-10, ``distil_eval.py run net_a8.pt+net_a9.pt+net_a10.pt ...``) are compared on
+8,000 validation runs (seed 10000, 0-7999); the best mean there is the selection scored on seed 0.
+
+distil_anchor.log has the teach line, the ten rounds' output and the validations; about 115 CPU-minutes to round 7,
+about 40 more for each of rounds 8-10 (search, collection, fine-tune and validation). The rows and nets are not
+stored (``/tmp/anc``).
 """
 
 from __future__ import annotations

@@ -10,6 +10,12 @@ runs 0-19 of the drift law, bitwise).
 
     python docs/experiments/distil_eval.py run /tmp/anc/net_a6.pt 0 0:5000 none /tmp/anc/f0_a.npz    (and 5000:10000)
     python docs/experiments/distil_eval.py pair outputs/ce10k/studies /tmp/anc/f0_a.npz /tmp/anc/f0_b.npz
+
+A NET of the form "a.pt+b.pt+c.pt" is an ensemble (distil_ce.Ensemble: the mean of the nets' forces); the log's last
+table is the ensemble of distil_anchor.py's rounds 8-10, the selection on 8,000 validation runs:
+
+    python docs/experiments/distil_eval.py run /tmp/anc/net_a8.pt+/tmp/anc/net_a9.pt+/tmp/anc/net_a10.pt 0 0:5000 none
+        /tmp/ens/h0_a.npz   (and 5000:10000; then pair)
 """
 
 from __future__ import annotations

@@ -15,6 +15,8 @@ on files it did not train on, in the three regions above.
 
     python docs/experiments/distil_refit.py train OUT SEED SQUASH ROWS...   (SQUASH: 1 or 0; "rows.npz*5": 5 copies)
     python docs/experiments/distil_refit.py fit NET ROWS...
+    python docs/experiments/distil_refit.py trace 10000 879 /tmp/anc/net_a6.pt   (the student's run every 0.25 s, with
+        the anchored teacher's label at each state: the student drives, through torch)
 
 Result: the guess is wrong, and a refit loses the lineage. Compressed or not, a fresh net misses the unseen
 runaways almost as much (13.44 and 14.05 N RMS where the cart is far, net_a6 15.68 N): the tail's states are
@@ -35,7 +37,10 @@ import sys
 
 import numpy as np
 import torch
-from distil_ce import Net, fit_rows, squash
+from distil_anchor import Anchored
+from distil_ce import Net, ctrl, fit_rows, runs_of, squash
+
+from fipwc_cli.sim.batch import rollout
 
 torch.set_num_threads(1)
 __all__ = ["Net"]
@@ -88,9 +93,26 @@ def fit(net_path: str, files: list[str]) -> None:
               f"{rms(e, far)}; spin {rms(e, spin)}", flush=True)
 
 
+def trace(seed: int, runs: np.ndarray, net_path: str) -> None:
+    """The student's runs every 25 steps: state, its force and the anchored teacher's label there [N]."""
+    net = torch.load(net_path, weights_only=False)
+    d, sc = ctrl(seed, net, 0.0, cls=Anchored)
+    d.anchor, d.anchor_iterations = net, 10
+    r = rollout(d, sc, seed, runs, record=True)
+    x, F, U = r.trajectory["x"], r.trajectory["force"], np.stack(d.rows_u, 1)
+    for i, run in enumerate(runs):
+        print(f"seed {seed} run {run}, {net_path} drives: reward {r.reward[i]:.1f}")
+        for k in range(0, F.shape[1], 25):
+            z, zd, ph, phd, th, thd = x[i, k]
+            print(f"  t {k * 0.01:5.2f} s: z {z:7.2f} ż {zd:6.2f} φ {ph / np.pi:6.2f}π φ̇ {phd:6.1f} "
+                  f"θ {th / np.pi:6.2f}π θ̇ {thd:6.1f}; student {F[i, k]:6.1f} N, teacher {U[i, k]:6.1f} N", flush=True)
+
+
 if __name__ == "__main__":
     cmd, *a = sys.argv[1:]
     if cmd == "train":
         train(a[0], int(a[1]), a[2] == "1", a[3:])
+    elif cmd == "trace":
+        trace(int(a[0]), runs_of(a[1]), a[2])
     else:
         fit(a[0], a[1:])
