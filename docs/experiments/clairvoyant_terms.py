@@ -31,7 +31,11 @@ def terms(controller: str, scenario: str, runs: np.ndarray, overrides: tuple[str
     extra = BOUND_OVERRIDES.get(scenario, []) if controller == "clairvoyant" else []
     cfg = compose([f"controller={controller}", f"disturbance={scenario}", f"seed={seed}", *extra, *overrides])
     sc = scenario_from_cfg(cfg)
-    res = rollout(controller_from_cfg(cfg, sc), sc, seed, runs, record=True)
+    return split(rollout(controller_from_cfg(cfg, sc), sc, seed, runs, record=True), sc)
+
+
+def split(res, sc) -> dict[str, float]:
+    """A recorded rollout's mean cost per run by term (module docstring), its total and its force statistics."""
     tr = res.trajectory
     alive = tr["alive"]  # (N, steps): the run was alive at the start of step k
     x, F, dt = tr["x"][:, 1:], tr["force"], sc.sim.dt
