@@ -25,6 +25,7 @@ not used here.
     python docs/experiments/distil_ce.py fit net_r2.pt rows_r2.npz                      (the fit, by time)
     python docs/experiments/distil_ce.py train-phase net_r2p.pt rows_r0.npz rows_r1.npz rows_r2.npz
     python docs/experiments/distil_ce.py fit net_r2p.pt rows_r2.npz    (a check: the inputs and k mod 10)
+    python docs/experiments/distil_ce.py export NET+NET+NET OUT.npz    (nets as one .npz, without torch's pickles)
 
 The Markov teacher (``fresh=N`` after a collect's arguments; distil_diag.py's e3): every re-plan starts from the
 law's run on the model with N iterations, never from the previous plan, so a label depends on the present state
@@ -116,9 +117,38 @@ class Ensemble:
 
 
 def engine(spec: str) -> EngineNet | Ensemble:
-    """The student of ``spec``: one net's path, or several joined by "+" (an :class:`Ensemble`)."""
-    nets = [EngineNet(torch.load(p, weights_only=False)) for p in spec.split("+")]
+    """The student of ``spec``: one net's path, several joined by "+" (an :class:`Ensemble`), or an .npz written by
+    :func:`export` (one net or several)."""
+    if spec.endswith(".npz"):
+        nets = [EngineNet(n) for n in load_npz(spec)]
+    else:
+        nets = [EngineNet(torch.load(p, weights_only=False)) for p in spec.split("+")]
     return nets[0] if len(nets) == 1 else Ensemble(nets)
+
+
+def export(spec: str, out: str) -> None:
+    """The nets of ``spec`` (paths joined by "+") as one .npz of their float32 tensors (net i's ``i/name``), so the
+    selected student is stored without torch's pickles: :func:`load_npz` rebuilds them bit for bit."""
+    arrays = {}
+    for i, p in enumerate(spec.split("+")):
+        net = torch.load(p, weights_only=False)
+        if getattr(net, "scale", None) is not None:
+            raise ValueError(f"{p}: a net with compressed inputs; export stores plain nets only")
+        arrays.update({f"{i}/{k}": v.numpy() for k, v in net.state_dict().items()})
+    np.savez_compressed(out, **arrays)
+
+
+def load_npz(path: str) -> list[Net]:
+    """The nets that :func:`export` wrote to ``path``."""
+    z = np.load(path)
+    nets = []
+    for i in range(len({k.split("/")[0] for k in z.files})):
+        state = {k.split("/", 1)[1]: torch.from_numpy(z[k]) for k in z.files if k.startswith(f"{i}/")}
+        w0 = state["f.0.weight"]
+        net = Net(w0.shape[1], state["mu"].numpy(), state["sd"].numpy(), hidden=w0.shape[0])
+        net.load_state_dict(state)
+        nets.append(net)
+    return nets
 
 
 def forward(net, f: np.ndarray) -> np.ndarray:
@@ -333,5 +363,7 @@ if __name__ == "__main__":
         train(a[0], a[1:], phase=True)
     elif cmd == "fit":
         fit(a[0], a[1])
+    elif cmd == "export":
+        export(a[0], a[1])
     else:
         score(int(a[0]), runs_of(a[1]), a[2], teacher=len(a) > 3)
