@@ -59,13 +59,17 @@ def main() -> None:
     runs = np.arange(a.runs)
     for scen in a.scenarios.split(","):
         rows = {c: terms(c, scen, runs, seed=a.seed) for c in a.controllers.split(",")}
-        cols = [*TERMS, "F", "total", "rms F", "saturated %", "diverged"]
         print(f"\n### {scen}: mean cost per run by term, runs 0-{a.runs - 1} of seed {a.seed}\n")
-        print("| controller | " + " | ".join(cols) + " |")
-        print("|---|" + "---:|" * len(cols))
-        for c, r in rows.items():
-            print(f"| {c} | " + " | ".join(f"{r[k]:.4g}" if isinstance(r[k], float) else str(r[k]) for k in cols)
-                  + " |")
+        table(rows)
+
+
+def table(rows: dict[str, dict]) -> None:
+    """Print :func:`split`'s results, one row per controller, as a markdown table."""
+    cols = [*TERMS, "F", "total", "rms F", "saturated %", "diverged"]
+    print("| controller | " + " | ".join(cols) + " |")
+    print("|---|" + "---:|" * len(cols))
+    for c, r in rows.items():
+        print(f"| {c} | " + " | ".join(f"{r[k]:.4g}" if isinstance(r[k], float) else str(r[k]) for k in cols) + " |")
 
 
 if __name__ == "__main__":

@@ -63,7 +63,7 @@ Rounds 8-10 (and the ensemble of 8-10, ``distil_eval.py run net_a8.pt+net_a9.pt+
 8,000 validation runs (seed 10000, 0-7999); the best mean there is the selection scored on seed 0.
 
 distil_anchor.log has the teach line, the ten rounds' output and the validations; about 115 CPU-minutes to round 7,
-about 40 more for each of rounds 8-10 (search, collection, fine-tune and validation). The rows and nets are not
+22-24 more for each of rounds 8-10 (search, collection and fine-tune; the log's CPU seconds). The rows and nets are not
 stored (``/tmp/anc``).
 """
 
@@ -75,7 +75,7 @@ import time
 
 import numpy as np
 import torch
-from distil_ce import Distil, Net, ctrl, fit_rows, forward, inputs, runs_of, scenario
+from distil_ce import Distil, Net, ctrl, fit_rows, forward, inputs, load_rows, runs_of, scenario
 
 from fipwc_cli.builders import controller_from_cfg
 from fipwc_cli.controllers.ilqr import improve, plan_cost, track
@@ -191,9 +191,8 @@ def collect(seed: int, runs: np.ndarray, beta: float, iterations: int, out: str,
 def tune(out: str, net_path: str, files: list[str], epochs: int = 20, lr: float = 3e-4) -> None:
     """Fine-tune the anchor net on anchored rows (its standardisation kept), 5% of rows held out."""
     net = torch.load(net_path, weights_only=False)
-    parts = [(f.split("*")[0], int(f.split("*")[1]) if "*" in f else 1) for f in files]  # "rows.npz*5": 5 copies
-    F = np.concatenate([np.load(f)["f"] for f, m in parts for _ in range(m)])
-    U = np.concatenate([np.load(f)["u"] for f, m in parts for _ in range(m)]) / 20.0
+    F, U = load_rows(files)  # "rows.npz*5": 5 copies
+    U = U / 20.0
     rng = np.random.default_rng(0)
     idx = rng.permutation(len(F))
     nval = len(F) // 20

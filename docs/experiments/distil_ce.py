@@ -70,18 +70,17 @@ class Net(torch.nn.Module):
                                      torch.nn.Tanh(), torch.nn.Linear(hidden, 1))
 
     def forward(self, f: torch.Tensor) -> torch.Tensor:  # normalised force in (−1, 1)
-        return torch.tanh(self.f((squash(f, self) - self.mu) / self.sd)).squeeze(-1)
+        return torch.tanh(self.f((squash(f, getattr(self, "scale", None)) - self.mu) / self.sd)).squeeze(-1)
 
 
-def squash(f, net):
-    """``f`` with the columns of ``net.scale`` > 0 compressed, s·asinh(f / s): linear within ±s, logarithmic past
-    it (distil_refit.py), so a cart 50 m out or a link 10 rad off is not 30 standard deviations from the rows'
-    mean. Nets without ``scale`` (distil_ce.py's and distil_anchor.py's) see ``f`` unchanged. Torch or NumPy."""
-    s = getattr(net, "scale", None)
+def squash(f, s):
+    """``f`` with the columns where ``s`` > 0 compressed, s·asinh(f / s): linear within ±s, logarithmic past it
+    (distil_refit.py), so a cart 50 m out or a link 10 rad off is not 30 standard deviations from the rows' mean.
+    ``s`` is a net's ``scale`` (a tensor, or an array for NumPy ``f``); None (distil_ce.py's and distil_anchor.py's
+    nets have no scale) leaves ``f`` unchanged."""
     if s is None:
         return f
     lib = torch if isinstance(f, torch.Tensor) else np
-    s = s if lib is torch else s.double().numpy()
     on = s > 0
     safe = lib.where(on, s, lib.ones_like(s))
     return lib.where(on, safe * lib.arcsinh(f / safe), f)
@@ -95,19 +94,20 @@ class EngineNet:
 
     def __init__(self, net: Net) -> None:
         lin = [m for m in net.f if isinstance(m, torch.nn.Linear)]
-        self.net = net  # for :func:`squash`'s scale
+        scale = getattr(net, "scale", None)
+        self.scale = None if scale is None else scale.double().numpy()  # for :func:`squash`
         self.mu, self.sd = net.mu.double().numpy(), net.sd.double().numpy()
         self.mlp = MLP([(m.weight.detach().double().numpy().T[None], m.bias.detach().double().numpy()[None])
                         for m in lin], "tanh")
 
     def __call__(self, f: np.ndarray) -> np.ndarray:  # normalised force in (−1, 1)
-        return self.mlp.actions((squash(f.astype(np.float64), self.net) - self.mu) / self.sd)
+        return self.mlp.actions((squash(f.astype(np.float64), self.scale) - self.mu) / self.sd)
 
 
 class Ensemble:
     """Several :class:`EngineNet` s as one student: the mean of their normalised forces, F = F_max · mean_i
-    tanh(net_i(f)) (distil_ensemble.py). Each member is evaluated as the engine would, so the mean is chunk-invariant
-    too."""
+    tanh(net_i(f)) (distil_refit.log for rounds 5-7, distil_anchor.log for rounds 8-10). Each member is evaluated as
+    the engine would, so the mean is chunk-invariant too."""
 
     def __init__(self, nets: list[EngineNet]) -> None:
         self.nets = nets
@@ -267,19 +267,34 @@ def with_phase(F: np.ndarray) -> np.ndarray:
     return np.column_stack([F, np.eye(10, dtype=np.float32)[k % 10]])
 
 
-def train(out: str, files: list[str], epochs: int = 40, phase: bool = False) -> None:
-    """Fit a net to the rows of ``files``; ``phase``: with :func:`with_phase`'s columns (a check, not scored)."""
-    F = np.concatenate([np.load(f)["f"] for f in files])
+def load_rows(files: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """The inputs (n, d) and the labels [N] (n,) of ``files``; "rows.npz*5" counts that file's rows five times."""
+    parts = [(f.split("*")[0], int(f.split("*")[1]) if "*" in f else 1) for f in files]
+    F = np.concatenate([np.load(f)["f"] for f, m in parts for _ in range(m)])
+    U = np.concatenate([np.load(f)["u"] for f, m in parts for _ in range(m)])
+    return F, U
+
+
+def train(out: str, files: list[str], epochs: int = 40, phase: bool = False, seed: int = 0,
+          scale: np.ndarray | None = None, note: str | None = None) -> None:
+    """Fit a fresh net to the rows of ``files`` (5% held out); ``phase``: with :func:`with_phase`'s columns (a check,
+    not scored); ``scale``: inputs compressed by :func:`squash` (distil_refit.py), standardised after it; ``note``:
+    printed first, with the row count."""
+    F, U = load_rows(files)
+    if note is not None:
+        print(f"train {out} ({note}) on {len(F)} rows", flush=True)
     F = with_phase(F) if phase else F
-    U = np.concatenate([np.load(f)["u"] for f in files]) / 20.0
-    mu, sd = F.mean(0), F.std(0) + 1e-6
-    rng = np.random.default_rng(0)
+    s = None if scale is None else torch.from_numpy(scale)
+    G = squash(torch.from_numpy(F), s).numpy()
+    mu, sd = G.mean(0), G.std(0) + 1e-6
+    rng = np.random.default_rng(seed)
     idx = rng.permutation(len(F))
     nval = len(F) // 20
     val, tr = idx[:nval], idx[nval:]
-    Ft, Ut = torch.from_numpy(F), torch.from_numpy(U.astype(np.float32))
-    torch.manual_seed(0)
+    Ft, Ut = torch.from_numpy(F), torch.from_numpy((U / 20.0).astype(np.float32))
+    torch.manual_seed(seed)
     net = Net(F.shape[1], mu, sd)
+    net.scale = s
     fit_rows(net, Ft, Ut, tr, val, rng, epochs)
     torch.save(net, out)
 

@@ -10,7 +10,7 @@ units saturate there.
 
 The refit compresses z, ż, φ, φ̇, θ, θ̇ and the law's force, c = s·asinh(x / s) (s = 2 m, 2 m/s, π rad, 5 rad/s, π,
 5 rad/s, 20 N: linear within ±s, logarithmic past it; distil_ce.squash), standardises on the compressed rows and
-fits a fresh net (distil_ce.fit_rows: 40 epochs, lr 1e-3, cosine) on the anchored rows. ``fit`` prints the error
+fits a fresh net (distil_ce.train: 40 epochs, lr 1e-3, cosine) on the anchored rows. ``fit`` prints the error
 on files it did not train on, in the three regions above.
 
     python docs/experiments/distil_refit.py train OUT SEED SQUASH ROWS...   (SQUASH: 1 or 0; "rows.npz*5": 5 copies)
@@ -35,10 +35,11 @@ from __future__ import annotations
 
 import sys
 
+import distil_ce
 import numpy as np
 import torch
 from distil_anchor import Anchored
-from distil_ce import Net, ctrl, fit_rows, runs_of, squash
+from distil_ce import Net, ctrl, load_rows, runs_of
 
 from fipwc_cli.sim.batch import rollout
 
@@ -47,30 +48,9 @@ __all__ = ["Net"]
 SCALE = np.array([2.0, 2.0, np.pi, 5.0, np.pi, 5.0] + [0.0] * 13 + [20.0], dtype=np.float32)  # 20 inputs
 
 
-def rows(files: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """The inputs and the labels [N] of ``files``; "rows.npz*5" counts that file's rows five times."""
-    parts = [(f.split("*")[0], int(f.split("*")[1]) if "*" in f else 1) for f in files]
-    F = np.concatenate([np.load(f)["f"] for f, m in parts for _ in range(m)])
-    U = np.concatenate([np.load(f)["u"] for f, m in parts for _ in range(m)])
-    return F, U
-
-
 def train(out: str, seed: int, compress: bool, files: list[str], epochs: int = 40) -> None:
-    F, U = rows(files)
-    holder = torch.nn.Module()
-    holder.scale = torch.from_numpy(SCALE) if compress else None
-    G = squash(torch.from_numpy(F), holder).numpy()
-    mu, sd = G.mean(0), G.std(0) + 1e-6
-    torch.manual_seed(seed)
-    net = Net(F.shape[1], mu, sd)
-    net.scale = holder.scale
-    rng = np.random.default_rng(seed)
-    idx = rng.permutation(len(F))
-    nval = len(F) // 20
-    print(f"train {out} (seed {seed}, compressed inputs: {compress}) on {len(F)} rows", flush=True)
-    fit_rows(net, torch.from_numpy(F), torch.from_numpy((U / 20.0).astype(np.float32)), idx[nval:], idx[:nval],
-             rng, epochs)
-    torch.save(net, out)
+    distil_ce.train(out, files, epochs, seed=seed, scale=SCALE if compress else None,
+                    note=f"seed {seed}, compressed inputs: {compress}")
 
 
 def rms(e: np.ndarray, m: np.ndarray) -> str:
@@ -82,7 +62,7 @@ def fit(net_path: str, files: list[str]) -> None:
     spin (|φ̇| or |θ̇| > 15 rad/s)."""
     net = torch.load(net_path, weights_only=False)
     for name in files:
-        f, u = rows([name])
+        f, u = load_rows([name])
         with torch.no_grad():
             e = 20 * net(torch.from_numpy(f)).numpy() - u
         far = (np.abs(f[:, 0]) > 3) | (np.abs(f[:, 1]) > 3)

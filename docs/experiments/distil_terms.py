@@ -4,6 +4,8 @@ ce_planner_terms_1001_bound.log; clairvoyant_terms.split is the split). Round 8 
 tail but collected on none of them (distil_anchor.log lists the runs collected).
 
     python docs/experiments/distil_terms.py 1001 0:100 /tmp/anc/net_a8.pt+/tmp/anc/net_a9.pt+/tmp/anc/net_a10.pt
+
+(the stored copy, docs/experiments/data/anchored_student_r8-10.npz, in place of the three paths prints the same row).
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ from __future__ import annotations
 import sys
 
 import torch
-from clairvoyant_terms import TERMS, split
+from clairvoyant_terms import split, table
 from distil_ce import Net, ctrl, engine, runs_of
 
 from fipwc_cli.sim.batch import rollout
@@ -23,11 +25,8 @@ __all__ = ["Net"]  # the nets were pickled from distil_ce's __main__
 def main(seed: int, spec: str, runs: str) -> None:
     d, sc = ctrl(seed, engine(spec), 0.0, plan=False)
     r = split(rollout(d, sc, seed, runs_of(runs), record=True), sc)
-    cols = [*TERMS, "F", "total", "rms F", "saturated %", "diverged"]
     print(f"### paper: mean cost per run by term, runs {runs} of seed {seed}, the student {spec}\n")
-    print("| controller | " + " | ".join(cols) + " |")
-    print("|---|" + "---:|" * len(cols))
-    print("| student | " + " | ".join(f"{r[k]:.4g}" if isinstance(r[k], float) else str(r[k]) for k in cols) + " |")
+    table({"student": r})
 
 
 if __name__ == "__main__":
