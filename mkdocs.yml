@@ -99,6 +99,7 @@ nav:
       - The clairvoyant bound (oracle): controllers/clairvoyant.md
       - "The drift law: nonlinear + drift observer": controllers/drift_law.md
       - "A causal planner: CE iLQR": controllers/ce_ilqr.md
+      - "The planner distilled: ce_student": controllers/ce_student.md
   - Training: training.md
   - Tuning: tuning.md
   - Reproducing the paper:

@@ -66,7 +66,8 @@ setup(
     # A shipped policy is what `shipped:NAME` loads: its model file, with its README, resolved training config and
     # train_info.json as metadata. Learning curves, evaluation CSVs and training logs stay in the repository.
     package_data={"fipwc_cli": ["py.typed", "hyperparams/*.yml", "policies/*/model.zip", "policies/*/README.md",
-                                "policies/*/config.yaml", "policies/*/train_info.json"],
+                                "policies/*/config.yaml", "policies/*/train_info.json",
+                                "policies/ce_student/student.npz"],
                   "fipwc_cli.conf": ["*.yaml", "**/*.yaml"]},
     cmdclass={"build_py": build_py_with_pth,
               **({"editable_wheel": editable_wheel_with_pth} if hasattr(editable_wheel, "_select_strategy") else {})},

@@ -188,12 +188,13 @@ def collect(seed: int, runs: np.ndarray, beta: float, iterations: int, out: str,
           f"{time.process_time() - t0:.0f} s CPU", flush=True)
 
 
-def tune(out: str, net_path: str, files: list[str], epochs: int = 20, lr: float = 3e-4) -> None:
-    """Fine-tune the anchor net on anchored rows (its standardisation kept), 5% of rows held out."""
+def tune(out: str, net_path: str, files: list[str], epochs: int = 20, lr: float = 3e-4, seed: int = 0) -> None:
+    """Fine-tune the anchor net on anchored rows (its standardisation kept), 5% of rows held out; ``seed`` keys the
+    held-out split, the shuffles and torch's (a training replicate changes it; rounds 1-10 used 0)."""
     net = torch.load(net_path, weights_only=False)
     F, U = load_rows(files)  # "rows.npz*5": 5 copies
     U = U / 20.0
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(seed)
     idx = rng.permutation(len(F))
     nval = len(F) // 20
     Ft, Ut = torch.from_numpy(F), torch.from_numpy(U.astype(np.float32))
@@ -201,7 +202,7 @@ def tune(out: str, net_path: str, files: list[str], epochs: int = 20, lr: float 
         v = net(Ft[idx[:nval]]) - Ut[idx[:nval]]
     print(f"tune {net_path} on {len(F)} rows: held-out RMS error before {20 * v.pow(2).mean().sqrt():.3f} N",
           flush=True)
-    torch.manual_seed(0)
+    torch.manual_seed(seed)
     fit_rows(net, Ft, Ut, idx[nval:], idx[:nval], rng, epochs, lr)
     torch.save(net, out)
 
@@ -212,5 +213,6 @@ if __name__ == "__main__":
         teach(int(a[0]), runs_of(a[1]), int(a[2]), a[3])
     elif cmd == "collect":
         collect(int(a[0]), runs_of(a[1]), float(a[2]), int(a[3]), a[4], a[5])
-    else:
-        tune(a[0], a[1], a[2:])
+    else:  # tune OUT NET ROWS... [seed=N]
+        seed = [int(v[5:]) for v in a if v.startswith("seed=")]
+        tune(a[0], a[1], [v for v in a[2:] if not v.startswith("seed=")], seed=seed[0] if seed else 0)

@@ -47,6 +47,7 @@ import torch
 from fipwc_cli.builders import controller_from_cfg, scenario_from_cfg
 from fipwc_cli.config import register_configs
 from fipwc_cli.controllers.ce_planner import CEPlanner
+from fipwc_cli.controllers.ce_student import inputs  # the shipped student's inputs: one copy
 from fipwc_cli.controllers.mlp import MLP
 from fipwc_cli.sim.batch import rollout
 from fipwc_cli.validate import compose
@@ -171,15 +172,6 @@ def past(x: np.ndarray, rate: float, angle: float = np.inf) -> np.ndarray:
     ±``angle`` [rad]; a non-finite state counts as past both: the guards' one rule (distil_guard.py)."""
     a = np.abs(np.nan_to_num(x, nan=np.inf))
     return np.any(a[:, [3, 5]] > rate, 1) | np.any(a[:, [2, 4]] > angle, 1)
-
-
-def inputs(x: np.ndarray, est: dict, th: np.ndarray, t: float, Fprev: np.ndarray, u_law: np.ndarray) -> np.ndarray:
-    """The student's inputs (module docstring) at states ``x`` (n, 6): the drift observer's ``est``, the plant
-    ``th`` (n, 5) a re-plan would use, the episode's fraction ``t`` = k / steps, the last force and the law's now."""
-    n = x.shape[0]
-    xs = np.where(np.isfinite(x), x, 0.0)
-    return np.column_stack([xs, np.sin(xs[:, 2]), np.cos(xs[:, 2]), np.sin(xs[:, 4]), np.cos(xs[:, 4]),
-                            est["y_zdot"][0], est["b1+b2+b3"][0], th, np.full(n, t), Fprev, u_law]).astype(np.float32)
 
 
 class Distil(CEPlanner):

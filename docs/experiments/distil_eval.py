@@ -17,7 +17,7 @@ table is the ensemble of distil_anchor.py's rounds 8-10, the selection on 8,000 
     python docs/experiments/distil_eval.py run /tmp/anc/net_a8.pt+/tmp/anc/net_a9.pt+/tmp/anc/net_a10.pt 0 0:5000 none
         /tmp/ens/h0_a.npz   (and 5000:10000; then pair)
 
-That ensemble is stored in the repository, ``docs/experiments/data/anchored_student_r8-10.npz`` (``distil_ce.py
+That ensemble ships as ``controller=ce_student``, ``fipwc_cli/policies/ce_student/student.npz`` (``distil_ce.py
 export``; NET may name it in place of the three paths). It gives the same bits as the nets it was written from:
 seed 0's runs 0-19 and 1900-1901 (the worst of runs 0-4999, −2,458.76) reproduce the table's rewards exactly.
 """

@@ -5,7 +5,7 @@ tail but collected on none of them (distil_anchor.log lists the runs collected).
 
     python docs/experiments/distil_terms.py 1001 0:100 /tmp/anc/net_a8.pt+/tmp/anc/net_a9.pt+/tmp/anc/net_a10.pt
 
-(the stored copy, docs/experiments/data/anchored_student_r8-10.npz, in place of the three paths prints the same row).
+(the stored copy, fipwc_cli/policies/ce_student/student.npz, in place of the three paths prints the same row).
 """
 
 from __future__ import annotations

@@ -120,16 +120,21 @@ class CEPlanner(Controller):
         self.obs.reset(n)
         if self.ad is not None:
             self.ad.reset(n)
-        self.U = np.zeros((n, self.S))
-        self.X = np.zeros((n, self.S + 1, 6))
-        self.K = np.zeros((n, self.S, 6))
-        self.end = np.zeros(n, dtype=np.int64)  # the plan covers steps [k0, end)
+        self.new_plans(n)
         self.err = np.zeros((n, 2))  # prediction errors of the estimate's model and the prior mean's
         self.handed = np.zeros(n, dtype=bool)  # the drift law has the run for good
         self.xprev: np.ndarray | None = None
         self.Fprev = np.zeros(n)
         counts = ("solver_failures", "solver_iterations", "replans", "fresh_starts", "prior_plans", "law_steps")
         self.stats = {**{c: np.zeros(n, dtype=np.int64) for c in counts}, "solve_time_s": np.zeros(n)}
+
+    def new_plans(self, n: int) -> None:
+        """No plan for ``n`` runs (the plan arrays: 2 · n · steps · 6 floats, 144 MB for a chunk of 1,000 runs of
+        3,000 steps); a subclass that never plans (:mod:`fipwc_cli.controllers.ce_student`) allocates none."""
+        self.U = np.zeros((n, self.S))
+        self.X = np.zeros((n, self.S + 1, 6))
+        self.K = np.zeros((n, self.S, 6))
+        self.end = np.zeros(n, dtype=np.int64)  # the plan covers steps [k0, end)
 
     def model(self) -> np.ndarray:
         """(n, 5) the plant a re-plan now uses, in UNCERTAIN order: the drawn plant (``plant: true``), else per run
@@ -265,10 +270,6 @@ class CEPlanner(Controller):
 
 def build(conf: dict[str, Any], sc) -> CEPlanner:
     """Build the planner from the plain dict of the ``controller`` node and scenario ``sc`` (one-line errors)."""
-    from fipwc_cli.controllers import drift_law
-    from fipwc_cli.controllers.adaptive import build_adaptive
-    from fipwc_cli.paths import controller_preset
-
     c = {**CEPlannerConf().__dict__, **conf}
     plant = plant_input(c["plant"], c["label"], PLANTS, oracle_label="CE iLQR (true plant, oracle)")
     replan = integer(c["replan"], "replan", example=10)
@@ -281,7 +282,17 @@ def build(conf: dict[str, Any], sc) -> CEPlanner:
     if not mem < 1.0:
         raise ControllerError(f"controller.error_memory must be in [0, 1), got {mem!r}; "
                               "e.g. controller.error_memory=0.95")
-    obs = drift_law.build(controller_preset("drift_law"), sc)
-    ad = build_adaptive(controller_preset("adaptive"), sc) if plant == "adaptive" else None
+    obs, ad = observers(sc, plant)
     return CEPlanner(sc, obs, ad, plant, replan, horizon, its, fresh, sig, mem, emax,
                      name=str(c["label"] or "ce_ilqr"))
+
+
+def observers(sc, plant: str = "adaptive"):
+    """The planner's observers for scenario ``sc``: the drift law (its shipped preset; ŷ, β̂ and the handover's
+    force) and, for ``plant: adaptive``, the adaptive law's filter (its shipped preset; None for ``true``)."""
+    from fipwc_cli.controllers import drift_law
+    from fipwc_cli.controllers.adaptive import build_adaptive
+    from fipwc_cli.paths import controller_preset
+
+    obs = drift_law.build(controller_preset("drift_law"), sc)
+    return obs, (build_adaptive(controller_preset("adaptive"), sc) if plant == "adaptive" else None)

@@ -17,7 +17,17 @@ from collections.abc import Callable
 from dataclasses import dataclass, fields
 from typing import Any
 
-from fipwc_cli.controllers import adaptive, ce_planner, clairvoyant, drift_law, linear, mpc, nonlinear, policy
+from fipwc_cli.controllers import (
+    adaptive,
+    ce_planner,
+    ce_student,
+    clairvoyant,
+    drift_law,
+    linear,
+    mpc,
+    nonlinear,
+    policy,
+)
 from fipwc_cli.controllers.base import Controller
 from fipwc_cli.errors import ControllerError
 
@@ -65,6 +75,8 @@ CONTROLLERS: dict[str, ControllerKind] = {k.name: k for k in (
     ControllerKind("drift_law", drift_law.DriftLawConf, drift_law.build, title="Nonlinear + drift observer",
                    memory=True),
     ControllerKind("ce_ilqr", ce_planner.CEPlannerConf, ce_planner.build, title="CE iLQR planner", memory=True),
+    ControllerKind("ce_student", ce_student.CEStudentConf, ce_student.build, learned=True,
+                   title="CE student (distilled planner)", memory=True),
     ControllerKind("clairvoyant", clairvoyant.ClairvoyantConf, clairvoyant.build_clairvoyant, title="Clairvoyant bound",
                    memory=True),
 )}

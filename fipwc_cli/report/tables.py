@@ -26,7 +26,8 @@ PAPER_TABLE1 = {  # (kind, scenario) -> (average, standard deviation), the paper
 PAPER_ORDER = [("pd", "no_zdot"), ("drl", "no_zdot"), ("pd", "paper"), ("drl", "paper")]
 SCENARIO_TEXT = {"paper": "", "no_zdot": " no d_ż", "none": " no disturbance"}
 NAMES = {"pd_paper_fit": "PD (fitted to the paper)", "pd_textbook": "PD (textbook)",
-         "best": "Best learned (ES on nonlinear)", "memory": "Learned with memory (ES on adaptive)"}
+         "best": "Best learned (ES on nonlinear)", "memory": "Learned with memory (ES on adaptive)",
+         "ce_student": "Learned (CE planner distilled by DAgger)"}
 """Labels of shipped presets whose row names say more than their law's title."""
 
 

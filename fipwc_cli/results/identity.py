@@ -60,6 +60,12 @@ def identity(cfg: DictConfig) -> dict:
         stats = stats_file(f)
         if stats is not None:  # the frozen observation normalisation changes every action
             ident["controller"]["normalization_sha256"] = sha256_file(stats)
+    if ident["controller"].get("name") == "ce_student":
+        from fipwc_cli.controllers.ce_student import student_file
+
+        # The nets' content, not their path, identifies the study (the shipped file when the path is null).
+        f = student_file(ident["controller"].get("path"))
+        ident["controller"] = {**ident["controller"], "path": None, "sha256": sha256_file(f)}
     if ident["controller"].get("name") in ("mpc", "mpc_hybrid"):
         # controller.jit (the MPC's functions compiled to C) changes no number, bit for bit
         # (tests/test_mpc_solvers.py): dropped, so compiled and interpreted runs are one study, and the hashes of

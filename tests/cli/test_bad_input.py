@@ -106,6 +106,10 @@ CASES = [
     (["evaluate", "truncated.zip"], "not a readable stable-baselines3 model"),
     (["evaluate", FILE], "not a readable stable-baselines3 model"),
     (["evaluate", "shipped:nope"], "no shipped policy 'nope'; available: "),
+    (["mc", "-c", "ce_student", "controller.path=missing.npz"], "controller=ce_student: model file 'missing.npz' "
+                                                                "not found; pass controller.path=PATH"),
+    (["mc", "-c", "ce_student", "controller.path=truncated.zip"], "'truncated.zip' is not a student file"),
+    (["mc", "-c", "ce_student", f"controller.path={FILE}"], f"{FILE!r} is not a student file"),
     (["evaluate", "truncated.zip", "--runs", "0"], "runs must be a positive integer, got 0; pass e.g. --runs 1000"),
     # compare
     (["compare", "--from", "no_such_dir"], "does not exist; pass a report folder"),

@@ -54,7 +54,7 @@ def test_installed_wheel_runs_from_an_unrelated_folder(tmp_path):
     (whl,) = list(whl_dir.glob("fipwc-*.whl"))
     names = zipfile.ZipFile(whl).namelist()
     assert "fipwc_cli/conf/config.yaml" in names and "fipwc_cli/conf/controller/pd.yaml" in names
-    assert "fipwc_cli/policies/ddpg/model.zip" in names
+    assert "fipwc_cli/policies/ddpg/model.zip" in names and "fipwc_cli/policies/ce_student/student.npz" in names
     assert {"fipwc-gymnasium.pth", "_fipwc_gymnasium.py"} <= set(names)  # at the top of site-packages
     py, site = _venv(tmp_path, "venv")
     subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q", "--no-deps", str(whl)],
@@ -76,6 +76,10 @@ def test_installed_wheel_runs_from_an_unrelated_folder(tmp_path):
                        cwd=work, capture_output=True, text=True, env=ENV, timeout=300)
     assert r.returncode == 0, r.stderr
     assert len(list((work / "outputs" / "studies").glob("pd-paper-*/results.parquet"))) == 1
+    r = subprocess.run([fipwc, "mc", "--runs", "2", "--controller", "ce_student", "--no-progress", "sim.duration=0.2"],
+                       cwd=work, capture_output=True, text=True, env=ENV, timeout=300)  # its nets are package data
+    assert r.returncode == 0, r.stderr
+    assert len(list((work / "outputs" / "studies").glob("ce_student-paper-*/results.parquet"))) == 1
 
     r = _python(py, AT_START, work)
     assert (r.returncode, r.stdout.strip(), r.stderr) == (0, "['_fipwc_gymnasium']", "")
