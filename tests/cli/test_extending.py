@@ -60,16 +60,26 @@ NEW_ENTRY = ('    ControllerKind("cart_brake", toy_law.CartBrakeConf, toy_law.bu
 
 def patched_registry() -> str:
     src = (REPO / "fipwc_cli" / "controllers" / "registry.py").read_text()
-    imports = [ln for ln in src.splitlines() if ln.startswith(IMPORT_PREFIX)]
-    assert len(imports) == 1 and src.count(ENTRY_ANCHOR) == 1, "registry.py changed shape"
-    IMPORT_LINE, NEW_IMPORT = imports[0], imports[0] + ", toy_law"
-    out = src.replace(IMPORT_LINE + "\n", NEW_IMPORT + "\n").replace(ENTRY_ANCHOR, NEW_ENTRY + "\n" + ENTRY_ANCHOR)
+    lines = src.splitlines()
+    starts = [i for i, ln in enumerate(lines) if ln.startswith(IMPORT_PREFIX)]
+    assert len(starts) == 1 and src.count(ENTRY_ANCHOR) == 1, "registry.py changed shape"
+    i = starts[0]
+    if lines[i].endswith("("):  # one module a line (ruff's isort past the line length): one more line
+        close = next(j for j in range(i, len(lines)) if lines[j] == ")")
+        new_lines = [*lines[:close], "    toy_law,", *lines[close:]]
+        expected = ["+    toy_law,"]
+    else:  # one line: the module appended to it
+        new_lines = [*lines[:i], lines[i] + ", toy_law", *lines[i + 1:]]
+        expected = ["-" + lines[i], "+" + lines[i] + ", toy_law"]
+    out = "\n".join(new_lines) + "\n"
+    out = out.replace(ENTRY_ANCHOR, NEW_ENTRY + "\n" + ENTRY_ANCHOR)
     import difflib
 
     diff = [ln for ln in difflib.unified_diff(src.splitlines(), out.splitlines(), lineterm="", n=0)
             if ln[:1] in "+-" and not ln.startswith(("+++", "---"))]
-    assert diff == ["-" + IMPORT_LINE, "+" + NEW_IMPORT, "+" + NEW_ENTRY], diff
+    assert diff == [*expected, "+" + NEW_ENTRY], diff
     return out
+
 
 LAUNCHER = '''
 import sys
