@@ -105,7 +105,8 @@ def load_nets(path: str | None) -> StudentNets:
         except KeyError as e:
             raise ControllerError(f"{bad} (net {g} has no {e.args[0]!r}); {fix}") from None
         dims = [N_INPUTS] + [W.shape[0] for W in Ws]
-        layer_ok = [W.shape == (o, i) and b.shape == (o,) for W, b, i, o in zip(Ws, bs, dims[:-1], dims[1:], strict=True)]
+        pairs = zip(Ws, bs, dims[:-1], dims[1:], strict=True)
+        layer_ok = [W.shape == (o, i) and b.shape == (o,) for W, b, i, o in pairs]
         shapes_ok = len(Ws) >= 1 and dims[-1] == 1 and mu.shape == sd.shape == (N_INPUTS,) and all(layer_ok)
         if not shapes_ok:
             raise ControllerError(f"{bad} (net {g}: layer shapes {[W.shape for W in Ws]}, mu {mu.shape}; a student "
