@@ -63,7 +63,7 @@ def test_the_force_is_the_mean_of_the_nets_times_20_newtons():
     ctrl.bind_plant(sc.uncertainty.apply(sc.plant, np.zeros((2, 5))))
     ctrl.reset(2)
     u = ctrl(x)
-    assert not hasattr(ctrl, "X")  # it never plans: no plan arrays (144 MB a chunk of 1,000 runs)
+    assert not hasattr(ctrl, "X")  # it never plans: no plan arrays (288 MB a chunk of 1,000 runs)
     (f,) = seen
     assert f.shape == (2, N_INPUTS) and f.dtype == np.float32
     np.testing.assert_array_equal(f[:, :6], x.astype(np.float32))

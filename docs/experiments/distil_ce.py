@@ -47,7 +47,7 @@ import torch
 from fipwc_cli.builders import controller_from_cfg, scenario_from_cfg
 from fipwc_cli.config import register_configs
 from fipwc_cli.controllers.ce_planner import CEPlanner
-from fipwc_cli.controllers.ce_student import inputs  # the shipped student's inputs: one copy
+from fipwc_cli.controllers.ce_student import StudentNets, inputs, load_nets  # the shipped student's: one copy
 from fipwc_cli.controllers.mlp import MLP
 from fipwc_cli.sim.batch import rollout
 from fipwc_cli.validate import compose
@@ -117,19 +117,18 @@ class Ensemble:
         return np.mean([m(f) for m in self.nets], axis=0)
 
 
-def engine(spec: str) -> EngineNet | Ensemble:
+def engine(spec: str) -> EngineNet | Ensemble | StudentNets:
     """The student of ``spec``: one net's path, several joined by "+" (an :class:`Ensemble`), or an .npz written by
-    :func:`export` (one net or several)."""
+    :func:`export` (one net or several; read by :func:`fipwc_cli.controllers.ce_student.load_nets`)."""
     if spec.endswith(".npz"):
-        nets = [EngineNet(n) for n in load_npz(spec)]
-    else:
-        nets = [EngineNet(torch.load(p, weights_only=False)) for p in spec.split("+")]
+        return load_nets(spec)  # the shipped controller's reader (float64, the same bits as the torch nets)
+    nets = [EngineNet(torch.load(p, weights_only=False)) for p in spec.split("+")]
     return nets[0] if len(nets) == 1 else Ensemble(nets)
 
 
 def export(spec: str, out: str) -> None:
     """The nets of ``spec`` (paths joined by "+") as one .npz of their float32 tensors (net i's ``i/name``), so the
-    selected student is stored without torch's pickles: :func:`load_npz` rebuilds them bit for bit."""
+    selected student is stored without torch's pickles (``controller=ce_student`` loads it)."""
     arrays = {}
     for i, p in enumerate(spec.split("+")):
         net = torch.load(p, weights_only=False)
@@ -139,23 +138,10 @@ def export(spec: str, out: str) -> None:
     np.savez_compressed(out, **arrays)
 
 
-def load_npz(path: str) -> list[Net]:
-    """The nets that :func:`export` wrote to ``path``."""
-    z = np.load(path)
-    nets = []
-    for i in range(len({k.split("/")[0] for k in z.files})):
-        state = {k.split("/", 1)[1]: torch.from_numpy(z[k]) for k in z.files if k.startswith(f"{i}/")}
-        w0 = state["f.0.weight"]
-        net = Net(w0.shape[1], state["mu"].numpy(), state["sd"].numpy(), hidden=w0.shape[0])
-        net.load_state_dict(state)
-        nets.append(net)
-    return nets
-
-
 def forward(net, f: np.ndarray) -> np.ndarray:
     """The normalised force (n,) of ``net`` (a :class:`Net`, an :class:`EngineNet` or an :class:`Ensemble`) at
     inputs ``f`` (n, d)."""
-    if isinstance(net, (EngineNet, Ensemble)):
+    if isinstance(net, (EngineNet, Ensemble, StudentNets)):
         return net(f)
     with torch.no_grad():
         return net(torch.from_numpy(f)).numpy().astype(float)

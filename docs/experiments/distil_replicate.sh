@@ -4,6 +4,8 @@
 # Rounds 8-10 from round 7's net (/tmp/anc/net_a7.pt and rows_a1-a7, rows_a6t, rows_a7t: distil_anchor.py), each
 # round: the last net on 10,000 fresh tuning runs, the teacher on its tail (rows x5), its near tail (x2) and 80
 # normal runs, then a fine-tune on every row so far. About 75 CPU-minutes a replicate on one core, plus 15 to score.
+# Written after the runs, from the two scripts that made them (the same commands, run ranges and seeds, the pick rule
+# as a one-off file, scoring as a second script); this script itself was not run end to end.
 set -e
 cd "$(dirname "$0")/../.."
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 FIPWC_THREADS=1 PYTHONPATH=docs/experiments

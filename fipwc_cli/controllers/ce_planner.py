@@ -85,6 +85,8 @@ class CEPlannerConf:
 class CEPlanner(Controller):
     """Shrinking-horizon certainty-equivalent iLQR (module docstring)."""
 
+    kind = "ce_ilqr"  # the controller.name, in errors
+
     def __init__(self, sc, observer, adaptive, plant: str, replan: int, horizon: int | None, iterations: int,
                  fresh_iterations: int, estimate_sigmas: float | None = 4.0, error_memory: float = 0.95,
                  model_error_max: float | None = 1.0, name: str = "ce_ilqr") -> None:
@@ -129,7 +131,7 @@ class CEPlanner(Controller):
         self.stats = {**{c: np.zeros(n, dtype=np.int64) for c in counts}, "solve_time_s": np.zeros(n)}
 
     def new_plans(self, n: int) -> None:
-        """No plan for ``n`` runs (the plan arrays: 2 · n · steps · 6 floats, 144 MB for a chunk of 1,000 runs of
+        """No plan for ``n`` runs (the plan arrays: 2 · n · steps · 6 floats, 288 MB for a chunk of 1,000 runs of
         3,000 steps); a subclass that never plans (:mod:`fipwc_cli.controllers.ce_student`) allocates none."""
         self.U = np.zeros((n, self.S))
         self.X = np.zeros((n, self.S + 1, 6))
@@ -214,14 +216,19 @@ class CEPlanner(Controller):
             self.stats["solve_time_s"][i] += time.perf_counter() - t0
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        x = np.asarray(x, dtype=float)
-        if x.shape != (self.n, 6) or self.k >= self.S:
-            raise ValueError(f"ce_ilqr was reset for {self.n} runs of {self.S} steps but got states of shape "
-                             f"{x.shape} at step {self.k}; call reset(n) first")
+        x = self.states(x)
         u = self.plan_force(x, self.observe(x))
         self.applied(u)
         self.k += 1
         return u
+
+    def states(self, x: np.ndarray) -> np.ndarray:
+        """``x`` as float (n, 6), checked against the chunk this controller was reset for."""
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self.n, 6) or self.k >= self.S:
+            raise ValueError(f"{self.kind} was reset for {self.n} runs of {self.S} steps but got states of shape "
+                             f"{x.shape} at step {self.k}; call reset(n) first")
+        return x
 
     def observe(self, x: np.ndarray) -> np.ndarray:
         """Step ``x`` (n, 6) into the observers (the drift law's ŷ, β̂; the filter's θ̂ and both models' prediction

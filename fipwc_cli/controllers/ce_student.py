@@ -131,6 +131,8 @@ class CEStudentConf:
 class CEStudent(CEPlanner):
     """The planner's observers, model choice and handover; the nets in place of the planning (module docstring)."""
 
+    kind = "ce_student"
+
     def __init__(self, sc, observer, adaptive, nets: StudentNets, name: str = "ce_student") -> None:
         c = CEPlannerConf()  # the settings the student was trained with
         super().__init__(sc, observer, adaptive, "adaptive", c.replan, c.horizon, c.iterations, c.fresh_iterations,
@@ -141,10 +143,7 @@ class CEStudent(CEPlanner):
         """The student never plans: no plan arrays."""
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        x = np.asarray(x, dtype=float)
-        if x.shape != (self.n, 6) or self.k >= self.S:
-            raise ValueError(f"ce_student was reset for {self.n} runs of {self.S} steps but got states of shape "
-                             f"{x.shape} at step {self.k}; call reset(n) first")
+        x = self.states(x)
         u_law = self.observe(x)
         f = inputs(x, self.obs.estimates(), self.model(), self.k / self.S, self.Fprev, u_law)
         u = FORCE_SCALE * self.nets(f)
